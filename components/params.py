@@ -75,6 +75,11 @@ class MotorParams:
     Km: Vec3 = (0.2611, 0.2611, 0.2611)        # torque constant [N m/A]
     Kb: Vec3 = (0.19, 0.19, 0.19)              # back-EMF constant [V s/rad]
     gear: Vec3 = (62.55, 107.81, 53.15)        # gear ratio r [-]
+    # Optional Coulomb friction, off for the paper's scenarios (DESIGN.md):
+    # motor-side torque Tc [N m], acting at the joint as r Tc tanh(dq / Tc_width),
+    # smoothed over a joint rate Tc_width [rad/s] so fixed-step RK4 stays accurate.
+    Tc: Vec3 = (0.0, 0.0, 0.0)                 # Coulomb friction, motor side [N m]
+    Tc_width: float = 1e-3                     # tanh smoothing rate [rad/s]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,327 @@
+"""Task-space controllers in-process: the self-tuning TS fuzzy controller and a PD controller.
+
+Both map the same inputs to joint voltages (docs/controller.md):
+
+    X     = pos + pos_dist                      measured wrist centre [m]
+    dX    = pos_ref - X,  dXdot = vel_ref - vel task-space errors [m], [m/s]
+    dq    = J^-1(q) dX,   ddq = J^-1(q) dXdot   (components.task_space)
+    fuzzy:  v_i = Ku f(A_i dq_i, A_i ddq_i)     (components.fuzzy, components.scaling)
+    PD:     v_i = Kp_i dq_i + Kd_i ddq_i
+
+Step semantics (the contract of the FMU wrappers in fmu_src/):
+
+* ``initialize(inputs)`` (exitInitializationMode): outputs from the initial
+  inputs with the initial scaling state; the state is not advanced.
+* ``step(h, inputs)`` (doStep(t_n, h)): computes the outputs from the inputs
+  currently held, with the scaling state valid at t_n; those become the
+  outputs published after the step; then the scaling state is advanced to
+  t_n + h with the error of t_n (components.scaling).
+* ``output(inputs)`` is the same computation as a pure function (no state change).
+* A NaN or infinite input is reported by name (``"pos[2]"``, 1-based) in
+  ``ControllerOutput.bad_input``; the state is not advanced and the previous
+  outputs are returned, so the outputs stay finite (the FMU logs and returns
+  fmi2Discard).
+* ``get_state()`` / ``set_state()`` exchange plain JSON-able data holding
+  everything that determines later outputs: the scaling state and the
+  last published outputs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from .fuzzy import RuleBase, TSFuzzySystem, default_rules
+from .params import DHParams, Vec3
+from .scaling import PAPER_THRESHOLD, ScalingParams, initial_scale, scale_next, scale_used
+from .task_space import SingularityParams, joint_errors
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+INPUT_NAMES = ("pos_ref", "vel_ref", "pos", "vel", "q", "pos_dist")
+"""Controller inputs in call order (FMI names ``pos_ref[1]`` ... ``pos_dist[3]``)."""
+
+
+class ControllerOutput(NamedTuple):
+    """Outputs of one controller evaluation.
+
+    Attributes
+    ----------
+    v : 3 floats
+        Motor voltages [V].
+    scale : 3 floats or None
+        Input scaling factors A_i used [1/rad] (None for the PD controller).
+    dq_err : 3 floats
+        Joint-space position error dq [rad].
+    damped : bool
+        The inverse-Jacobian map used damped least squares (near a singularity).
+    bad_input : str or None
+        Name of the first non-finite input (``"pos[2]"``); the other fields are
+        then the previous outputs.
+    bad_value : float
+        Its value (nan or +-inf); 0 when ``bad_input`` is None.
+    """
+
+    v: Vec3
+    scale: Vec3 | None
+    dq_err: Vec3
+    damped: bool = False
+    bad_input: str | None = None
+    bad_value: float = 0.0
+
+
+def find_bad_input(pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
+                   pos_dist: Vec3 = ZERO3) -> tuple[str, float] | None:
+    """First non-finite input as (``"name[k]"``, value), k 1-based, or None."""
+    for name, vec in zip(INPUT_NAMES, (pos_ref, vel_ref, pos, vel, q, pos_dist)):
+        for k, x in enumerate(vec):
+            if not math.isfinite(x):
+                return (f"{name}[{k + 1}]", float(x))
+    return None
+
+
+def _finite(*vecs: Vec3) -> bool:
+    return all(math.isfinite(x) for v in vecs for x in v)
+
+
+def _errors(pos_ref, vel_ref, pos, vel, pos_dist) -> tuple[Vec3, Vec3]:
+    dx = (pos_ref[0] - (pos[0] + pos_dist[0]),
+          pos_ref[1] - (pos[1] + pos_dist[1]),
+          pos_ref[2] - (pos[2] + pos_dist[2]))
+    dxdot = (vel_ref[0] - vel[0], vel_ref[1] - vel[1], vel_ref[2] - vel[2])
+    return dx, dxdot
+
+
+@dataclass(frozen=True)
+class FuzzyControllerParams:
+    """Parameters of the self-tuning TS fuzzy controller (FMU ``FuzzyController``).
+
+    Parameters
+    ----------
+    A0 : float
+        Initial input scaling factor A1 = A2 [1/rad, s/rad]; paper 10.
+    Ku : float
+        Output scaling factor [V]; paper 5.
+    threshold : 3 floats
+        Joint error thresholds of the mechanism [rad]; paper section 5.
+    rate : float
+        Relative growth rate rho [1/s], dA/dt = rho A0 (components.scaling).
+    scale_max : float
+        Upper bound of A [1/rad].
+    mf_width : float
+        Universe half-width w of both fuzzy inputs [-].
+    dh : DHParams
+        The controller's kinematic parameters (scenario B: 0.5 a2, 0.8 a3, 1.4 d3).
+    adaptive : bool
+        False: fixed scaling A = A0 (the "fuzzy-fixed" controller).
+    rules : RuleBase
+        Default ``components/rules/paper_table2.json``.
+    singularity : SingularityParams
+        Damping of the inverse Jacobian near singularities.
+    """
+
+    A0: float = 10.0
+    Ku: float = 5.0
+    threshold: Vec3 = PAPER_THRESHOLD
+    rate: float = 5.0
+    scale_max: float = 30.0
+    mf_width: float = 1.0
+    dh: DHParams = field(default_factory=DHParams)
+    adaptive: bool = True
+    rules: RuleBase = field(default_factory=default_rules)
+    singularity: SingularityParams = field(default_factory=SingularityParams)
+
+    def scaling(self) -> ScalingParams:
+        """The scaling-mechanism part of these parameters."""
+        return ScalingParams(self.A0, tuple(self.threshold), self.rate,
+                             self.scale_max, self.adaptive)
+
+
+@dataclass(frozen=True)
+class PDControllerParams:
+    """Parameters of the task-space PD controller (FMU ``PDController``).
+
+    Defaults are the small-signal gains of the fuzzy controller with the
+    initial scaling (A = 10, Ku = 5, w = 1): Kp = Ku A (9 + 9/w),
+    Kd = Ku A (1 + 3/w) (docs/controller.md).
+
+    Parameters
+    ----------
+    Kp : 3 floats
+        Proportional gains [V/rad].
+    Kd : 3 floats
+        Derivative gains [V s/rad].
+    dh : DHParams
+        The controller's kinematic parameters.
+    singularity : SingularityParams
+    """
+
+    Kp: Vec3 = (900.0, 900.0, 900.0)
+    Kd: Vec3 = (200.0, 200.0, 200.0)
+    dh: DHParams = field(default_factory=DHParams)
+    singularity: SingularityParams = field(default_factory=SingularityParams)
+
+
+class _Controller:
+    """Shared stepping, bad-input and state handling; subclasses implement ``_compute``."""
+
+    kind = "controller"
+
+    def __init__(self) -> None:
+        self.last_output = self._zero_output()
+
+    # -- to implement ------------------------------------------------------
+    def _zero_output(self) -> ControllerOutput:
+        raise NotImplementedError
+
+    def _compute(self, dq: Vec3, ddq: Vec3, damped: bool) -> ControllerOutput:
+        raise NotImplementedError
+
+    def _advance(self, out: ControllerOutput, h: float) -> None:
+        """Advance internal state over a step of ``h`` after output ``out``."""
+
+    def _state_extra(self) -> dict:
+        return {}
+
+    def _set_state_extra(self, state: dict) -> None:
+        pass
+
+    # -- public ----------------------------------------------------------
+    def output(self, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
+               pos_dist: Vec3 = ZERO3) -> ControllerOutput:
+        """Outputs for the given inputs and the current state (no state change).
+
+        Parameters
+        ----------
+        pos_ref, vel_ref : 3 floats
+            Reference position [m] and velocity [m/s].
+        pos, vel : 3 floats
+            Measured wrist centre position [m] and velocity [m/s].
+        q : 3 floats
+            Measured joint angles [rad].
+        pos_dist : 3 floats
+            Additive measurement disturbance on ``pos`` [m].
+        """
+        bad = find_bad_input(pos_ref, vel_ref, pos, vel, q, pos_dist)
+        if bad is not None:
+            return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
+        dx, dxdot = _errors(pos_ref, vel_ref, pos, vel, pos_dist)
+        dq, ddq, damped = joint_errors(q, dx, dxdot, self.params.dh, self.params.singularity)
+        out = self._compute(dq, ddq, damped)
+        if not _finite(out.v, out.dq_err):
+            return self.last_output._replace(bad_input="inputs (overflow)",
+                                             bad_value=math.inf)
+        return out
+
+    def initialize(self, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
+                   pos_dist: Vec3 = ZERO3) -> ControllerOutput:
+        """Initial outputs from the initial inputs; the state is not advanced."""
+        out = self.output(pos_ref, vel_ref, pos, vel, q, pos_dist)
+        if out.bad_input is None:
+            self.last_output = out
+        return out
+
+    def step(self, h: float, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
+             pos_dist: Vec3 = ZERO3) -> ControllerOutput:
+        """One communication step [t_n, t_n + h] (h [s]); see the module docstring.
+
+        Returns the outputs published after the step. On a bad input the state
+        is unchanged and the previous outputs come back with ``bad_input`` set.
+        """
+        if not (h >= 0.0 and math.isfinite(h)):
+            raise ValueError(f"step size must be finite and >= 0, got {h}")
+        out = self.output(pos_ref, vel_ref, pos, vel, q, pos_dist)
+        if out.bad_input is not None:
+            return out
+        self._advance(out, h)
+        self.last_output = out
+        return out
+
+    def reset(self) -> None:
+        """Back to the initial state."""
+        self.__init__(self.params)
+
+    def get_state(self) -> dict:
+        """Complete internal state as plain JSON-able data."""
+        o = self.last_output
+        state = {"kind": self.kind,
+                 "last": {"v": list(o.v), "dq_err": list(o.dq_err), "damped": o.damped,
+                          "scale": None if o.scale is None else list(o.scale)}}
+        state.update(self._state_extra())
+        return state
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state returned by :meth:`get_state`."""
+        if state.get("kind") != self.kind:
+            raise ValueError(f"state of a {state.get('kind')!r}, expected {self.kind!r}")
+        last = state["last"]
+        vec = lambda x: tuple(float(v) for v in x)  # noqa: E731
+        self._set_state_extra(state)
+        self.last_output = ControllerOutput(
+            vec(last["v"]), None if last["scale"] is None else vec(last["scale"]),
+            vec(last["dq_err"]), bool(last["damped"]))
+
+
+class FuzzyController(_Controller):
+    """The self-tuning TS fuzzy controller, three joints.
+
+    Parameters
+    ----------
+    params : FuzzyControllerParams
+    """
+
+    kind = "FuzzyController"
+
+    def __init__(self, params: FuzzyControllerParams = None):
+        self.params = params if params is not None else FuzzyControllerParams()
+        self.scaling = self.params.scaling()
+        self.fuzzy = TSFuzzySystem(self.params.rules, self.params.mf_width)
+        self.scale_state: Vec3 = initial_scale(self.scaling)
+        super().__init__()
+
+    def _zero_output(self) -> ControllerOutput:
+        return ControllerOutput(ZERO3, initial_scale(self.scaling), ZERO3, False)
+
+    def _compute(self, dq, ddq, damped):
+        a = scale_used(self.scale_state, dq, self.scaling)
+        f = self.fuzzy.evaluate
+        ku = self.params.Ku
+        v = (ku * f(a[0] * dq[0], a[0] * ddq[0]),
+             ku * f(a[1] * dq[1], a[1] * ddq[1]),
+             ku * f(a[2] * dq[2], a[2] * ddq[2]))
+        return ControllerOutput(v, a, dq, damped)
+
+    def _advance(self, out, h):
+        self.scale_state = scale_next(self.scale_state, out.dq_err, h, self.scaling)
+
+    def _state_extra(self):
+        return {"scale_state": list(self.scale_state)}
+
+    def _set_state_extra(self, state):
+        s = tuple(float(x) for x in state["scale_state"])
+        if len(s) != 3 or not all(math.isfinite(x) for x in s):
+            raise ValueError(f"bad scale_state {state['scale_state']!r}")
+        self.scale_state = s
+
+
+class PDController(_Controller):
+    """Task-space PD controller through the inverse Jacobian, three joints.
+
+    Parameters
+    ----------
+    params : PDControllerParams
+    """
+
+    kind = "PDController"
+
+    def __init__(self, params: PDControllerParams = None):
+        self.params = params if params is not None else PDControllerParams()
+        super().__init__()
+
+    def _zero_output(self) -> ControllerOutput:
+        return ControllerOutput(ZERO3, None, ZERO3, False)
+
+    def _compute(self, dq, ddq, damped):
+        kp, kd = self.params.Kp, self.params.Kd
+        v = tuple(kp[i] * dq[i] + kd[i] * ddq[i] for i in range(3))
+        return ControllerOutput(v, None, dq, damped)
