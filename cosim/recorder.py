@@ -1,0 +1,99 @@
+"""Stream results to CSV: an observer for :class:`cosim.master.Simulation`.
+
+Format: ``results.csv`` has one header line, ``time`` then ``instance.variable`` per
+recorded variable, and one row per recorded communication point; every value is written
+with ``repr`` (shortest string that round-trips), so reading it back is bit-exact. Units
+go to the sidecar ``results.units.json`` (``{column: unit}``, '' when none; ``time`` is s).
+"""
+from __future__ import annotations
+
+import json
+import time as _time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+
+class Recorder:
+    """Observer writing every ``interval``-th communication point (n = 0 included) to CSV.
+
+    Parameters
+    ----------
+    path : CSV file to write (parent folders are created)
+    variables : ``instance.variable`` names; None records every exchanged output
+    interval : record when ``n % interval == 0`` [steps]
+    flush_seconds : flush to disk at least this often [s wall time] ...
+    flush_rows : ... and after this many rows; always on :meth:`close`
+    """
+
+    def __init__(self, path: str | Path, variables: Sequence[str] | None = None,
+                 interval: int = 1, flush_seconds: float = 0.5, flush_rows: int = 1000):
+        if interval < 1:
+            raise ValueError(f"interval must be >= 1 step, got {interval}")
+        self.path = Path(path)
+        self.variables = None if variables is None else list(variables)
+        self.interval = interval
+        self.flush_seconds = flush_seconds
+        self.flush_rows = flush_rows
+        self._file = None
+        self._read = None
+        self._pending = 0
+        self._last_flush = 0.0
+
+    @property
+    def units_path(self) -> Path:
+        """The units sidecar, ``<stem>.units.json`` beside the CSV."""
+        return self.path.with_name(self.path.stem + ".units.json")
+
+    def __call__(self, sim, n: int, t: float) -> None:
+        if self._file is None:
+            self._open(sim)
+        if n % self.interval:
+            return
+        values = self._read()
+        self._file.write(",".join([repr(t), *map(repr, values.tolist())]) + "\n")
+        self._pending += 1
+        now = _time.monotonic()
+        if self._pending >= self.flush_rows or now - self._last_flush >= self.flush_seconds:
+            self.flush(now)
+
+    def _open(self, sim) -> None:
+        names = sim.output_names if self.variables is None else self.variables
+        self._read = sim.reader(names)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        units = {"time": "s", **{name: sim.unit(name) for name in names}}
+        self.units_path.write_text(json.dumps(units, indent=1) + "\n")
+        self._file = open(self.path, "w", newline="\n")
+        self._file.write(",".join(["time", *names]) + "\n")
+        self.flush()
+
+    def flush(self, now: float | None = None) -> None:
+        """Write buffered rows to disk."""
+        if self._file is not None:
+            self._file.flush()
+        self._pending = 0
+        self._last_flush = _time.monotonic() if now is None else now
+
+    def close(self) -> None:
+        """Flush and close the file (called by ``Simulation.close``)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+def read_results(path: str | Path) -> np.ndarray:
+    """Read a results CSV into a NumPy structured array (float64 fields, ``time`` first).
+
+    Field names are the header cells exactly (``instance.variable``).
+    """
+    path = Path(path)
+    with open(path) as f:
+        header = f.readline().rstrip("\n").split(",")
+        data = np.loadtxt(f, delimiter=",", ndmin=2, dtype=np.float64)
+    if data.size == 0:
+        data = data.reshape(0, len(header))
+    out = np.empty(len(data), dtype=[(name, np.float64) for name in header])
+    for i, name in enumerate(header):
+        out[name] = data[:, i]
+    return out

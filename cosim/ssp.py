@@ -1,0 +1,390 @@
+"""SSP 1.0 system descriptions: read and write ``.ssp`` archives (``SystemStructure.ssd``).
+
+The in-memory model is :class:`System`: named FMU instances, connections between their
+variables, start values per instance and the default experiment. Supported subset of
+SSP 1.0: one flat ``ssd:System`` of FMU components, connections between component
+connectors (optionally with ``ssc:LinearTransformation``), inline or ``source``-referenced
+``ssv`` parameter sets. Anything else that changes the meaning of the system (nested
+systems, system-level connectors, parameter mappings) is rejected with :class:`SspError`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Union
+
+from lxml import etree
+
+NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+NS_SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OSP_ANNOTATION = "com.opensimulationplatform"
+SSD_NAME = "SystemStructure.ssd"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+
+Value = Union[float, int, bool, str]
+_SSD, _SSC, _SSV, _OSP = (f"{{{ns}}}" for ns in (NS_SSD, NS_SSC, NS_SSV, NS_OSP))
+_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+
+
+class SspError(ValueError):
+    """A system description that cannot be read or written; the message names file and element."""
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``start_element.start_connector`` (an output) drives ``end_element.end_connector``.
+
+    The input receives ``factor * output + offset`` (SSP linear transformation; Real only).
+    """
+
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def source(self) -> str:
+        """``instance.variable`` of the driving output."""
+        return f"{self.start_element}.{self.start_connector}"
+
+    @property
+    def target(self) -> str:
+        """``instance.variable`` of the driven input."""
+        return f"{self.end_element}.{self.end_connector}"
+
+    def __str__(self) -> str:
+        return f"{self.source} -> {self.target}"
+
+
+@dataclass(frozen=True)
+class DefaultExperiment:
+    """Start and stop time [s]; ``step`` [s] is the OSP fixed-step annotation, if any."""
+
+    start: float = 0.0
+    stop: float | None = None
+    step: float | None = None
+
+
+@dataclass(frozen=True)
+class System:
+    """A co-simulation system.
+
+    Parameters
+    ----------
+    components : mapping of instance name to FMU file path, in description order
+    connections : output-to-input connections
+    parameters : start values per instance, ``{instance: {variable: value}}``
+    default_experiment : start/stop time and optional step
+    name : system name written to the SSD
+    """
+
+    components: Mapping[str, Path]
+    connections: tuple[Connection, ...] = ()
+    parameters: Mapping[str, Mapping[str, Value]] = field(default_factory=dict)
+    default_experiment: DefaultExperiment = DefaultExperiment()
+    name: str = "system"
+
+    def __post_init__(self):
+        setter = object.__setattr__  # frozen: normalise once, then never mutate
+        setter(self, "components", {k: Path(v) for k, v in self.components.items()})
+        setter(self, "connections", tuple(self.connections))
+        setter(self, "parameters", {k: dict(v) for k, v in self.parameters.items()})
+
+    def replace(self, **changes) -> "System":
+        """A copy with the given fields replaced."""
+        return dataclasses.replace(self, **changes)
+
+
+# ----------------------------------------------------------------------------- reading
+
+def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
+    """Read an ``.ssp`` archive or a bare ``.ssd`` file.
+
+    Parameters
+    ----------
+    path : the ``.ssp`` zip (FMUs under ``resources/``) or an ``.ssd`` whose component
+        sources are relative to its folder
+    unpack_dir : where the archive's FMUs are extracted; a new temporary folder if None
+
+    Raises
+    ------
+    SspError
+        not a zip, no ``SystemStructure.ssd``, broken XML (with line), a missing FMU,
+        a missing attribute or an unsupported construct.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SspError(f"{path}: no such file")
+    if path.suffix.lower() == ".ssd":
+        return _parse_ssd(path.read_bytes(), str(path), _folder_reader(path.parent))
+    if not zipfile.is_zipfile(path):
+        raise SspError(f"{path}: not an SSP archive (not a zip file)")
+    with zipfile.ZipFile(path) as archive:
+        if SSD_NAME not in archive.namelist():
+            raise SspError(f"{path}: archive has no {SSD_NAME}")
+        dest = Path(unpack_dir) if unpack_dir else Path(tempfile.mkdtemp(prefix="ssp-"))
+        return _parse_ssd(archive.read(SSD_NAME), f"{path}:{SSD_NAME}",
+                          _archive_reader(archive, path, dest))
+
+
+def _folder_reader(folder: Path):
+    def resolve(source: str, where: str) -> Path:
+        file = folder / source
+        if not file.is_file():
+            raise SspError(f"{where}: file '{source}' not found")
+        return file
+    return resolve
+
+
+def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path):
+    names = set(archive.namelist())
+    extracted: dict[str, Path] = {}
+
+    def resolve(source: str, where: str) -> Path:
+        member = source.removeprefix("./")
+        if member not in names:
+            raise SspError(f"{where}: '{source}' not found in {path}")
+        if member not in extracted:
+            extracted[member] = Path(archive.extract(member, dest))
+        return extracted[member]
+    return resolve
+
+
+def _parse_xml(data: bytes, where: str) -> etree._Element:
+    try:
+        return etree.fromstring(data, etree.XMLParser(resolve_entities=False))
+    except etree.XMLSyntaxError as exc:
+        raise SspError(f"{where}: broken XML at line {exc.lineno}: {exc.msg}") from None
+
+
+def _where(file: str, el: etree._Element) -> str:
+    return f"{file} line {el.sourceline}: <{etree.QName(el).localname}>"
+
+
+def _attr(el: etree._Element, name: str, file: str) -> str:
+    value = el.get(name)
+    if value is None:
+        raise SspError(f"{_where(file, el)} lacks attribute '{name}'")
+    return value
+
+
+def _float(el: etree._Element, name: str, file: str, default: float | None = None):
+    text = el.get(name)
+    if text is None:
+        if default is None:
+            raise SspError(f"{_where(file, el)} lacks attribute '{name}'")
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        raise SspError(f"{_where(file, el)}: {name}='{text}' is not a number") from None
+
+
+def _parse_ssd(data: bytes, file: str, resolve) -> System:
+    root = _parse_xml(data, file)
+    if root.tag != _SSD + "SystemStructureDescription":
+        raise SspError(f"{_where(file, root)} is not an ssd:SystemStructureDescription")
+    system = root.find(_SSD + "System")
+    if system is None:
+        raise SspError(f"{_where(file, root)} has no ssd:System")
+    for unsupported in ("Connectors", "ParameterBindings"):
+        el = system.find(_SSD + unsupported)
+        if el is not None and len(el):
+            raise SspError(f"{_where(file, el)}: system-level {unsupported} are not supported")
+
+    components: dict[str, Path] = {}
+    parameters: dict[str, dict[str, Value]] = {}
+    elements = system.find(_SSD + "Elements")
+    for el in elements if elements is not None else ():
+        if not isinstance(el.tag, str):
+            continue  # comments, processing instructions
+        if el.tag != _SSD + "Component":
+            raise SspError(f"{_where(file, el)}: only ssd:Component elements are supported")
+        name = _attr(el, "name", file)
+        if name in components:
+            raise SspError(f"{_where(file, el)}: duplicate component name '{name}'")
+        kind = el.get("type", FMU_MIME)
+        if kind != FMU_MIME:
+            raise SspError(f"{_where(file, el)}: component '{name}' of type '{kind}' is not an FMU")
+        components[name] = resolve(_attr(el, "source", file), _where(file, el))
+        values = _read_bindings(el, file, resolve)
+        if values:
+            parameters[name] = values
+
+    connections = []
+    conns = system.find(_SSD + "Connections")
+    for el in conns.iterfind(_SSD + "Connection") if conns is not None else ():
+        ends = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+        for attr, value in zip(("startElement", "startConnector", "endElement", "endConnector"), ends):
+            if value is None:
+                what = "system-level connectors are not supported" if attr.endswith("Element") \
+                    else f"lacks attribute '{attr}'"
+                raise SspError(f"{_where(file, el)} {what}")
+        factor, offset = 1.0, 0.0
+        for tr in el.iterfind(_SSC + "*"):
+            if etree.QName(tr).localname != "LinearTransformation":
+                raise SspError(f"{_where(file, tr)}: only LinearTransformation is supported")
+            factor = _float(tr, "factor", file, 1.0)
+            offset = _float(tr, "offset", file, 0.0)
+        connections.append(Connection(*ends, factor=factor, offset=offset))
+
+    return System(components, tuple(connections), parameters,
+                  _read_default_experiment(root, file), _attr(system, "name", file))
+
+
+def _read_default_experiment(root: etree._Element, file: str) -> DefaultExperiment:
+    de = root.find(_SSD + "DefaultExperiment")
+    if de is None:
+        return DefaultExperiment()
+    stop = de.get("stopTime")
+    step = None
+    for fixed in de.iterfind(f"{_SSD}Annotations/{_SSC}Annotation/{_OSP}Algorithm/"
+                             f"{_OSP}FixedStepAlgorithm"):
+        step = _float(fixed, "baseStepSize", file)
+    return DefaultExperiment(_float(de, "startTime", file, 0.0),
+                             None if stop is None else _float(de, "stopTime", file), step)
+
+
+def _read_bindings(component: etree._Element, file: str, resolve) -> dict[str, Value]:
+    values: dict[str, Value] = {}
+    for binding in component.iterfind(f"{_SSD}ParameterBindings/{_SSD}ParameterBinding"):
+        if binding.find(_SSD + "ParameterMapping") is not None:
+            raise SspError(f"{_where(file, binding)}: parameter mappings are not supported")
+        source = binding.get("source")
+        if source is not None:
+            ssv = resolve(source, _where(file, binding))
+            ssv_file = str(ssv)
+            pset = _parse_xml(ssv.read_bytes(), ssv_file)
+        else:
+            ssv_file = file
+            pset = binding.find(f"{_SSD}ParameterValues/{_SSV}ParameterSet")
+            if pset is None:
+                raise SspError(f"{_where(file, binding)} has no ssd:ParameterValues/ssv:ParameterSet")
+        if pset.tag != _SSV + "ParameterSet":
+            raise SspError(f"{_where(ssv_file, pset)} is not an ssv:ParameterSet")
+        prefix = binding.get("prefix", "")
+        for par in pset.iterfind(f"{_SSV}Parameters/{_SSV}Parameter"):
+            name = _attr(par, "name", ssv_file).removeprefix(prefix)
+            values[name] = _parameter_value(par, ssv_file)
+    return values
+
+
+def _parameter_value(par: etree._Element, file: str) -> Value:
+    for typed in par:
+        if not isinstance(typed.tag, str) or etree.QName(typed).namespace != NS_SSV:
+            continue
+        kind = etree.QName(typed).localname
+        if kind not in _TYPES:
+            continue
+        text = _attr(typed, "value", file)
+        try:
+            if kind == "Real":
+                return float(text)
+            if kind in ("Integer", "Enumeration"):
+                return int(text)
+            if kind == "Boolean":
+                return {"true": True, "false": False, "1": True, "0": False}[text]
+            return text
+        except (ValueError, KeyError):
+            raise SspError(f"{_where(file, typed)}: value='{text}' is not a valid {kind}") from None
+    raise SspError(f"{_where(file, par)} '{par.get('name')}' has no typed value")
+
+
+# ----------------------------------------------------------------------------- writing
+
+def write_ssp(system: System, path: str | Path) -> Path:
+    """Write ``system`` as an SSP 1.0 archive with its FMUs under ``resources/``.
+
+    Connectors are declared for every input, output and parameter of each FMU (kind,
+    type and unit from its model description), so other SSP tools (libcosim) can check
+    the connections. ``default_experiment.step`` becomes the OSP fixed-step annotation.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path)
+    sources: dict[Path, str] = {}
+    for fmu in system.components.values():
+        if fmu not in sources:
+            if not fmu.is_file():
+                raise SspError(f"{path}: FMU file '{fmu}' not found")
+            stem, n = fmu.stem, 1
+            while f"resources/{stem}.fmu" in sources.values():
+                n += 1
+                stem = f"{fmu.stem}_{n}"
+            sources[fmu] = f"resources/{stem}.fmu"
+    descriptions = {fmu: read_model_description(str(fmu)) for fmu in sources}
+    xml = _build_ssd(system, sources, descriptions)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr(SSD_NAME, xml)
+        for fmu, member in sources.items():
+            archive.write(fmu, member)
+    return path
+
+
+def _format(value: Value) -> tuple[str, str]:
+    """SSV type name and text of a start value (repr keeps floats bit-exact)."""
+    if isinstance(value, bool):
+        return "Boolean", "true" if value else "false"
+    if isinstance(value, int):
+        return "Integer", str(value)
+    if isinstance(value, float):
+        return "Real", repr(value)
+    if isinstance(value, str):
+        return "String", value
+    raise SspError(f"start value {value!r} has unsupported type {type(value).__name__}")
+
+
+def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
+    E = etree.Element
+    S = etree.SubElement
+    nsmap = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
+    if system.default_experiment.step is not None:
+        nsmap["osp"] = NS_OSP  # on the root: libcosim reads xmlns attributes as elements
+    root = E(_SSD + "SystemStructureDescription", nsmap=nsmap, name=system.name, version="1.0")
+    sys_el = S(root, _SSD + "System", name=system.name)
+    elements = S(sys_el, _SSD + "Elements")
+    for name, fmu in system.components.items():
+        comp = S(elements, _SSD + "Component", name=name, type=FMU_MIME, source=sources[fmu])
+        connectors = S(comp, _SSD + "Connectors")
+        for var in descriptions[fmu].modelVariables:
+            if var.causality not in ("input", "output", "parameter", "calculatedParameter"):
+                continue
+            con = S(connectors, _SSD + "Connector", name=var.name, kind=var.causality)
+            kind = var.type if var.type in _TYPES else "Real"
+            typed = S(con, _SSC + kind)
+            if kind == "Real" and var.unit:
+                typed.set("unit", var.unit)
+        values = system.parameters.get(name)
+        if values:
+            binding = S(S(comp, _SSD + "ParameterBindings"), _SSD + "ParameterBinding")
+            pset = S(S(binding, _SSD + "ParameterValues"), _SSV + "ParameterSet",
+                     version="1.0", name=f"{name}_start_values")
+            params = S(pset, _SSV + "Parameters")
+            for var_name, value in values.items():
+                kind, text = _format(value)
+                S(S(params, _SSV + "Parameter", name=var_name), _SSV + kind, value=text)
+    if system.connections:
+        conns = S(sys_el, _SSD + "Connections")
+        for c in system.connections:
+            el = S(conns, _SSD + "Connection", startElement=c.start_element,
+                   startConnector=c.start_connector, endElement=c.end_element,
+                   endConnector=c.end_connector)
+            if (c.factor, c.offset) != (1.0, 0.0):
+                S(el, _SSC + "LinearTransformation", factor=repr(float(c.factor)),
+                  offset=repr(float(c.offset)))
+    de = system.default_experiment
+    de_el = S(root, _SSD + "DefaultExperiment", startTime=repr(float(de.start)))
+    if de.stop is not None:
+        de_el.set("stopTime", repr(float(de.stop)))
+    if de.step is not None:
+        ann = S(S(de_el, _SSD + "Annotations"), _SSC + "Annotation", type=OSP_ANNOTATION)
+        algo = S(ann, _OSP + "Algorithm")
+        S(algo, _OSP + "FixedStepAlgorithm", baseStepSize=repr(float(de.step)))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)

@@ -1,0 +1,141 @@
+"""Check a :class:`~cosim.ssp.System` against its FMUs' model descriptions, reporting every problem."""
+from __future__ import annotations
+
+import difflib
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+from cosim.ssp import System, Value
+
+ERROR = "error"
+WARNING = "warning"
+EXCHANGE_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+"""Variable types the master can exchange through connections."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One finding; ``message`` names ``instance.variable`` where one is concerned."""
+
+    severity: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.severity}: {self.message}"
+
+
+def read_model_descriptions(system: System) -> dict:
+    """``{instance: fmpy ModelDescription}``; each FMU file is read once."""
+    from fmpy import read_model_description
+
+    cache: dict = {}
+    out = {}
+    for name, fmu in system.components.items():
+        if fmu not in cache:
+            cache[fmu] = read_model_description(str(fmu))
+        out[name] = cache[fmu]
+    return out
+
+
+def _suggest(name: str, candidates: Iterable[str]) -> str:
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _value_fits(kind: str, value: Value) -> bool:
+    if kind == "Real":
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind in ("Integer", "Enumeration"):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == "Boolean":
+        return isinstance(value, bool)
+    return isinstance(value, str)
+
+
+def validate(system: System, model_descriptions: Mapping | None = None,
+             overrides: Mapping[str, Value] | None = None) -> list[Problem]:
+    """Every problem of ``system``, errors and warnings.
+
+    Parameters
+    ----------
+    system : the system to check
+    model_descriptions : ``{instance: fmpy ModelDescription}``; read from the FMUs if None
+    overrides : extra start values ``{"instance.variable": value}`` to check like bindings
+
+    Returns
+    -------
+    list of Problem
+        errors: unknown instance or variable (with a close-match suggestion), type
+        mismatch, an output or non-input as connection target, a non-output as source,
+        an input with two drivers, an unsettable or mistyped start value, a non
+        co-simulation FMU; warnings: unconnected inputs.
+    """
+    mds = read_model_descriptions(system) if model_descriptions is None else model_descriptions
+    problems: list[Problem] = []
+    err = lambda msg: problems.append(Problem(ERROR, msg))  # noqa: E731
+    variables = {name: {v.name: v for v in md.modelVariables} for name, md in mds.items()}
+
+    for name, md in mds.items():
+        if "." in name:
+            err(f"instance name '{name}' contains '.', which 'instance.variable' names forbid")
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            err(f"instance '{name}': not an FMI 2.0 co-simulation FMU")
+
+    def lookup(instance: str, variable: str, role: str):
+        if instance not in variables:
+            err(f"{role} '{instance}.{variable}': unknown instance '{instance}'"
+                + _suggest(instance, variables))
+            return None
+        var = variables[instance].get(variable)
+        if var is None:
+            err(f"{role} '{instance}.{variable}': instance '{instance}' has no variable "
+                f"'{variable}'" + _suggest(variable, variables[instance]))
+        return var
+
+    drivers: dict[str, list[str]] = defaultdict(list)
+    for c in system.connections:
+        src = lookup(c.start_element, c.start_connector, "connection source")
+        dst = lookup(c.end_element, c.end_connector, "connection target")
+        drivers[c.target].append(c.source)
+        if src is not None and src.causality != "output":
+            err(f"connection {c}: source {c.source} is an {src.causality}, not an output")
+        if dst is not None and dst.causality != "input":
+            what = "output connected to output" if dst.causality == "output" else \
+                f"target is a {dst.causality}, not an input"
+            err(f"connection {c}: {what} ({c.target})")
+        if src is None or dst is None:
+            continue
+        if src.type != dst.type:
+            err(f"connection {c}: type mismatch, {c.source} is {src.type} but {c.target} is {dst.type}")
+        elif src.type not in EXCHANGE_TYPES:
+            err(f"connection {c}: {src.type} connections are not supported")
+        elif (c.factor, c.offset) != (1.0, 0.0) and src.type != "Real":
+            err(f"connection {c}: a linear transformation needs Real variables")
+
+    for target, sources in drivers.items():
+        if len(sources) > 1:
+            err(f"input {target} has {len(sources)} drivers: {', '.join(sources)}")
+
+    for name, vars_ in variables.items():
+        for var in vars_.values():
+            if var.causality == "input" and f"{name}.{var.name}" not in drivers:
+                problems.append(Problem(WARNING, f"input {name}.{var.name} is not connected; "
+                                                 f"it keeps its start value"))
+
+    starts = [(inst, var, value, "start value") for inst, values in system.parameters.items()
+              for var, value in values.items()]
+    for full, value in (overrides or {}).items():
+        inst, _, var = full.partition(".")
+        starts.append((inst, var, value, "override"))
+    for inst, var_name, value, role in starts:
+        var = lookup(inst, var_name, role)
+        if var is None:
+            continue
+        settable = var.causality in ("parameter", "input") or var.initial in ("exact", "approx") \
+            or (var.initial is None and var.start is not None)
+        if var.variability == "constant" or var.causality == "independent" or not settable:
+            err(f"{role} for {inst}.{var_name}: a variable of causality {var.causality} cannot be set")
+        elif not _value_fits(var.type, value):
+            err(f"{role} for {inst}.{var_name}: {value!r} does not fit type {var.type}")
+    return problems
