@@ -1,0 +1,180 @@
+/*
+ * Minimal FMI 2.0 co-simulation host in plain C: dlopens the binary of an
+ * unzipped FMU and steps it.  Used by tests/test_native_host.py.
+ *
+ * usage: fmi2_host UNZIPPED_DIR MODEL_IDENTIFIER GUID STEP_SIZE N_STEPS OUT...
+ *   OUT is name=vr (a Real) or name=vr:i (an Integer).
+ * stdout: a header line "# t name...", then one line "t v1 v2 ..." per step
+ *         (after the step; %.17g for every number).
+ * stderr: every message of the FMU's logger.
+ * exit:   0 ok, 1 usage, 2 dlopen/dlsym failed, 3 fmi2Instantiate returned
+ *         NULL, 4 another FMI call failed.
+ *
+ * Build: cc -O2 -o fmi2_host fmi2_host.c -ldl   [-DFMI2_HOST_NO_DLCLOSE]
+ */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef const char *fmi2String;
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
+typedef void (*fmi2CallbackFreeMemory)(void *);
+typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory freeMemory;
+    fmi2StepFinished stepFinished;
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+typedef const char *(*fGetStr)(void);
+typedef fmi2Component (*fInstantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                      const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
+typedef void (*fFree)(fmi2Component);
+typedef fmi2Status (*fSetup)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
+typedef fmi2Status (*fComp)(fmi2Component);
+typedef fmi2Status (*fDoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
+typedef fmi2Status (*fGetReal)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
+typedef fmi2Status (*fGetInt)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Integer *);
+
+static const char *status_name(fmi2Status s)
+{
+    static const char *names[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
+    return (s >= 0 && s <= fmi2Pending) ? names[s] : "?";
+}
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                   fmi2String category, fmi2String message, ...)
+{
+    va_list ap;
+    (void)env;
+    fprintf(stderr, "[%s][%s] %s: ", status_name(status), category ? category : "",
+            instance ? instance : "");
+    va_start(ap, message);
+    vfprintf(stderr, message ? message : "", ap);
+    va_end(ap);
+    fputc('\n', stderr);
+    fflush(stderr);
+}
+
+static void *sym(void *lib, const char *name)
+{
+    void *p = dlsym(lib, name);
+    if (!p) {
+        fprintf(stderr, "fmi2_host: missing symbol %s: %s\n", name, dlerror());
+        exit(2);
+    }
+    return p;
+}
+
+#define CHECK(call, what)                                                         \
+    do {                                                                          \
+        fmi2Status st_ = (call);                                                  \
+        if (st_ > fmi2Warning) {                                                  \
+            fprintf(stderr, "fmi2_host: %s returned %s\n", what, status_name(st_)); \
+            return 4;                                                             \
+        }                                                                         \
+    } while (0)
+
+int main(int argc, char **argv)
+{
+    if (argc < 6) {
+        fprintf(stderr, "usage: %s DIR MODEL_IDENTIFIER GUID STEP N_STEPS [name=vr[:i]]...\n", argv[0]);
+        return 1;
+    }
+    const char *dir = argv[1], *mid = argv[2], *guid = argv[3];
+    double h = strtod(argv[4], NULL);
+    long n = strtol(argv[5], NULL, 10);
+    int nout = argc - 6;
+    fmi2ValueReference *vrs = calloc(nout ? nout : 1, sizeof *vrs);
+    int *is_int = calloc(nout ? nout : 1, sizeof *is_int);
+    char **names = calloc(nout ? nout : 1, sizeof *names);
+    for (int i = 0; i < nout; i++) {
+        char *spec = strdup(argv[6 + i]);
+        char *eq = strchr(spec, '=');
+        if (!eq) {
+            fprintf(stderr, "fmi2_host: bad output spec %s\n", spec);
+            return 1;
+        }
+        *eq = '\0';
+        names[i] = spec;
+        char *end;
+        vrs[i] = (fmi2ValueReference)strtoul(eq + 1, &end, 10);
+        is_int[i] = (strcmp(end, ":i") == 0);
+    }
+
+    char path[4096], resources[4096];
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, mid);
+    snprintf(resources, sizeof resources, "file://%s/resources", dir);
+
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        fprintf(stderr, "fmi2_host: dlopen failed: %s\n", dlerror());
+        return 2;
+    }
+    fGetStr getVersion = (fGetStr)sym(lib, "fmi2GetVersion");
+    fGetStr getPlatform = (fGetStr)sym(lib, "fmi2GetTypesPlatform");
+    fInstantiate instantiate = (fInstantiate)sym(lib, "fmi2Instantiate");
+    fFree freeInstance = (fFree)sym(lib, "fmi2FreeInstance");
+    fSetup setup = (fSetup)sym(lib, "fmi2SetupExperiment");
+    fComp enterInit = (fComp)sym(lib, "fmi2EnterInitializationMode");
+    fComp exitInit = (fComp)sym(lib, "fmi2ExitInitializationMode");
+    fComp terminate = (fComp)sym(lib, "fmi2Terminate");
+    fDoStep doStep = (fDoStep)sym(lib, "fmi2DoStep");
+    fGetReal getReal = (fGetReal)sym(lib, "fmi2GetReal");
+    fGetInt getInteger = (fGetInt)sym(lib, "fmi2GetInteger");
+
+    fprintf(stderr, "fmi2_host: version %s, types platform %s\n", getVersion(), getPlatform());
+
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = instantiate("instance", fmi2CoSimulation, guid, resources, &cb, 0, 1);
+    if (!c) {
+        fprintf(stderr, "fmi2_host: fmi2Instantiate returned NULL\n");
+        return 3;
+    }
+    CHECK(setup(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");
+    CHECK(enterInit(c), "fmi2EnterInitializationMode");
+    CHECK(exitInit(c), "fmi2ExitInitializationMode");
+
+    printf("# t");
+    for (int i = 0; i < nout; i++) printf(" %s", names[i]);
+    printf("\n");
+    for (long k = 0; k < n; k++) {
+        double t = (double)k * h;
+        CHECK(doStep(c, t, h, 1), "fmi2DoStep");
+        printf("%.17g", (double)(k + 1) * h);
+        for (int i = 0; i < nout; i++) {
+            if (is_int[i]) {
+                fmi2Integer v;
+                CHECK(getInteger(c, &vrs[i], 1, &v), "fmi2GetInteger");
+                printf(" %d", v);
+            } else {
+                fmi2Real v;
+                CHECK(getReal(c, &vrs[i], 1, &v), "fmi2GetReal");
+                printf(" %.17g", v);
+            }
+        }
+        printf("\n");
+    }
+    fflush(stdout);
+    CHECK(terminate(c), "fmi2Terminate");
+    freeInstance(c);
+#ifndef FMI2_HOST_NO_DLCLOSE /* -DFMI2_HOST_NO_DLCLOSE: leave unloading to exit() */
+    dlclose(lib);
+#endif
+    fprintf(stderr, "fmi2_host: done\n");
+    return 0;
+}

@@ -1,0 +1,352 @@
+"""The native shim (cosim/native_shim.py, cosim/native/fmu_shim.c) makes pythonfmu FMUs
+load in non-Python hosts, and changes nothing for Python hosts.
+
+A plain C host (tests/c_host/fmi2_host.c), run with an environment stripped of every
+Python hint, must print exactly (``%.17g``) what fmpy computes with the unshimmed FMU.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.native_shim import REAL_SUFFIX, build_facts, compile_shim, install_shim
+
+HERE = Path(__file__).parent
+SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"
+HOST_SRC = HERE / "c_host" / "fmi2_host.c"
+MID = "NumpyIntegrator"
+H, N_STEPS = 0.1, 25
+OUTPUTS = ["x", "y", "n", "host_marker"]
+
+FMI2_FUNCTIONS = """
+fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance
+fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate
+fmi2Reset fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger
+fmi2SetBoolean fmi2SetString fmi2GetFMUstate fmi2SetFMUstate fmi2FreeFMUstate
+fmi2SerializedFMUstateSize fmi2SerializeFMUstate fmi2DeSerializeFMUstate
+fmi2GetDirectionalDerivative fmi2SetRealInputDerivatives fmi2GetRealOutputDerivatives
+fmi2DoStep fmi2CancelStep fmi2GetStatus fmi2GetRealStatus fmi2GetIntegerStatus
+fmi2GetBooleanStatus fmi2GetStringStatus""".split()
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("gcc") is None,
+                                reason="linux64 shim; needs gcc")
+
+
+@pytest.fixture(scope="module")
+def shim_fmus(tmp_path_factory) -> tuple[Path, Path]:
+    """(plain pythonfmu FMU, the same FMU with the shim installed)."""
+    from pythonfmu.builder import FmuBuilder
+
+    d = tmp_path_factory.mktemp("native_fmus")
+    plain = FmuBuilder.build_FMU(SCRIPT, dest=d / "plain")
+    shimmed = d / "shimmed" / plain.name
+    shimmed.parent.mkdir()
+    shutil.copy2(plain, shimmed)
+    install_shim(shimmed, cc="gcc")
+    return plain, shimmed
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
+    subprocess.run(["gcc", "-O2", "-Wall", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+    return exe
+
+
+def unzip(fmu: Path, dest: Path) -> tuple[Path, str, dict[str, tuple[int, str]]]:
+    """(dir, guid, {name: (vr, type)})."""
+    from fmpy import read_model_description
+
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(dest)
+    md = read_model_description(str(dest))
+    return dest, md.guid, {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+
+
+def clean_env() -> dict[str, str]:
+    """The environment minus every hint of Python or of this venv."""
+    drop = {"PYTHONPATH", "PYTHONHOME", "LD_PRELOAD", "LD_LIBRARY_PATH", "VIRTUAL_ENV"}
+    env = {k: v for k, v in os.environ.items() if k not in drop}
+    prefix = os.path.realpath(sys.prefix)
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "/usr/bin:/bin").split(os.pathsep)
+                                  if p and not os.path.realpath(p).startswith(prefix))
+    return env
+
+
+def run_host(host: Path, unzipped: Path, guid: str, variables, n=N_STEPS, names=OUTPUTS, env=None):
+    specs = [f"{nm}={variables[nm][0]}" + (":i" if variables[nm][1] == "Integer" else "") for nm in names]
+    return subprocess.run([str(host), str(unzipped), MID, guid, repr(H), str(n), *specs],
+                          capture_output=True, text=True, env=env or clean_env(), cwd=unzipped, timeout=60)
+
+
+def fmpy_lines(fmu: Path, dest: Path, n=N_STEPS, names=OUTPUTS) -> list[str]:
+    """What fmi2_host prints, computed through fmpy in this process."""
+    from fmpy.fmi2 import FMU2Slave
+
+    unzipped, guid, variables = unzip(fmu, dest)
+    slave = FMU2Slave(guid=guid, unzipDirectory=str(unzipped), modelIdentifier=MID, instanceName="instance")
+    slave.instantiate()
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        lines = ["# t " + " ".join(names)]
+        for k in range(n):
+            slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+            row = ["%.17g" % ((k + 1) * H)]
+            for nm in names:
+                vr, typ = variables[nm]
+                if typ == "Integer":
+                    row.append("%d" % slave.getInteger([vr])[0])
+                else:
+                    row.append("%.17g" % slave.getReal([vr])[0])
+            lines.append(" ".join(row))
+        slave.terminate()
+    finally:
+        slave.freeInstance()
+        slave.freeLibrary()
+    return lines
+
+
+def test_unshimmed_fmu_fails_in_c_host(shim_fmus, host, tmp_path):
+    """The problem being fixed: pythonfmu's binary needs the Python C API in the process."""
+    unzipped, guid, variables = unzip(shim_fmus[0], tmp_path / "u")
+    proc = run_host(host, unzipped, guid, variables, n=1)
+    assert proc.returncode == 2
+    assert "undefined symbol" in proc.stderr
+
+
+def test_shim_exports_fmi2_and_links_no_python(shim_fmus, tmp_path):
+    unzipped, _, _ = unzip(shim_fmus[1], tmp_path / "u")
+    shim = unzipped / "binaries" / "linux64" / f"{MID}.so"
+    lib = ctypes.CDLL(str(shim))  # loads without any Python symbol being resolved
+    missing = [f for f in FMI2_FUNCTIONS if not hasattr(lib, f)]
+    assert not missing
+    if shutil.which("nm"):
+        out = subprocess.run(["nm", "-D", "--undefined-only", str(shim)], capture_output=True, text=True,
+                             check=True).stdout
+        assert not [ln for ln in out.splitlines() if " Py" in ln or " _Py" in ln]
+        exported = subprocess.run(["nm", "-D", "--defined-only", str(shim)], capture_output=True, text=True,
+                                  check=True).stdout.split()
+        assert sorted(s for s in exported if s.startswith("fmi2")) == sorted(FMI2_FUNCTIONS)
+
+
+def test_install_shim_keeps_everything_else(shim_fmus):
+    plain, shimmed = shim_fmus
+    with zipfile.ZipFile(plain) as zp, zipfile.ZipFile(shimmed) as zs:
+        p_names, s_names = set(zp.namelist()), set(zs.namelist())
+        binary = f"binaries/linux64/{MID}.so"
+        real = f"binaries/linux64/{MID}{REAL_SUFFIX}.so"
+        assert s_names == p_names | {real, "resources/native_shim.json"}
+        for name in p_names - {binary}:
+            assert zp.read(name) == zs.read(name), name
+        assert zs.read(real) == zp.read(binary)
+        assert zs.read(binary) != zp.read(binary)
+
+
+def test_install_shim_is_idempotent(shim_fmus, tmp_path):
+    again = tmp_path / shim_fmus[1].name
+    shutil.copy2(shim_fmus[1], again)
+    install_shim(again, cc="gcc")
+    with zipfile.ZipFile(shim_fmus[1]) as z1, zipfile.ZipFile(again) as z2:
+        assert sorted(z1.namelist()) == sorted(z2.namelist())
+        for name in z1.namelist():
+            if name != f"binaries/linux64/{MID}.so":
+                assert z1.read(name) == z2.read(name), name
+
+
+def test_fmpy_validate_unchanged(shim_fmus):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(shim_fmus[1])) == validate_fmu(str(shim_fmus[0]))
+
+
+def test_c_host_matches_fmpy_to_the_last_digit(shim_fmus, host, tmp_path):
+    plain, shimmed = shim_fmus
+    unzipped, guid, variables = unzip(shimmed, tmp_path / "u")
+    proc = run_host(host, unzipped, guid, variables)
+    assert proc.returncode == 0, proc.stderr
+    assert "Error" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert len(lines) == N_STEPS + 1
+    assert lines == fmpy_lines(plain, tmp_path / "ref")
+    assert all(ln.split()[-1] == "0" for ln in lines[1:])  # host_marker: not this interpreter
+
+
+def test_c_host_ignores_foreign_python_environment(shim_fmus, host, tmp_path):
+    """The shim's interpreter is isolated: a host's PYTHONHOME/PYTHONPATH cannot break it."""
+    unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
+    env = {**clean_env(), "PYTHONHOME": "/nonexistent", "PYTHONPATH": "/nonexistent/site-packages"}
+    proc = run_host(host, unzipped, guid, variables, n=5, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == fmpy_lines(shim_fmus[0], tmp_path / "ref", n=5)
+
+
+def test_c_host_without_dlclose_exits_cleanly(shim_fmus, tmp_path):
+    """Unloading left to exit(): pythonfmu's static PyState must not be freed twice."""
+    exe = tmp_path / "fmi2_host_nodlclose"
+    subprocess.run(["gcc", "-O2", "-DFMI2_HOST_NO_DLCLOSE", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+    unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
+    for _ in range(3):
+        proc = run_host(exe, unzipped, guid, variables, n=3)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stderr.rstrip().endswith("fmi2_host: done")
+
+
+def test_fallback_without_python_h_matches(shim_fmus, host, tmp_path):
+    """-DSHIM_NO_PYTHON_H (build machine without Python headers) gives the same numbers."""
+    unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
+    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, build_facts(), cc="gcc",
+                 extra_args=("-DSHIM_NO_PYTHON_H",))
+    proc = run_host(host, unzipped, guid, variables, n=5)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == fmpy_lines(shim_fmus[0], tmp_path / "ref", n=5)
+
+
+def _maps_libpython() -> list[str]:
+    with open("/proc/self/maps") as f:
+        return sorted({ln.split()[-1] for ln in f if "libpython" in ln})
+
+
+def test_fmpy_in_process_uses_this_interpreter(shim_fmus, tmp_path):
+    plain, shimmed = shim_fmus
+    path_before, libs_before = list(sys.path), _maps_libpython()
+    sys._puma_native_marker = 1234.5
+    try:
+        lines = fmpy_lines(shimmed, tmp_path / "s", n=5)
+    finally:
+        del sys._puma_native_marker
+    assert all(ln.split()[-1] == "1234.5" for ln in lines[1:])  # same `sys` module as this process
+    # host configuration untouched (build site dir already there); pythonfmu itself prepends resources/
+    assert sys.path == [str(tmp_path / "s" / "resources")] + path_before
+    assert _maps_libpython() == libs_before  # no second libpython mapped
+    strip = [" ".join(ln.split()[:-1]) for ln in lines]
+    assert strip == [" ".join(ln.split()[:-1]) for ln in fmpy_lines(plain, tmp_path / "p", n=5)]
+
+
+def _set_step_reset_trace(fmu: Path, dest: Path) -> list[float]:
+    from fmpy.fmi2 import FMU2Slave
+
+    unzipped, guid, v = unzip(fmu, dest)
+    slave = FMU2Slave(guid=guid, unzipDirectory=str(unzipped), modelIdentifier=MID, instanceName="i")
+    slave.instantiate()
+    trace = []
+    try:
+        for u in (2.0, -0.25):
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.setReal([v["u"][0]], [u])
+            slave.exitInitializationMode()
+            for k in range(3):
+                slave.doStep(k * H, H)
+                trace += slave.getReal([v["x"][0], v["y"][0]]) + [float(slave.getInteger([v["n"][0]])[0])]
+            slave.terminate()
+            slave.reset()
+    finally:
+        slave.freeInstance()
+        slave.freeLibrary()
+    return trace
+
+
+def test_set_and_reset_forwarded(shim_fmus, tmp_path):
+    assert _set_step_reset_trace(shim_fmus[1], tmp_path / "s") == _set_step_reset_trace(shim_fmus[0], tmp_path / "p")
+
+
+def test_python_host_gets_missing_build_site_dir_appended(shim_fmus, tmp_path):
+    """Host rule: build-time site dirs missing from the host's sys.path are appended at the end."""
+    site_dir = build_facts()["site_dirs"][0]
+    code = textwrap.dedent(f"""
+        import sys
+        from fmpy import simulate_fmu
+        # import everything fmpy needs first, then hide the build environment's site dir
+        simulate_fmu({str(shim_fmus[0])!r}, stop_time=0.1, output_interval=0.1, fmi_type="CoSimulation")
+        sys.path[:] = [p for p in sys.path if p != {site_dir!r}]
+        simulate_fmu({str(shim_fmus[1])!r}, stop_time=0.3, output_interval=0.1, fmi_type="CoSimulation")
+        print(sys.path[-1] == {site_dir!r}, sys.path.count({site_dir!r}))
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "1"]
+
+
+def test_libcosimpy_runs_shimmed_fmu(shim_fmus, tmp_path):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    plain, shimmed = shim_fmus
+    ref = fmpy_lines(plain, tmp_path / "ref", n=5)[-1].split()
+    sys._puma_native_marker = 42.0
+    try:
+        execution = CosimExecution.from_step_size(step_size=int(H * 1e9))
+        index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(shimmed), instance_name="integrator"))
+        observer = CosimObserver.create_last_value()
+        execution.add_observer(observer)
+        assert execution.step(5)
+        x, y, marker = observer.last_real_values(index, [0 + 1, 2, 4])
+        (n,) = observer.last_integer_values(index, [3])
+    finally:
+        del sys._puma_native_marker
+    assert n == 5 and marker == 42.0
+    assert x == pytest.approx(float(ref[1]), rel=1e-12) and y == pytest.approx(float(ref[2]), rel=1e-12)
+
+
+def _broken_copy(shim_fmus, tmp_path, **facts_override) -> tuple[Path, str, dict]:
+    unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
+    facts = {**build_facts(), **facts_override}
+    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, facts, cc="gcc")
+    return unzipped, guid, variables
+
+
+def test_wrong_libpython_path_is_reported(shim_fmus, host, tmp_path):
+    bogus = "/nonexistent/python/lib/libpython3.11.so.1.0"
+    unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, libpython=bogus)
+    proc = run_host(host, unzipped, guid, variables, n=1)
+    assert proc.returncode == 3  # fmi2Instantiate returned NULL
+    err = proc.stderr
+    assert "[Error][logStatusError] instance: cannot load libpython" in err
+    assert bogus in err and f"built against Python {sys.version_info.major}.{sys.version_info.minor}" in err
+    assert sys.base_prefix in err
+
+
+def test_version_mismatch_is_reported(shim_fmus, host, tmp_path):
+    unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, python_version="3.99")
+    proc = run_host(host, unzipped, guid, variables, n=1)
+    assert proc.returncode == 3
+    assert "[Error][logStatusError]" in proc.stderr and "Python version mismatch" in proc.stderr
+    assert "built against Python 3.99" in proc.stderr
+
+
+def test_missing_site_dir_is_reported(shim_fmus, host, tmp_path):
+    bogus = str(tmp_path / "no" / "site-packages")
+    unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, site_dirs=[bogus])
+    proc = run_host(host, unzipped, guid, variables, n=1)
+    assert proc.returncode == 3  # pythonfmu cannot import numpy
+    assert "[Warning][logStatusWarning]" in proc.stderr and bogus in proc.stderr
+    assert "No module named 'numpy'" in proc.stderr
+
+
+def test_missing_real_binary_is_reported(shim_fmus, host, tmp_path):
+    unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
+    (unzipped / "binaries" / "linux64" / f"{MID}{REAL_SUFFIX}.so").unlink()
+    proc = run_host(host, unzipped, guid, variables, n=1)
+    assert proc.returncode == 3
+    assert "[Error][logStatusError]" in proc.stderr and "cannot load the pythonfmu binary" in proc.stderr
+
+
+def test_no_compiler_is_a_clear_error(shim_fmus, tmp_path):
+    fmu = tmp_path / shim_fmus[0].name
+    shutil.copy2(shim_fmus[0], fmu)
+    before = fmu.read_bytes()
+    with pytest.raises(RuntimeError, match="no C compiler 'no-such-cc'"):
+        install_shim(fmu, cc="no-such-cc")
+    assert fmu.read_bytes() == before
