@@ -138,6 +138,29 @@ def default_order(system: System) -> list[str]:
     return done
 
 
+
+def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
+    """FMI 2.0 callbacks whose logger calls ``on_message(instance, status, category, text)``.
+
+    Keep the returned structure alive as long as any instance made with it.
+    """
+    labels = [s.name for s in FmiStatus]
+
+    def logger(env, instance, status, category, message):
+        name = instance.decode(errors="replace") if instance else "?"
+        label = labels[status] if 0 <= status < len(labels) else str(status)
+        cat = category.decode(errors="replace") if category else ""
+        text = message.decode(errors="replace") if message else ""
+        on_message(name, label, cat, text)
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    from fmpy.logging import addLoggerProxy  # formats the variadic message in C
+    addLoggerProxy(byref(callbacks))
+    return callbacks
+
 class _Slave:
     """One FMU instance: raw FMI functions, precomputed value-reference arrays, state."""
 
@@ -563,24 +586,12 @@ class Simulation:
                 s.set_values(kind, vrs, vals)
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
-        labels = [s.name for s in FmiStatus]
-
-        def logger(env, instance, status, category, message):
-            name = instance.decode(errors="replace") if instance else "?"
-            label = labels[status] if 0 <= status < len(labels) else str(status)
-            cat = category.decode(errors="replace") if category else ""
-            text = message.decode(errors="replace") if message else ""
+        def on_message(name: str, label: str, category: str, text: str) -> None:
             if name in self.messages:
-                self.messages[name].append((label, cat, text))
-            self.log(name, label, cat, text)
+                self.messages[name].append((label, category, text))
+            self.log(name, label, category, text)
 
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy  # formats the variadic message in C
-        addLoggerProxy(byref(callbacks))
-        return callbacks
+        return fmi_callbacks(on_message)
 
     def _fail(self, exc: FmiCallError) -> RunResult:
         """Record an FMI failure: stop at the last good time and mark unusable instances.

@@ -1,0 +1,111 @@
+"""The ports and the step shared by the task-space controller slaves.
+
+Shipped inside the FuzzyController and PDController FMUs. A slave builds its
+component controller (``components.controllers``) from its parameters when it
+leaves the initialization mode; :class:`ControllerPorts` then copies inputs
+in, calls the component and copies outputs out:
+
+* exitInitializationMode: outputs from the initial inputs, state not advanced;
+* doStep(t_n, h): outputs from the inputs held now, published after the step;
+  the controller's state advances to t_n + h.
+"""
+
+from __future__ import annotations
+
+from components.controllers import INPUT_NAMES
+from components.params import DHParams
+from slave_support import StepDiscipline, declare
+
+INPUTS = {  # name -> (unit, description)
+    "pos_ref": ("m", "reference wrist centre position"),
+    "vel_ref": ("m/s", "reference wrist centre velocity"),
+    "pos": ("m", "measured wrist centre position"),
+    "vel": ("m/s", "measured wrist centre velocity"),
+    "q": ("rad", "measured joint angle"),
+    "pos_dist": ("m", "additive disturbance on the measured position"),
+}
+
+
+class ControllerPorts:
+    """Inputs, outputs, kinematic parameters and call discipline of a controller slave."""
+
+    def __init__(self, slave, with_scale: bool):
+        self.slave = slave
+        self.clock = StepDiscipline(slave)
+        self.inputs = {name: [0.0] * 3 for name in INPUT_NAMES}
+        for name in INPUT_NAMES:
+            unit, text = INPUTS[name]
+            declare(slave, name, self.inputs[name], "input", unit, text)
+        self.v, self.dq_err = [0.0] * 3, [0.0] * 3
+        declare(slave, "v", self.v, "output", "V", "motor voltage command")
+        declare(slave, "dq_err", self.dq_err, "output", "rad",
+                "joint-space error J^-1 (pos_ref - measured pos)")
+        self.scale = [0.0] * 3 if with_scale else None
+        if with_scale:
+            declare(slave, "scale", self.scale, "output", "1/rad",
+                    "input scaling factor A1 = A2 in use")
+        dh = DHParams()
+        self.dh = {name: [getattr(dh, name)] for name in ("a2", "a3", "d3", "d4")}
+        for name, holder in self.dh.items():
+            declare(slave, name, holder, "parameter", "m",
+                    f"DH length {name} the controller's Jacobian uses")
+        self.controller = None
+
+    def kinematics(self) -> DHParams:
+        return DHParams(**{name: holder[0] for name, holder in self.dh.items()})
+
+    def _values(self):
+        return [tuple(self.inputs[name]) for name in INPUT_NAMES]
+
+    def _publish(self, out) -> None:
+        self.v[:], self.dq_err[:] = out.v, out.dq_err
+        if self.scale is not None:
+            self.scale[:] = out.scale
+
+    def start(self, controller) -> None:
+        """exitInitializationMode: take ``controller``, publish the initial outputs."""
+        self.controller = controller
+        out = controller.initialize(*self._values())
+        if out.bad_input is None:
+            self._publish(out)
+        else:
+            self.clock.log_error(f"initial input {out.bad_input} is {out.bad_value!r}")
+        self.clock.initialized = True
+
+    def step(self, t: float, h: float) -> bool:
+        """doStep(t, h); False (fmi2Discard) with a logged reason when refused."""
+        reason = self.clock.refuse(t, h)
+        if reason is None:
+            out = self.controller.step(h, *self._values())
+            if out.bad_input is not None:
+                reason = f"input {out.bad_input} is {out.bad_value!r} at t = {t!r} s"
+        if reason is not None:
+            self.clock.log_error(reason)
+            return False
+        self._publish(out)
+        self.clock.time = t + h
+        return True
+
+    def state(self) -> dict:
+        return {"inputs": {k: list(v) for k, v in self.inputs.items()},
+                "outputs": [list(self.v), list(self.dq_err),
+                            None if self.scale is None else list(self.scale)],
+                "dh": {k: list(v) for k, v in self.dh.items()},
+                "clock": self.clock.state(),
+                "controller": None if self.controller is None else self.controller.get_state()}
+
+    def restore(self, state: dict, make_controller) -> None:
+        for name, values in state["inputs"].items():
+            self.inputs[name][:] = values
+        for name, values in state["dh"].items():
+            self.dh[name][:] = values
+        v, dq_err, scale = state["outputs"]
+        self.v[:], self.dq_err[:] = v, dq_err
+        if self.scale is not None:
+            self.scale[:] = scale
+        self.clock.restore(state["clock"])
+        if state["controller"] is None:
+            self.controller = None
+        else:
+            self.controller = make_controller()
+            self.controller.set_state(state["controller"])

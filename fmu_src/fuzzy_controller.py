@@ -1,0 +1,60 @@
+"""FuzzyController: the self-tuning TS fuzzy controller in task space (one per joint).
+
+A thin pythonfmu slave over ``components.controllers.FuzzyController``; the
+control law and the scaling mechanism are in docs/controller.md.
+"""
+
+from pythonfmu import Fmi2Slave
+
+from components import controllers
+from controller_support import ControllerPorts
+from slave_support import declare, load_lists, save_lists
+
+PARAMETERS = {  # name -> (unit, description, minimum)
+    "A0": ("1/rad", "initial input scaling factor A1 = A2", 0.0),
+    "Ku": ("V", "output scaling factor", 0.0),
+    "threshold": ("rad", "joint error below which the scaling factor grows", 0.0),
+    "rate": ("1/s", "relative growth rate rho of the scaling factor, dA/dt = rho A0", 0.0),
+    "scale_max": ("1/rad", "upper bound of the scaling factor", 0.0),
+    "mf_width": ("1", "half-width of the fuzzy input universe", 0.0),
+}
+
+
+class FuzzyController(Fmi2Slave):
+    author = "puma-cosim"
+    description = ("Self-tuning Takagi-Sugeno fuzzy controller with modifiable input "
+                   "scaling factors, task space through the inverse Jacobian")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.ports = ControllerPorts(self, with_scale=True)
+        defaults = controllers.FuzzyControllerParams()
+        for name, (unit, text, minimum) in PARAMETERS.items():
+            value = getattr(defaults, name)
+            setattr(self, name, list(value) if name == "threshold" else [value])
+            declare(self, name, getattr(self, name), "parameter", unit, text, minimum=minimum)
+
+    def make_controller(self) -> controllers.FuzzyController:
+        return controllers.FuzzyController(controllers.FuzzyControllerParams(
+            A0=self.A0[0], Ku=self.Ku[0], threshold=tuple(self.threshold),
+            rate=self.rate[0], scale_max=self.scale_max[0], mf_width=self.mf_width[0],
+            dh=self.ports.kinematics()))
+
+    def setup_experiment(self, start_time, *args):
+        self.ports.clock.start(start_time)
+
+    def exit_initialization_mode(self):
+        self.ports.start(self.make_controller())
+
+    def do_step(self, current_time, step_size):
+        return self.ports.step(current_time, step_size)
+
+    def terminate(self):
+        self.ports.clock.terminated = True
+
+    def _get_fmu_state(self):
+        return {"ports": self.ports.state(), "parameters": save_lists(self, tuple(PARAMETERS))}
+
+    def _set_fmu_state(self, state):
+        load_lists(self, state["parameters"])
+        self.ports.restore(state["ports"], self.make_controller)

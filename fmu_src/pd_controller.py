@@ -1,0 +1,53 @@
+"""PDController: a linear PD controller per joint in task space, for comparison.
+
+A thin pythonfmu slave over ``components.controllers.PDController``: the same
+inputs and inverse-Jacobian error mapping as the FuzzyController, then
+v_i = Kp_i dq_i + Kd_i ddq_i.
+"""
+
+from pythonfmu import Fmi2Slave
+
+from components import controllers
+from controller_support import ControllerPorts
+from slave_support import declare, load_lists, save_lists
+
+PARAMETERS = {  # name -> (unit, description)
+    "Kp": ("V/rad", "proportional gain on the joint error"),
+    "Kd": ("V.s/rad", "derivative gain on the joint rate error"),
+}
+
+
+class PDController(Fmi2Slave):
+    author = "puma-cosim"
+    description = "Per-joint PD controller in task space through the inverse Jacobian"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.ports = ControllerPorts(self, with_scale=False)
+        defaults = controllers.PDControllerParams()
+        for name, (unit, text) in PARAMETERS.items():
+            setattr(self, name, list(getattr(defaults, name)))
+            declare(self, name, getattr(self, name), "parameter", unit, text, minimum=0.0)
+
+    def make_controller(self) -> controllers.PDController:
+        return controllers.PDController(controllers.PDControllerParams(
+            Kp=tuple(self.Kp), Kd=tuple(self.Kd), dh=self.ports.kinematics()))
+
+    def setup_experiment(self, start_time, *args):
+        self.ports.clock.start(start_time)
+
+    def exit_initialization_mode(self):
+        self.ports.start(self.make_controller())
+
+    def do_step(self, current_time, step_size):
+        return self.ports.step(current_time, step_size)
+
+    def terminate(self):
+        self.ports.clock.terminated = True
+
+    def _get_fmu_state(self):
+        return {"ports": self.ports.state(), "parameters": save_lists(self, tuple(PARAMETERS))}
+
+    def _set_fmu_state(self, state):
+        load_lists(self, state["parameters"])
+        self.ports.restore(state["ports"], self.make_controller)

@@ -1,0 +1,150 @@
+"""PumaPlant: three DC motors driving the first three joints of a PUMA 560.
+
+A thin pythonfmu slave over ``components.plant``: each fmi2DoStep(t, h)
+integrates the plant from t to t + h with classical RK4 in ``substeps``
+equal substeps, inputs held constant over the step. Interface per
+shared/DESIGN.md; equations in docs/model.md.
+"""
+
+from dataclasses import replace
+
+from pythonfmu import Fmi2Slave
+
+from components import integrators, plant
+from components.params import DHParams, MotorParams, PlantParams
+from slave_support import (StepDiscipline, declare, declare_integer, first_non_finite,
+                           load_lists, save_lists)
+
+INPUT_NAMES = [f"v[{k}]" for k in (1, 2, 3)] + [f"tau_ext[{k}]" for k in (1, 2, 3)]
+STATE_NAMES = ([f"q[{k}]" for k in (1, 2, 3)] + [f"dq[{k}]" for k in (1, 2, 3)]
+               + [f"i[{k}]" for k in (1, 2, 3)])
+MOTOR_FIELDS = ("Ra", "La", "Jm", "Bm", "Km", "Kb", "gear")
+PARAMETER_LISTS = (("q_start", "dq_start", "i_start") + MOTOR_FIELDS
+                   + ("a2", "a3", "d3", "d4", "substeps"))
+
+
+class PumaPlant(Fmi2Slave):
+    author = "puma-cosim"
+    description = ("PUMA 560 arm (joints 1-3, wrist rigid) driven by three DC motors; "
+                   "RK4 with a fixed number of substeps per communication step")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        motors, dh = MotorParams(), DHParams()
+        self.v, self.tau_ext = [0.0] * 3, [0.0] * 3
+        self.q, self.dq, self.i = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        self.pos, self.vel = [0.0] * 3, [0.0] * 3
+        self.q_start, self.dq_start, self.i_start = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        for name in MOTOR_FIELDS:
+            setattr(self, name, list(getattr(motors, name)))
+        self.a2, self.a3, self.d3, self.d4 = [dh.a2], [dh.a3], [dh.d3], [dh.d4]
+        self.substeps = [1]
+        self.x = [0.0] * 9
+        self.clock = StepDiscipline(self)
+        self.stale = True      # parameters changed since x and params were derived
+
+        def changed():
+            self.stale = True
+
+        declare(self, "v", self.v, "input", "V", "motor armature voltage")
+        declare(self, "tau_ext", self.tau_ext, "input", "N.m", "external joint torque")
+        declare(self, "q", self.q, "output", "rad", "joint angle")
+        declare(self, "dq", self.dq, "output", "rad/s", "joint rate")
+        declare(self, "i", self.i, "output", "A", "armature current")
+        declare(self, "pos", self.pos, "output", "m", "wrist centre position, base frame")
+        declare(self, "vel", self.vel, "output", "m/s", "wrist centre velocity, base frame")
+        declare(self, "q_start", self.q_start, "parameter", "rad", "initial joint angle",
+                on_set=changed)
+        declare(self, "dq_start", self.dq_start, "parameter", "rad/s", "initial joint rate",
+                on_set=changed)
+        declare(self, "i_start", self.i_start, "parameter", "A", "initial armature current",
+                on_set=changed)
+        motor_units = {"Ra": ("ohm", "armature resistance"), "La": ("H", "armature inductance"),
+                       "Jm": ("kg.m2", "rotor and gear inertia"),
+                       "Bm": ("N.m.s/rad", "motor viscous friction"),
+                       "Km": ("N.m/A", "motor torque constant"),
+                       "Kb": ("V.s/rad", "back-EMF constant"),
+                       "gear": ("1", "gear ratio, motor turns per joint turn")}
+        for name, (unit, text) in motor_units.items():
+            declare(self, name, getattr(self, name), "parameter", unit, text,
+                    minimum=0.0, on_set=changed)
+        for name in ("a2", "a3", "d3", "d4"):
+            declare(self, name, getattr(self, name), "parameter", "m",
+                    f"DH length {name} of the plant", on_set=changed)
+        declare_integer(self, "substeps", self.substeps,
+                        "RK4 substeps per communication step", on_set=changed)
+        self.derive()
+
+    # --- derived data --------------------------------------------------------
+    def derive(self) -> None:
+        """Rebuild the parameter set and, before the first step, the state."""
+        dh = DHParams(self.a2[0], self.a3[0], self.d3[0], self.d4[0])
+        base = PlantParams()
+        self.params = PlantParams(
+            arm=replace(base.arm, dh=dh),
+            motors=MotorParams(**{name: tuple(getattr(self, name)) for name in MOTOR_FIELDS}))
+        if not self.clock.initialized:
+            self.x[:] = self.q_start + self.dq_start + self.i_start
+        self.publish()
+        self.stale = False
+
+    def publish(self) -> None:
+        """Copy the state and the wrist position and velocity to the outputs."""
+        self.q[:], self.dq[:], self.i[:] = self.x[0:3], self.x[3:6], self.x[6:9]
+        pos, vel = plant.outputs(self.x, self.params)
+        self.pos[:], self.vel[:] = pos, vel
+
+    def get_real(self, vrs):
+        if self.stale:
+            self.derive()
+        return super().get_real(vrs)
+
+    # --- FMI lifecycle ---------------------------------------------------------
+    def setup_experiment(self, start_time, *args):
+        self.clock.start(start_time)
+
+    def exit_initialization_mode(self):
+        self.derive()
+        self.clock.initialized = True
+
+    def terminate(self):
+        self.clock.terminated = True
+
+    def do_step(self, current_time, step_size):
+        reason = self.clock.refuse(current_time, step_size)
+        if reason is None and self.substeps[0] < 1:
+            reason = f"substeps = {self.substeps[0]} must be at least 1"
+        u = self.v + self.tau_ext
+        bad = first_non_finite(INPUT_NAMES, u)
+        if reason is None and bad is not None:
+            reason = f"input {bad} is {u[INPUT_NAMES.index(bad)]!r} at t = {current_time!r} s"
+        if reason is not None:
+            self.clock.log_error(reason)
+            return False
+        if self.stale:
+            self.derive()
+        try:
+            x_new = integrators.integrate(plant.derivatives, current_time, self.x, step_size,
+                                          u, self.params, self.substeps[0])
+            bad = first_non_finite(STATE_NAMES, x_new)
+        except plant.NonFiniteError as error:
+            bad = str(error)
+        if bad is not None:
+            self.clock.log_error(f"the plant state turned non-finite ({bad}) in the step "
+                                 f"from t = {current_time!r} s (h = {step_size!r} s); "
+                                 "state kept at the step's start")
+            return False
+        self.x[:] = x_new
+        self.clock.time = current_time + step_size
+        self.publish()
+        return True
+
+    # --- complete state for fmi2Get/SetFMUstate ----------------------------------
+    def _get_fmu_state(self):
+        return {"lists": save_lists(self, ("x", "v", "tau_ext") + PARAMETER_LISTS),
+                "clock": self.clock.state()}
+
+    def _set_fmu_state(self, state):
+        load_lists(self, state["lists"])
+        self.clock.restore(state["clock"])
+        self.derive()

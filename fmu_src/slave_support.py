@@ -1,0 +1,151 @@
+"""What every puma-cosim slave shares: variables with units, and FMI call discipline.
+
+Shipped inside each FMU next to the slave script. Only pythonfmu and the
+standard library are imported here.
+
+Variables are declared with :func:`declare`, which binds the FMI scalar
+``name[k]`` (1-based) to element ``k - 1`` of a Python list attribute of the
+slave, and records a unit, a description and an optional range that the
+model description carries (pythonfmu writes none of these by itself).
+
+:class:`StepDiscipline` checks each ``fmi2DoStep`` before the model runs: the
+slave must be initialized and not terminated, the step size positive and
+finite, and the communication point equal to the slave's own time. A refused
+step is logged and answered with fmi2Discard (pythonfmu can return nothing
+in between fmi2OK, fmi2Discard and fmi2Fatal); the slave's state is untouched.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+from xml.etree.ElementTree import Element
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+CAUSALITY = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+    "local": Fmi2Causality.local,
+}
+
+
+class UnitReal(Real):
+    """A pythonfmu ``Real`` that also writes ``unit``, ``min`` and ``max``."""
+
+    def __init__(self, name: str, unit: str, minimum: float | None = None,
+                 maximum: float | None = None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.extra = {"unit": unit}
+        if minimum is not None:
+            self.extra["min"] = f"{minimum:.16g}"
+        if maximum is not None:
+            self.extra["max"] = f"{maximum:.16g}"
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        node.find("Real").attrib.update(self.extra)
+        return node
+
+
+def declare(slave: Fmi2Slave, name: str, values: list, causality: str, unit: str,
+            description: str, minimum: float | None = None,
+            maximum: float | None = None, on_set: Callable[[], None] | None = None) -> None:
+    """Register ``name[1..n]`` bound to the list ``values`` (n = len(values)).
+
+    Inputs are continuous, parameters fixed with an exact start value, outputs
+    continuous and calculated. ``on_set`` is called after a value is set
+    (e.g. to mark derived data stale).
+    """
+    kind = CAUSALITY[causality]
+    variability = (Fmi2Variability.fixed if kind == Fmi2Causality.parameter
+                   else Fmi2Variability.continuous)
+    initial = Fmi2Initial.exact if kind == Fmi2Causality.parameter else None
+    names = [name] if len(values) == 1 else [f"{name}[{k + 1}]" for k in range(len(values))]
+    for k, full in enumerate(names):
+        def get(k=k):
+            return values[k]
+
+        def put(value, k=k):
+            values[k] = float(value)
+            if on_set is not None:
+                on_set()
+
+        slave.register_variable(UnitReal(
+            full, unit, minimum, maximum, causality=kind, variability=variability,
+            initial=initial, description=description if len(names) == 1
+            else f"{description} ({k + 1})",
+            getter=get, setter=None if kind == Fmi2Causality.output else put))
+
+
+def declare_integer(slave: Fmi2Slave, name: str, holder: list, description: str,
+                    minimum: int = 1, on_set: Callable[[], None] | None = None) -> None:
+    """Register an Integer parameter bound to ``holder[0]``."""
+    def put(value):
+        holder[0] = int(value)
+        if on_set is not None:
+            on_set()
+
+    slave.register_variable(Integer(
+        name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+        initial=Fmi2Initial.exact, description=f"{description} (min {minimum})",
+        getter=lambda: holder[0], setter=put))
+
+
+def first_non_finite(names: Sequence[str], values: Sequence[float]) -> str | None:
+    """The name of the first value that is NaN or infinite, else None."""
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            return name
+    return None
+
+
+class StepDiscipline:
+    """Tracks the slave's own time and lifecycle, and refuses wrong doSteps."""
+
+    def __init__(self, slave: Fmi2Slave):
+        self.slave = slave
+        self.time = 0.0
+        self.initialized = False
+        self.terminated = False
+
+    def start(self, start_time: float) -> None:
+        self.time = float(start_time)
+
+    def refuse(self, t: float, h: float) -> str | None:
+        """The reason the step (t, h) must not be taken, or None."""
+        if not self.initialized:
+            return "fmi2DoStep called before the initialization mode was left"
+        if self.terminated:
+            return "fmi2DoStep called after fmi2Terminate"
+        if not (math.isfinite(h) and h > 0.0):
+            return f"step size h = {h!r} must be positive and finite"
+        if not math.isfinite(t) or abs(t - self.time) > 1e-9 * max(1.0, abs(self.time)):
+            return (f"communication point t = {t!r} differs from the FMU's own time "
+                    f"{self.time!r}")
+        return None
+
+    def log_error(self, message: str) -> None:
+        self.slave.log(message, Fmi2Status.error)
+
+    def state(self) -> dict:
+        return {"time": self.time, "initialized": self.initialized,
+                "terminated": self.terminated}
+
+    def restore(self, state: dict) -> None:
+        self.time = state["time"]
+        self.initialized = state["initialized"]
+        self.terminated = state["terminated"]
+
+
+def save_lists(owner: object, names: Sequence[str]) -> dict:
+    """Copies of the list attributes ``names`` of ``owner`` (JSON-able)."""
+    return {name: list(getattr(owner, name)) for name in names}
+
+
+def load_lists(owner: object, saved: dict) -> None:
+    """Write saved lists back in place, so bound variables stay bound."""
+    for name, values in saved.items():
+        getattr(owner, name)[:] = values

@@ -1,0 +1,270 @@
+"""The project's FMUs as real FMI 2.0 binaries: conformance, equality with the
+in-process components, complete state save/restore, reset, call discipline, bad input.
+
+Every FMU is compared with the component it wraps, stepped the same way, to 1e-12
+(relative to the larger of 1 and the value's magnitude); in practice they agree
+to the last bit, since the same Python code runs on both sides.
+"""
+
+import math
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from components import controllers, integrators, kinematics, plant, trajectory
+from components.params import DHParams, PlantParams
+from cosim.scenarios import start_angles
+
+MODELS = ("PumaPlant", "FuzzyController", "PDController", "CircleTrajectory")
+V3 = lambda name: [f"{name}[{k}]" for k in (1, 2, 3)]  # noqa: E731
+PLANT_OUT = V3("q") + V3("dq") + V3("i") + V3("pos") + V3("vel")
+CONTROLLER_IN = V3("pos_ref") + V3("vel_ref") + V3("pos") + V3("vel") + V3("q") + V3("pos_dist")
+
+
+def close(a, b, tol=1e-12) -> bool:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return bool(np.all(np.abs(a - b) <= tol * np.maximum(1.0, np.abs(b))))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_validation_finds_no_problem(project_fmus, model):
+    assert validate_fmu(str(project_fmus[model])) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_variable_has_a_description_and_every_real_a_defined_unit(project_fmus, model):
+    md = fmpy.read_model_description(str(project_fmus[model]))
+    defined = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit in defined, v.name
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    assert [u.variable for u in md.initialUnknowns] == outputs
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+
+
+def test_interface_names_follow_the_design(project_fmus):
+    names = {m: {v.name for v in fmpy.read_model_description(str(p)).modelVariables}
+             for m, p in project_fmus.items()}
+    assert set(PLANT_OUT + V3("v") + V3("tau_ext") + V3("q_start")) <= names["PumaPlant"]
+    assert set(CONTROLLER_IN + V3("v") + V3("scale") + V3("dq_err") + V3("threshold")
+               + ["A0", "Ku", "rate", "scale_max", "mf_width", "a2", "a3", "d3", "d4"]
+               ) <= names["FuzzyController"]
+    assert set(V3("v") + V3("dq_err") + V3("Kp") + V3("Kd")) <= names["PDController"]
+    assert set(V3("pos_ref") + V3("vel_ref") + V3("pos_dist")) <= names["CircleTrajectory"]
+
+
+def test_plant_equals_the_in_process_integration(instance):
+    q0, h, n, substeps = start_angles(), 1e-3, 300, 3
+    fmu = instance("PumaPlant", {**dict(zip(V3("q_start"), q0)), "substeps": substeps})
+    p, x = PlantParams(), list(q0) + [0.0] * 6
+    assert close(fmu.get(PLANT_OUT[:9]), x)
+    for k in range(n):
+        t = k * h
+        u = [30 * math.sin(7 * t), -20 * math.cos(3 * t), 10.0, 0.5, -0.2, 0.1 * t]
+        fmu.set(dict(zip(V3("v") + V3("tau_ext"), u)))
+        fmu.slave.doStep(t, h)
+        x = integrators.integrate(plant.derivatives, t, x, h, u, p, substeps)
+        pos, vel = plant.outputs(x, p)
+        assert close(fmu.get(PLANT_OUT), list(x) + list(pos) + list(vel)), k
+    assert max(abs(a) for a in x[3:6]) > 0.1  # the arm really moved
+
+
+def _controller_inputs(k: int, h: float, dh: DHParams) -> list[float]:
+    """A smooth, finite input sequence: the arm near the start, the circle as reference."""
+    t = k * h
+    q = [a + 0.05 * math.sin((j + 1) * 5 * t) for j, a in enumerate(start_angles())]
+    dq = [0.25 * (j + 1) * math.cos((j + 1) * 5 * t) for j in range(3)]
+    pos_ref, vel_ref = trajectory.reference(t)
+    pos = kinematics.wrist_position(q, dh)
+    vel = kinematics.wrist_velocity(q, dq, dh)
+    dist = (0.005 if 0.1 <= t < 0.15 else 0.0, 0.0, 0.0)
+    return [*pos_ref, *vel_ref, *pos, *vel, *q, *dist]
+
+
+@pytest.mark.parametrize("model", ["FuzzyController", "PDController"])
+def test_controller_equals_the_in_process_component(instance, model):
+    h, n = 1e-3, 300
+    if model == "FuzzyController":
+        # thresholds that engage the mechanism, so growth, bound and reset are all exercised
+        start = {"rate": 40.0, "scale_max": 25.0, "threshold[1]": 0.2,
+                 "threshold[2]": 0.2, "threshold[3]": 0.2, "d3": 0.2}
+        params = controllers.FuzzyControllerParams(
+            rate=40.0, scale_max=25.0, threshold=(0.2, 0.2, 0.2), dh=DHParams(d3=0.2))
+        reference = controllers.FuzzyController(params)
+        names = V3("v") + V3("scale") + V3("dq_err")
+    else:
+        start = {"Kp[1]": 300.0, "Kd[3]": 15.0, "a2": 0.3}
+        reference = controllers.PDController(controllers.PDControllerParams(
+            Kp=(300.0, 900.0, 900.0), Kd=(200.0, 200.0, 15.0), dh=DHParams(a2=0.3)))
+        names = V3("v") + V3("dq_err")
+    fmu = instance(model, initialize=False)
+    fmu.slave.setupExperiment(startTime=0.0)
+    fmu.slave.enterInitializationMode()
+    fmu.set({**start, **dict(zip(CONTROLLER_IN, _controller_inputs(0, h, DHParams())))})
+    fmu.slave.exitInitializationMode()
+    out = reference.initialize(*np.reshape(_controller_inputs(0, h, DHParams()), (6, 3)))
+    pick = lambda o: list(o.v) + (list(o.scale) if o.scale else []) + list(o.dq_err)  # noqa
+    assert close(fmu.get(names), pick(out))
+    scales = set()
+    for k in range(n):
+        u = _controller_inputs(k, h, DHParams())
+        fmu.set(dict(zip(CONTROLLER_IN, u)))
+        fmu.slave.doStep(k * h, h)
+        out = reference.step(h, *np.reshape(u, (6, 3)))
+        assert close(fmu.get(names), pick(out)), k
+        scales.update(out.scale or ())
+    if model == "FuzzyController":
+        assert {10.0, 25.0} <= scales and len(scales) > 10  # reset, bound and growth seen
+
+
+def test_trajectory_outputs_the_reference_at_the_end_of_each_step(instance):
+    h, n = 1e-2, 200
+    fmu = instance("CircleTrajectory", {"dist_amplitude": 0.005, "radius": 0.2,
+                                        "centre[3]": 0.5})
+    p = trajectory.CircleTrajectoryParams(radius=0.2, centre=(0.0, 0.0, 0.5),
+                                          dist_amplitude=0.005)
+    names = V3("pos_ref") + V3("vel_ref") + V3("pos_dist")
+    pulses = 0
+    for k in range(n):
+        fmu.slave.doStep(k * h, h)
+        pos, vel = trajectory.reference(k * h + h, p)
+        dist = trajectory.disturbance(k * h + h, p)
+        assert close(fmu.get(names), [*pos, *vel, *dist]), k
+        pulses += dist[0] > 0
+    assert pulses == 10      # [1.2, 1.3) at h = 10 ms
+
+
+def _drive(fmu: "Instance", model: str, t0: float, h: float, n: int) -> list[list[float]]:
+    """Step ``n`` times from t0 with inputs that depend on time; all outputs per step."""
+    outputs = [v.name for v in fmu.md.modelVariables if v.causality == "output"]
+    inputs = [v.name for v in fmu.md.modelVariables if v.causality == "input"]
+    rows = []
+    for k in range(n):
+        t = t0 + k * h
+        if model == "PumaPlant":
+            fmu.set({"v[1]": 20 * math.sin(9 * t), "v[2]": 5.0, "tau_ext[3]": 0.3})
+        elif inputs:
+            fmu.set(dict(zip(CONTROLLER_IN, _controller_inputs(round(t / h), h, DHParams()))))
+        fmu.slave.doStep(t, h)
+        rows.append(fmu.get(outputs))
+    return rows
+
+
+FAST_SCALING = {"rate": 40.0, "threshold[1]": 0.3, "threshold[2]": 0.3, "threshold[3]": 0.3}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_save_step_restore_step_gives_identical_outputs(instance, model):
+    starts = FAST_SCALING if model == "FuzzyController" else {}
+    fmu, h = instance(model, starts), 1e-3
+    _drive(fmu, model, 0.0, h, 40)
+    state = fmu.slave.getFMUstate()
+    first = _drive(fmu, model, 40 * h, h, 60)
+    fmu.slave.setFMUstate(state)
+    again = _drive(fmu, model, 40 * h, h, 60)
+    assert first == again
+    serialized = fmu.slave.serializeFMUstate(state)
+    fmu.slave.freeFMUstate(state)
+    fmu.slave.setFMUstate(fmu.slave.deSerializeFMUstate(serialized))
+    assert _drive(fmu, model, 40 * h, h, 60) == first
+    if model == "FuzzyController":
+        assert len({round(r[3], 9) for r in first}) > 5  # the scaling state did change
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_reset_gives_a_fresh_instance(instance, model):
+    h = 1e-3
+    fresh = instance(model)
+    expected = _drive(fresh, model, 0.0, h, 30)
+    used = instance(model, FAST_SCALING if model == "FuzzyController" else {"q_start[2]": 0.3}
+                    if model == "PumaPlant" else {})
+    _drive(used, model, 0.0, h, 30)
+    used.slave.reset()
+    used.start()
+    assert _drive(used, model, 0.0, h, 30) == expected
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_wrong_do_steps_are_refused_with_a_message(instance, model):
+    def refused(fmu, t, h, words):
+        fmu.log.clear()
+        with pytest.raises(FMICallException) as info:
+            fmu.slave.doStep(t, h)
+        assert "status 2" in str(info.value)                 # fmi2Discard
+        assert any(words in text for _, text in fmu.log), fmu.log
+
+    early = instance(model, initialize=False)
+    refused(early, 0.0, 1e-3, "before the initialization mode was left")
+    fmu = instance(model)
+    refused(fmu, 0.0, 0.0, "must be positive")
+    refused(fmu, 0.0, -1e-3, "must be positive")
+    refused(fmu, 0.5, 1e-3, "differs from the FMU's own time")
+    fmu.slave.doStep(0.0, 1e-3)                               # still usable
+    refused(fmu, 0.0, 1e-3, "differs from the FMU's own time")
+    fmu.slave.terminate()
+    refused(fmu, 1e-3, 1e-3, "after fmi2Terminate")
+
+
+def test_non_finite_plant_input_is_discarded_and_named(instance):
+    fmu = instance("PumaPlant", dict(zip(V3("q_start"), start_angles())))
+    fmu.slave.doStep(0.0, 1e-3)
+    before = fmu.get(PLANT_OUT)
+    fmu.set({"v[2]": math.nan})
+    with pytest.raises(FMICallException):
+        fmu.slave.doStep(1e-3, 1e-3)
+    assert any("v[2]" in text and "t = 0.001" in text for _, text in fmu.log), fmu.log
+    assert fmu.get(PLANT_OUT) == before
+    fmu.set({"v[2]": 0.0, "tau_ext[1]": math.inf})
+    with pytest.raises(FMICallException):
+        fmu.slave.doStep(1e-3, 1e-3)
+    assert any("tau_ext[1]" in text for _, text in fmu.log)
+
+
+def test_plant_state_that_blows_up_is_discarded(instance):
+    fmu = instance("PumaPlant", {"La[1]": 1e-12})    # electrically far too stiff for RK4
+    fmu.set({"v[1]": 50.0})
+    with pytest.raises(FMICallException):
+        for k in range(100):                          # |1 - h Ra/La| ~ 1e9 per step
+            fmu.slave.doStep(k * 1e-3, 1e-3)
+    assert 0 < k < 100
+    assert any("non-finite" in text for _, text in fmu.log), fmu.log
+    assert all(math.isfinite(v) for v in fmu.get(PLANT_OUT))
+
+
+def test_non_finite_controller_input_is_discarded_and_named(instance):
+    fmu = instance("FuzzyController")
+    fmu.set(dict(zip(CONTROLLER_IN, _controller_inputs(0, 1e-3, DHParams()))))
+    fmu.slave.doStep(0.0, 1e-3)
+    before = fmu.get(V3("v"))
+    fmu.set({"pos[2]": math.nan})
+    with pytest.raises(FMICallException):
+        fmu.slave.doStep(1e-3, 1e-3)
+    assert any("pos[2]" in text and "nan" in text for _, text in fmu.log), fmu.log
+    assert fmu.get(V3("v")) == before
+
+
+def test_plant_runs_in_fmpy_simulate_fmu(project_fmus):
+    q0 = start_angles()
+    result = fmpy.simulate_fmu(
+        str(project_fmus["PumaPlant"]), stop_time=0.2, step_size=1e-3, output_interval=1e-3,
+        start_values={**dict(zip(V3("q_start"), q0)), "v[2]": 5.0}, output=["q[2]", "pos[3]"])
+    assert len(result) == 201 and result["q[2]"][0] == pytest.approx(q0[1], abs=1e-15)
+    assert result["q[2]"][-1] > q0[1]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_each_fmu_runs_in_libcosim(project_fmus, model):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    execution = CosimExecution.from_step_size(step_size=int(1e6))   # 1 ms in ns
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(project_fmus[model]),
+                                                      instance_name="x"))
+    assert index == 0
+    assert execution.simulate_until(target_time=int(5e7))           # 50 steps
+    assert execution.status().current_time == int(5e7)
