@@ -69,7 +69,8 @@ def validate(system: System, model_descriptions: Mapping | None = None,
         errors: unknown instance or variable (with a close-match suggestion), type
         mismatch, an output or non-input as connection target, a non-output as source,
         an input with two drivers, an unsettable or mistyped start value, a non
-        co-simulation FMU; warnings: unconnected inputs.
+        co-simulation FMU; warnings: unconnected inputs without a start value in the
+        system (a bound start value says the input is meant to stay constant).
     """
     mds = read_model_descriptions(system) if model_descriptions is None else model_descriptions
     problems: list[Problem] = []
@@ -119,7 +120,8 @@ def validate(system: System, model_descriptions: Mapping | None = None,
 
     for name, vars_ in variables.items():
         for var in vars_.values():
-            if var.causality == "input" and f"{name}.{var.name}" not in drivers:
+            bound = var.name in system.parameters.get(name, {})
+            if var.causality == "input" and f"{name}.{var.name}" not in drivers and not bound:
                 problems.append(Problem(WARNING, f"input {name}.{var.name} is not connected; "
                                                  f"it keeps its start value"))
 

@@ -1,0 +1,98 @@
+"""Figures of a run, like the paper's Figures 7-15, written as PNG.
+
+* ``path_3d.png``: the wrist-centre path against the reference (Figs. 7, 13);
+* ``task_error.png``: the task-space error over time (Figs. 8, 14);
+* ``scaling_joint{k}.png``: the input scaling factor against the joint-space
+  error of joint k (Figs. 9-11, 15);
+* ``voltages.png``: the motor voltages.
+
+Each figure is drawn only when its columns were recorded; files are written
+atomically (to a temporary name, then renamed), so a crash never leaves a
+half-written PNG.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import AXES, task_space_error  # noqa: E402
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(path.name + ".part")
+    fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def _has(results: np.ndarray, pattern: str) -> bool:
+    return all(pattern.format(k) in results.dtype.names for k in AXES)
+
+
+def _stack(results: np.ndarray, pattern: str) -> np.ndarray:
+    return np.column_stack([results[pattern.format(k)] for k in AXES])
+
+
+def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
+                  plant: str = "plant", trajectory: str = "trajectory",
+                  controller: str = "controller") -> list[Path]:
+    """Write every figure the recorded columns allow; returns their paths."""
+    out_dir = Path(out_dir)
+    written: list[Path] = []
+    t = results["time"]
+    pos_name, ref_name = plant + ".pos[{}]", trajectory + ".pos_ref[{}]"
+
+    if _has(results, pos_name) and _has(results, ref_name):
+        pos, ref = _stack(results, pos_name), _stack(results, ref_name)
+        fig = plt.figure(figsize=(6, 5))
+        ax = fig.add_subplot(projection="3d")
+        ax.plot(*ref.T, "k--", lw=1, label="reference")
+        ax.plot(*pos.T, "C0", lw=1.2, label="wrist centre")
+        ax.scatter(*pos[0], color="C3", s=12, label="start")
+        ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
+               title=f"{title} path in task space".strip())
+        ax.legend(loc="upper left", fontsize=8)
+        written.append(_save(fig, out_dir / "path_3d.png"))
+
+        error = task_space_error(results, plant, trajectory)
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+        for k, axis in zip(range(3), "xyz"):
+            top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
+        top.set(ylabel="error [mm]", title=f"{title} task-space error".strip())
+        top.legend(fontsize=8)
+        bottom.semilogy(t, np.maximum(error, 1e-9) * 1e3, "k", lw=1)
+        bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
+        bottom.set(xlabel="time [s]", ylabel="|error| [mm]")
+        bottom.legend(fontsize=8)
+        written.append(_save(fig, out_dir / "task_error.png"))
+
+    scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
+    if _has(results, scale_name) and _has(results, err_name):
+        for k in AXES:
+            fig, ax = plt.subplots(figsize=(7, 3.5))
+            ax.plot(t, results[err_name.format(k)], "C0", lw=1)
+            ax.set(xlabel="time [s]", ylabel=f"joint {k} error [rad]",
+                   title=f"{title} scaling factor and error, joint {k}".strip())
+            right = ax.twinx()
+            right.plot(t, results[scale_name.format(k)], "C3", lw=1.2)
+            right.set_ylabel("input scaling factor", color="C3")
+            written.append(_save(fig, out_dir / f"scaling_joint{k}.png"))
+
+    v_name = controller + ".v[{}]"
+    if _has(results, v_name):
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for k in AXES:
+            ax.plot(t, results[v_name.format(k)], lw=1, label=f"v[{k}]")
+        ax.set(xlabel="time [s]", ylabel="voltage [V]",
+               title=f"{title} motor voltages".strip())
+        ax.legend(fontsize=8)
+        written.append(_save(fig, out_dir / "voltages.png"))
+    return written
