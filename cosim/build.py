@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -113,7 +114,11 @@ def build_fmu(model: str, out_dir: Path) -> Path:
             FMU_SOURCES / FMUS[model], dest=out_dir / f"{model}.fmu", project_files=staged,
             needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _rewrite_model_description(Path(fmu))
-    install_shim(fmu)
+    if shutil.which("cc"):
+        install_shim(fmu)
+    else:
+        warnings.warn(f"no C compiler 'cc' on PATH: {model}.fmu is built without the native "
+                      "shim and loads only in Python hosts (docs/native-hosts.md)")
     return Path(fmu)
 
 

@@ -257,6 +257,9 @@ class Simulation:
         if self.stop is None:
             raise SimulationError("no stop time given and the system has no default stopTime")
         self.step, self.stop = float(self.step), float(self.stop)
+        if self.stop > self.start and self.step > self.stop - self.start:
+            raise SimulationError(f"the step {self.step!r} s is longer than the run from "
+                                  f"{self.start!r} s to {self.stop!r} s")
         self.n_steps = steps_between(self.start, self.stop, self.step)
         if self.n_steps < 0:
             raise SimulationError(f"stop time {self.stop!r} is before start time {self.start!r}")
@@ -271,7 +274,8 @@ class Simulation:
         problems = validate(system, self.model_descriptions, self.overrides)
         errors = [str(p) for p in problems if p.severity == ERROR]
         if errors:
-            raise SimulationError("invalid system:\n  " + "\n  ".join(errors))
+            raise SimulationError(f"invalid system: {errors[0]}" if len(errors) == 1 else
+                                  "invalid system:\n  " + "\n  ".join(errors))
         for p in problems:
             log("master", "WARNING", "validation", p.message)
         names = list(system.components)

@@ -1,0 +1,120 @@
+"""The command line end to end: build, run, validate; bad input gives one line and exit 2."""
+
+import json
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from cosim import cli
+from cosim.recorder import read_results
+
+FIGURES = {"path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
+           "scaling_joint3.png", "voltages.png"}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, project_fmus):
+    """``puma-cosim build`` output: the four FMUs and paper-a.ssp, paper-b.ssp."""
+    out = tmp_path_factory.mktemp("build")
+    assert cli.main(["build", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(autouse=True)
+def fmu_cache(tmp_path_factory, monkeypatch, project_fmus):
+    """Scenario runs take their FMUs from a cache; point it at a per-session folder."""
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+def test_build_writes_fmus_and_scenario_ssp_files(built):
+    names = {p.name for p in built.iterdir()}
+    assert {"PumaPlant.fmu", "FuzzyController.fmu", "PDController.fmu",
+            "CircleTrajectory.fmu", "paper-a.ssp", "paper-b.ssp"} <= names
+    with zipfile.ZipFile(built / "paper-b.ssp") as ssp:
+        assert {"SystemStructure.ssd", "resources/PumaPlant.fmu"} <= set(ssp.namelist())
+        ssd = ssp.read("SystemStructure.ssd").decode()
+    assert "dist_amplitude" in ssd and "q_start[1]" in ssd
+
+
+@pytest.mark.parametrize("controller", ["fuzzy", "fuzzy-fixed", "pd"])
+def test_run_scenario_writes_results_summary_and_figures(tmp_path, controller, capsys):
+    out = tmp_path / "run"
+    code = cli.main(["run", "paper-b", "--controller", controller, "--stop", "0.02",
+                     "--step", "4e-4", "--output-interval", "1", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["steps"] == 50
+    assert summary["controller"] == controller and summary["algorithm"] == "jacobi"
+    assert 0 < summary["steady_state_max_error_m"] <= summary["max_error_m"]
+    expected = FIGURES if controller != "pd" else FIGURES - {f"scaling_joint{k}.png"
+                                                             for k in (1, 2, 3)}
+    assert set(summary["figures"]) == expected
+    assert all((out / name).stat().st_size > 1000 for name in expected)
+    data = read_results(out / "results.csv")
+    assert data.dtype.names[0] == "time" and "plant.pos[1]" in data.dtype.names
+    assert data["time"][-1] == pytest.approx(0.02, abs=1e-15) and len(data) == 51
+    assert "paper-b: 50 steps" in capsys.readouterr().out
+
+
+def test_run_ssp_file_with_gauss_seidel_order_and_set(built, tmp_path):
+    out = tmp_path / "gs"
+    code = cli.main(["run", str(built / "paper-a.ssp"), "--algorithm", "gauss-seidel",
+                     "--order", "trajectory,plant,controller", "--stop", "0.02",
+                     "--step", "1e-3", "--set", "controller.Ku=4", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["order"] == ["trajectory", "plant", "controller"]
+    assert summary["overrides"] == {"controller.Ku": 4}
+
+
+def test_validate_reports_and_exit_codes(built, tmp_path, capsys):
+    assert cli.main(["validate", str(built / "paper-a.ssp")]) == 0
+    assert "0 error(s)" in capsys.readouterr().out
+    broken = tmp_path / "broken.ssp"
+    with zipfile.ZipFile(built / "paper-a.ssp") as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "SystemStructure.ssd":
+                data = data.replace(b'endConnector="v[1]"', b'endConnector="volt[1]"')
+            dst.writestr(item, data)
+    assert cli.main(["validate", str(broken)]) == 2
+    assert "volt[1]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, words", [
+    (["run", "paper-z"], "unknown scenario 'paper-z'"),
+    (["run", "missing.ssp"], "missing.ssp: no such file"),
+    (["run", "paper-a", "--step", "0"], "must be > 0"),
+    (["run", "paper-a", "--step", "nan"], "not a finite number"),
+    (["run", "paper-a", "--stop", "abc"], "not a number"),
+    (["run", "paper-a", "--step", "3"], "longer than the run"),
+    (["run", "paper-a", "--set", "controller.Ku"], "expected instance.variable=value"),
+    (["run", "paper-a", "--set", "controller.Kuu=3"], "Kuu"),
+    (["run", "paper-a", "--controller", "lqr"], "invalid choice: 'lqr'"),
+    (["run", "paper-a", "--algorithm", "gs"], "invalid choice: 'gs'"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, words, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", *args, "--out",
+                           str(tmp_path / "o")] if args[0] == "run" and "--out" not in args
+                          else [sys.executable, "-m", "cosim.cli", *args],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert words in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len([line for line in proc.stderr.splitlines() if "error" in line]) == 1
+
+
+def test_not_a_zip_is_reported_in_one_line(tmp_path, capsys):
+    fake = tmp_path / "fake.ssp"
+    fake.write_text("not a zip")
+    assert cli.main(["run", str(fake), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "fake.ssp" in err and len(err.strip().splitlines()) == 1
+
+
+def test_help_names_every_command_and_the_exit_codes():
+    text = cli.make_parser().format_help()
+    for word in ("build", "run", "validate", "fuzzy-figures", "exit codes", "130"):
+        assert word in text
