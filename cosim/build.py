@@ -2,18 +2,34 @@
 
 pythonfmu writes a model description without units and with an incomplete
 ``ModelStructure``; :func:`complete_model_description` adds the
-``UnitDefinitions`` for every unit the variables use and the
-``InitialUnknowns`` (every output). Each FMU carries the ``components``
-package and ``slave_support`` in its resources.
+``UnitDefinitions`` for every unit the variables use, the ``InitialUnknowns``
+(every output) and the ranges of :data:`RANGES`.
+
+Isolation: pythonfmu puts every FMU's ``resources/`` first on the host's
+``sys.path`` and all FMUs of a process share one module cache, so two FMUs
+that ship a module of the same name (or a host that has one) would see
+whichever copy was imported first. :func:`stage_isolated` therefore vendors
+what a slave imports (``components``, ``fmu_src/*_support.py``) into a package
+named ``pumacosim_<model>_<digest>`` (the digest covers the model name and
+every shipped source) and rewrites the slave's absolute imports of those
+modules to that package; the slave script itself is shipped as
+``<script>_<digest>.py``. Identical sources give the identical name, so two
+copies of one FMU share their (identical) modules, and nothing an FMU ships
+can shadow another FMU's helpers or the host's packages.
 """
 
 from __future__ import annotations
 
+import ast
+import hashlib
+import re
 import shutil
+import sys
 import tempfile
 import warnings
 import zipfile
 from pathlib import Path
+from typing import Iterable, Mapping
 from xml.etree import ElementTree as ET
 
 from pythonfmu.builder import FmuBuilder
@@ -56,10 +72,40 @@ UNITS = {
 }
 
 
-def complete_model_description(xml: bytes) -> bytes:
-    """Add UnitDefinitions and ModelStructure/InitialUnknowns to ``xml``."""
+#: model -> variable -> (min, max), None for no bound: ranges the slave scripts cannot
+#: declare themselves (pythonfmu's Integer writes no min/max) or that they leave open.
+#: No variable has a physical upper bound independent of other parameters (scale <= scale_max
+#: is a relation, joint limits are off per DESIGN.md), so no max is declared.
+RANGES: dict[str, dict[str, tuple[float | None, float | None]]] = {
+    "PumaPlant": {"substeps": (1, None)},
+    "FuzzyController": {f"scale[{k}]": (0.0, None) for k in (1, 2, 3)},
+    "CircleTrajectory": {"radius": (0.0, None), "dist_duration": (0.0, None)},
+}
+
+
+def _bound(value: float, kind: str) -> str:
+    return str(int(value)) if kind == "Integer" else f"{value:.16g}"
+
+
+def complete_model_description(xml: bytes,
+                               ranges: Mapping[str, tuple[float | None, float | None]] = {}
+                               ) -> bytes:
+    """Add UnitDefinitions, ModelStructure/InitialUnknowns and ``ranges`` to ``xml``.
+
+    ``ranges`` maps a variable name to ``(min, max)``; a bound the variable already
+    declares is kept.
+    """
     root = ET.fromstring(xml)
     variables = root.find("ModelVariables").findall("ScalarVariable")
+    unknown_names = set(ranges) - {sv.get("name") for sv in variables}
+    if unknown_names:
+        raise ValueError(f"ranges for variables that do not exist: {sorted(unknown_names)}")
+    for sv in variables:
+        if sv.get("name") in ranges:
+            typed = sv[0]
+            for attribute, value in zip(("min", "max"), ranges[sv.get("name")]):
+                if value is not None and typed.get(attribute) is None:
+                    typed.set(attribute, _bound(value, typed.tag))
     used = sorted({real.get("unit") for sv in variables
                    if (real := sv.find("Real")) is not None and real.get("unit")})
     unknown = [u for u in used if u not in UNITS]
@@ -85,22 +131,131 @@ def complete_model_description(xml: bytes) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def _stage(tmp: Path) -> list[Path]:
-    """Copy what a slave imports (components, fmu_src/*_support.py) into ``tmp``."""
-    staged = [Path(shutil.copytree(COMPONENTS, tmp / "components",
-                                   ignore=shutil.ignore_patterns("__pycache__", "*.pyc")))]
-    for support in sorted(FMU_SOURCES.glob("*_support.py")):
-        staged.append(Path(shutil.copy2(support, tmp / support.name)))
-    return staged
+def helper_sources() -> list[Path]:
+    """What the slaves import besides pythonfmu: ``components/`` and ``fmu_src/*_support.py``."""
+    return [COMPONENTS, *sorted(FMU_SOURCES.glob("*_support.py"))]
 
 
-def _rewrite_model_description(fmu: Path) -> None:
+def _source_files(path: Path) -> list[Path]:
+    if path.is_file():
+        return [path]
+    return sorted(p for p in path.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                  and p.suffix != ".pyc")
+
+
+def vendor_package_name(model: str, script: Path, helpers: Iterable[Path]) -> str:
+    """``pumacosim_<model>_<digest>``: the digest covers the model name and every shipped file."""
+    digest = hashlib.sha256(model.encode())
+    for top in [script, *helpers]:
+        for path in _source_files(top):
+            digest.update(str(path.relative_to(top.parent)).encode() + b"\0")
+            digest.update(path.read_bytes() + b"\0")
+    return f"pumacosim_{re.sub(r'[^0-9a-z_]', '_', model.lower())}_{digest.hexdigest()[:12]}"
+
+
+def rewrite_imports(source: str, names: Iterable[str], package: str, filename: str = "<source>") -> str:
+    """``source`` with its absolute imports of the modules ``names`` moved into ``package``.
+
+    ``from X[.sub] import ...`` becomes ``from package.X[.sub] import ...`` and
+    ``import X [as y]`` becomes ``from package import X [as y]``; ``import X.sub``
+    without ``as`` (which binds the name ``X``) is rejected: write a from-import.
+    """
+    names = set(names)
+    lines = source.splitlines(keepends=True)
+    for node in ast.walk(ast.parse(source, filename)):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                and node.module.split(".")[0] in names:
+            i = node.lineno - 1
+            new, n = re.subn(rf"^(\s*from\s+){re.escape(node.module)}\b",
+                             rf"\g<1>{package}.{node.module}", lines[i])
+            if n != 1:
+                raise ValueError(f"{filename}:{node.lineno}: cannot rewrite this import")
+            lines[i] = new
+        elif isinstance(node, ast.Import) and any(a.name.split(".")[0] in names for a in node.names):
+            alias = node.names[0]
+            if len(node.names) != 1 or ("." in alias.name and alias.asname is None):
+                raise ValueError(f"{filename}:{node.lineno}: write 'from {alias.name.split('.')[0]} "
+                                 "import ...' (one module per import) for a vendored module")
+            head, _, tail = alias.name.rpartition(".")
+            target = f"from {package}{'.' + head if head else ''} import {tail}" + (
+                f" as {alias.asname}" if alias.asname else "")
+            i = node.lineno - 1
+            indent = lines[i][:len(lines[i]) - len(lines[i].lstrip())]
+            if node.end_lineno != node.lineno:
+                raise ValueError(f"{filename}:{node.lineno}: cannot rewrite this import")
+            lines[i] = indent + target + "\n"
+    rewritten = "".join(lines)
+    for node in ast.walk(ast.parse(rewritten, filename)):   # nothing left behind
+        mods = ([node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module
+                else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+        assert not any(m.split(".")[0] in names for m in mods), (filename, mods)
+    return rewritten
+
+
+def stage_isolated(script: Path, helpers: Iterable[Path], model: str, tmp: Path
+                   ) -> tuple[Path, Path]:
+    """Stage ``script`` and ``helpers`` (module files or package folders) in ``tmp``.
+
+    The helpers go into the package :func:`vendor_package_name` and every absolute
+    import of them (in the script and in the helpers) is rewritten to it; the script
+    is written as ``<stem>_<digest>.py``. Returns ``(staged script, package folder)``.
+    """
+    script, helpers = Path(script), [Path(h) for h in helpers]
+    package = vendor_package_name(model, script, helpers)
+    names = [h.stem if h.is_file() else h.name for h in helpers]
+    root = Path(tmp) / package
+    root.mkdir(parents=True)
+    (root / "__init__.py").write_text(
+        f'"""Helpers of the {model} FMU, vendored by cosim.build under a unique name."""\n')
+    for helper in helpers:
+        if helper.is_dir():
+            shutil.copytree(helper, root / helper.name,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copy2(helper, root / helper.name)
+    for module in root.rglob("*.py"):
+        module.write_text(rewrite_imports(module.read_text(encoding="utf-8"), names, package,
+                                          str(module)), encoding="utf-8")
+    staged = Path(tmp) / f"{script.stem}_{package.rsplit('_', 1)[1]}.py"
+    staged.write_text(rewrite_imports(script.read_text(encoding="utf-8"), names, package,
+                                      str(script)), encoding="utf-8")
+    return staged, root
+
+
+def build_isolated_fmu(script: Path, helpers: Iterable[Path], model: str, dest: Path,
+                       **options) -> Path:
+    """Build ``script`` with pythonfmu, its ``helpers`` vendored (:func:`stage_isolated`).
+
+    pythonfmu imports the slave in this process while building and leaves it (and the
+    staging folder) in ``sys.modules``/``sys.path``; both are removed again, so an FMU
+    loaded later in this process imports its own shipped copy. Modules of that name
+    already loaded (from an FMU of the same sources run in this process, whose folder
+    may be gone) are dropped before building; their users keep the module objects.
+    """
+    def forget(script_module: str, package_name: str) -> None:
+        for name in list(sys.modules):
+            if name in (script_module, package_name) or name.startswith(package_name + "."):
+                del sys.modules[name]
+
+    with tempfile.TemporaryDirectory(prefix="puma_cosim_build_") as tmp:
+        staged, package = stage_isolated(script, helpers, model, Path(tmp))
+        path_before = list(sys.path)
+        forget(staged.stem, package.name)
+        try:
+            fmu = FmuBuilder.build_FMU(staged, dest=dest, project_files=[package], **options)
+        finally:
+            sys.path[:] = path_before
+            forget(staged.stem, package.name)
+    return Path(fmu)
+
+
+def _rewrite_model_description(fmu: Path, model: str) -> None:
     with zipfile.ZipFile(fmu) as src:
         entries = [(info, src.read(info)) for info in src.infolist()]
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as dst:
         for info, data in entries:
             if info.filename == "modelDescription.xml":
-                data = complete_model_description(data)
+                data = complete_model_description(data, RANGES.get(model, {}))
             dst.writestr(info, data)
 
 
@@ -108,12 +263,10 @@ def build_fmu(model: str, out_dir: Path) -> Path:
     """Build one FMU of :data:`FMUS` into ``out_dir``; returns its path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="puma_cosim_build_") as tmp:
-        staged = _stage(Path(tmp))
-        fmu = FmuBuilder.build_FMU(
-            FMU_SOURCES / FMUS[model], dest=out_dir / f"{model}.fmu", project_files=staged,
-            needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    _rewrite_model_description(Path(fmu))
+    fmu = build_isolated_fmu(
+        FMU_SOURCES / FMUS[model], helper_sources(), model, out_dir / f"{model}.fmu",
+        needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    _rewrite_model_description(Path(fmu), model)
     if shutil.which("cc"):
         install_shim(fmu)
     else:

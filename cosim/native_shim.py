@@ -4,7 +4,9 @@
 compiler and rewrites the FMU in place: pythonfmu's ``binaries/linux64/<id>.so``
 becomes ``binaries/linux64/<id>_pythonfmu.so`` and the shim takes its name. The
 shim loads the libpython this interpreter uses, sets up the module search path
-of this environment and forwards every FMI 2.0 call (see docs/native-hosts.md).
+of this environment, enforces the FMI 2.0 calling sequence per instance (wrong
+calls: fmi2Error with a message; nothing after fmi2Fatal reaches pythonfmu) and
+forwards the FMI 2.0 calls (see docs/native-hosts.md).
 Every other member of the FMU (modelDescription.xml, resources, win64 binary)
 keeps its content; ``resources/native_shim.json`` is added for inspection only.
 """
@@ -72,8 +74,11 @@ def _c_string(s: str) -> str:
 
 
 def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
-                 extra_args: tuple[str, ...] = ()) -> Path:
-    """Compile the shim for ``model_identifier`` with ``facts`` (see build_facts) into ``out``."""
+                 extra_args: tuple[str, ...] = (), guid: str | None = None) -> Path:
+    """Compile the shim for ``model_identifier`` with ``facts`` (see build_facts) into ``out``.
+
+    With ``guid``, fmi2Instantiate refuses any other GUID (as the FMI standard intends).
+    """
     compiler = shutil.which(cc)
     if compiler is None:
         raise RuntimeError(f"no C compiler {cc!r} found on PATH: the native FMU shim is compiled at build "
@@ -89,6 +94,8 @@ def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
         "SHIM_PY_STDLIB": os.pathsep.join(facts["stdlib"]),
         "SHIM_PY_SITE_DIRS": repr(list(facts["site_dirs"])),
     }
+    if guid is not None:
+        defines["SHIM_GUID"] = guid
     args = [compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(out), str(SHIM_SOURCE)]
     args[1:1] = [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
     include = sysconfig.get_paths()["include"]
@@ -96,19 +103,20 @@ def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
         args[1:1] = ["-I", include]
     else:  # no headers: PYTHONHOME-based fallback (see docs/native-hosts.md)
         args[1:1] = ["-DSHIM_NO_PYTHON_H"]
-    args += [*extra_args, "-ldl", "-lpthread"]
+    args += [*extra_args, "-ldl", "-lpthread", "-lm"]
     proc = subprocess.run(args, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"compiling the FMU shim failed ({' '.join(args)}):\n{proc.stderr}")
     return out
 
 
-def _model_identifier(zf: zipfile.ZipFile) -> str:
+def _model_identity(zf: zipfile.ZipFile) -> tuple[str, str]:
+    """(modelIdentifier, guid) of the FMU's model description."""
     root = ElementTree.fromstring(zf.read("modelDescription.xml"))
     cs = root.find("CoSimulation")
     if cs is None:
         raise ValueError("the FMU has no CoSimulation element")
-    return cs.get("modelIdentifier")
+    return cs.get("modelIdentifier"), root.get("guid")
 
 
 def install_shim(fmu_path, cc: str = "cc") -> None:
@@ -118,7 +126,7 @@ def install_shim(fmu_path, cc: str = "cc") -> None:
     """
     fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as zin:
-        mid = _model_identifier(zin)
+        mid, guid = _model_identity(zin)
         names = zin.namelist()
         binary = f"binaries/linux64/{mid}.so"
         real = f"binaries/linux64/{mid}{REAL_SUFFIX}.so"
@@ -128,7 +136,7 @@ def install_shim(fmu_path, cc: str = "cc") -> None:
         facts = build_facts()
         out = fmu_path.with_name(fmu_path.name + ".shim-tmp")  # same directory: atomic replace
         with tempfile.TemporaryDirectory(prefix="fmu_shim_") as tmp:
-            shim = compile_shim(Path(tmp) / f"{mid}.so", mid, facts, cc=cc)
+            shim = compile_shim(Path(tmp) / f"{mid}.so", mid, facts, cc=cc, guid=guid)
             try:
                 _rewrite(zin, out, binary, real, shimmed, shim, facts)
             except BaseException:

@@ -19,9 +19,16 @@
  *      (Python host: fmpy, libcosimpy, ...), its configuration is left alone:
  *      only build-time site dirs that are missing from sys.path are appended at
  *      the end (host packages win).
- * and then forwards every FMI call to the real binary.  Failures are reported
+ * and then forwards the FMI calls to the real binary.  Failures are reported
  * through the logger passed to fmi2Instantiate (fmi2Error, "logStatusError")
  * and fmi2Instantiate returns NULL.
+ *
+ * Every instance is wrapped: the shim enforces the FMI 2.0 co-simulation
+ * calling sequence and the FMU's time (doStep before initialization, after
+ * termination, with h <= 0 or at the wrong communication point: fmi2Error),
+ * keeps the time with each FMUstate, and never forwards a call that would
+ * crash pythonfmu (anything after a fatal Python exception).  See
+ * "per-instance discipline" below.
  *
  * Build-time facts come as -D defines (string literals), see native_shim.py:
  *   SHIM_REAL_BINARY    file name of pythonfmu's binary, same directory
@@ -33,12 +40,13 @@
  *   SHIM_BUILD_PREFIX   sys.prefix of the build environment
  *   SHIM_PY_STDLIB      ':'-separated stdlib directories (module search path)
  *   SHIM_PY_SITE_DIRS   Python list literal of the build env's site dirs
+ *   SHIM_GUID           (optional) the model description's guid, checked at fmi2Instantiate
  * Compiled with Python.h on the include path (for PyConfig's layout only; no
  * Python symbol is linked: everything is resolved with dlsym).  With
  * -DSHIM_NO_PYTHON_H the shim instead sets PYTHONHOME for the duration of
  * Py_InitializeEx(0) and restores the environment afterwards.
  *
- * cc -shared -fPIC -O2 -fvisibility=hidden -I<python include> -D... fmu_shim.c -ldl -lpthread
+ * cc -shared -fPIC -O2 -fvisibility=hidden -I<python include> -D... fmu_shim.c -ldl -lpthread -lm
  */
 #ifndef SHIM_NO_PYTHON_H
 #define PY_SSIZE_T_CLEAN
@@ -49,9 +57,11 @@
 #define _GNU_SOURCE
 #endif
 #include <dlfcn.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -496,6 +506,249 @@ static void report(const fmi2CallbackFunctions *functions, fmi2String instanceNa
         fprintf(stderr, "%s: %s\n", instanceName ? instanceName : SHIM_MODEL_ID, msg);
 }
 
+/* ------------------------------------------- one module cache, many extractions */
+/*
+ * pythonfmu imports the slave module named in resources/slavemodule.txt after
+ * putting this instance's resources/ first on sys.path; the module cache is
+ * shared by the whole process.  When the same FMU is extracted twice (fmpy's
+ * simulate_fmu extracts to a new temporary folder each time and deletes it
+ * afterwards), the second instance would get the modules of the first
+ * extraction, whose files may be gone (data files read lazily then fail).
+ * Before each fmi2Instantiate the shim therefore drops from sys.modules every
+ * module loaded from another extraction's resources/ folder whose slave module
+ * has this FMU's name: the new instance imports its own copy; instances of the
+ * other extraction keep the module objects they hold.
+ */
+static const char purge_source[] =
+    "'''\n"
+    "import os, sys\n"
+    "res = os.path.realpath(RES)\n"
+    "try:\n"
+    "    with open(os.path.join(res, 'slavemodule.txt')) as f:\n"
+    "        name = f.readline().strip()\n"
+    "except OSError:\n"
+    "    name = ''\n"
+    "old = getattr(sys.modules.get(name), '__file__', None) if name else None\n"
+    "if isinstance(old, str):\n"
+    "    old = os.path.dirname(os.path.realpath(old))\n"
+    "    if old != res:\n"
+    "        for n, m in list(sys.modules.items()):\n"
+    "            try:\n"
+    "                f = getattr(m, '__file__', None)\n"
+    "            except Exception:\n"
+    "                continue\n"
+    "            if isinstance(f, str) and os.path.realpath(f).startswith(old + os.sep):\n"
+    "                del sys.modules[n]\n"
+    "'''";
+
+/* Runs purge_source for the resources folder pythonfmu derives from `location`
+ * (first "file://" removed, "%20" -> " ", as pythonfmu does). */
+static void purge_other_extractions(const char *location)
+{
+    fn_GILEnsure ensure = (fn_GILEnsure)pysym("PyGILState_Ensure");
+    fn_GILRelease release = (fn_GILRelease)pysym("PyGILState_Release");
+    size_t n = strlen(location);
+    char *code = malloc(sizeof purge_source + 2 * n + 256);
+    if (!ensure || !release || !code) {
+        free(code);
+        return;
+    }
+    char *p = code;
+    p += sprintf(p, "exec(%s, {'RES': bytes.fromhex('", purge_source);
+    for (size_t i = 0; i < n; i++) p += sprintf(p, "%02x", (unsigned char)location[i]);
+    sprintf(p, "').decode('utf-8', 'surrogateescape').replace('file://', '', 1).replace('%%20', ' ')})\n");
+    int g = ensure();
+    run_python(code); /* a failure prints a traceback and changes nothing */
+    release(g);
+    free(code);
+}
+
+/* ------------------------------------------------------ per-instance discipline */
+/*
+ * pythonfmu checks no FMI calling sequence and can only answer fmi2OK,
+ * fmi2Discard or fmi2Fatal.  The shim wraps every instance (the fmi2Component
+ * the host sees is a `struct shim_instance`) and enforces the FMI 2.0
+ * co-simulation state machine before anything reaches pythonfmu:
+ *
+ *   instantiated --SetupExperiment/EnterInitializationMode--> initialization mode
+ *   initialization mode --ExitInitializationMode--> initialized (stepping)
+ *   initialized --Terminate--> terminated;   any --Reset--> instantiated
+ *   a call answered with fmi2Error --> error; with fmi2Fatal --> fatal
+ *
+ * A wrong call is answered with fmi2Error (the instance enters the error state)
+ * and a message through the instance's logger naming the function, the
+ * instance and the values.  In the error state only fmi2GetXXX, fmi2SetFMUstate,
+ * fmi2FreeFMUstate, (de)serialization, fmi2SetDebugLogging, fmi2Reset and
+ * fmi2FreeInstance are possible.  In the fatal state (a Python exception inside
+ * pythonfmu, after which pythonfmu's objects are released and any further call
+ * into it would crash) every call is answered with fmi2Fatal without reaching
+ * pythonfmu, and fmi2FreeInstance releases only the shim's own record.
+ *
+ * The shim keeps the FMU's time t: set by fmi2SetupExperiment (0 if the host
+ * skips it), t + h after a successful fmi2DoStep(t, h), saved with every
+ * FMUstate (and in its serialized bytes) and restored by fmi2SetFMUstate,
+ * cleared by fmi2Reset.  fmi2DoStep(t, h) needs t == the FMU's time (up to
+ * 1e-9 max(1, |time|), the tolerance of the Python-side check) and a positive
+ * finite h.
+ */
+enum { M_INSTANTIATED, M_INIT, M_INITIALIZED, M_TERMINATED, M_ERROR, M_FATAL };
+static const char *const mode_names[] = {"instantiated", "initialization mode", "initialized",
+                                         "terminated", "error", "fatal"};
+#define BIT(m) (1u << (m))
+#define ANY_BUT_FATAL (BIT(M_INSTANTIATED) | BIT(M_INIT) | BIT(M_INITIALIZED) | BIT(M_TERMINATED) | BIT(M_ERROR))
+#define SHIM_MAGIC 0x50554d41u /* "PUMA" */
+
+typedef struct {
+    fmi2FMUstate state;
+    double time;
+    int time_known;
+    int mode;
+} saved_state;
+
+struct shim_instance {
+    unsigned magic;
+    fmi2Component real; /* pythonfmu's component */
+    char *name;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    int mode;
+    double time;
+    int time_known;
+    saved_state *states;
+    size_t nstates, capacity;
+};
+typedef struct shim_instance shim_instance;
+
+/* Serialized FMUstate: this header, then pythonfmu's bytes. */
+#define STATE_HEADER_SIZE 32
+static const char state_magic[8] = {'P', 'C', 'S', 'H', 'I', 'M', '0', '1'};
+
+static void shim_vlog(shim_instance *s, fmi2Status status, const char *fmt, va_list ap)
+{
+    char msg[4096], buf[8192];
+    size_t j = 0;
+    const char *category = status == fmi2Fatal ? "logStatusFatal"
+                           : status == fmi2Error ? "logStatusError"
+                           : status == fmi2Warning ? "logStatusWarning" : "logAll";
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    for (const char *p = msg; *p && j + 2 < sizeof buf; p++) { /* the host sees a printf format */
+        if (*p == '%') buf[j++] = '%';
+        buf[j++] = *p;
+    }
+    buf[j] = '\0';
+    if (s && s->logger)
+        s->logger(s->env, s->name, status, category, buf);
+    else
+        fprintf(stderr, "%s: %s\n", s && s->name ? s->name : SHIM_MODEL_ID, msg);
+}
+
+static void shim_log(shim_instance *s, fmi2Status status, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    shim_vlog(s, status, fmt, ap);
+    va_end(ap);
+}
+
+/* Answers a call that must not reach pythonfmu: fmi2Error (and the error state),
+ * or fmi2Fatal if the instance is already in the fatal state. */
+static fmi2Status refuse(shim_instance *s, const char *func, const char *fmt, ...)
+{
+    char reason[3072];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(reason, sizeof reason, fmt, ap);
+    va_end(ap);
+    if (s->mode == M_FATAL) {
+        shim_log(s, fmi2Fatal, "%s refused for instance '%s' (" SHIM_MODEL_ID "): %s", func, s->name, reason);
+        return fmi2Fatal;
+    }
+    s->mode = M_ERROR;
+    shim_log(s, fmi2Error, "%s refused with fmi2Error for instance '%s' (" SHIM_MODEL_ID "): %s; the instance "
+             "is now in the error state (possible: fmi2SetFMUstate, fmi2Reset, fmi2FreeInstance)", func, s->name,
+             reason);
+    return fmi2Error;
+}
+
+/* The instance behind `c`, or NULL (message on stderr: there is no logger to use). */
+static shim_instance *instance_of(fmi2Component c, const char *func)
+{
+    shim_instance *s = (shim_instance *)c;
+    if (!s || s->magic != SHIM_MAGIC) {
+        fprintf(stderr, SHIM_MODEL_ID ": %s called with %s component %p: refused with fmi2Error\n", func,
+                s ? "an unknown or freed" : "a NULL", c);
+        return NULL;
+    }
+    return s;
+}
+
+/* 0 if the call may proceed in the current mode, else the refusal's status. */
+static int check_mode(shim_instance *s, const char *func, unsigned allowed, fmi2Status *out)
+{
+    if (allowed & BIT(s->mode)) return 0;
+    if (s->mode == M_FATAL)
+        *out = refuse(s, func, "the instance is in the fatal state (an earlier call failed with fmi2Fatal); "
+                      "only fmi2FreeInstance may be called");
+    else
+        *out = refuse(s, func, "not allowed in the %s state", mode_names[s->mode]);
+    return 1;
+}
+
+/* The mode after the forwarded call `func` answered `st`. */
+static fmi2Status track(shim_instance *s, const char *func, fmi2Status st)
+{
+    if (st == fmi2Fatal) {
+        s->mode = M_FATAL;
+        shim_log(s, fmi2Fatal, "%s failed with fmi2Fatal for instance '%s' (" SHIM_MODEL_ID "): the Python slave "
+                 "raised an exception (pythonfmu logs its text when logging is on: loggingOn in fmi2Instantiate or "
+                 "fmi2SetDebugLogging); the instance is unusable, only fmi2FreeInstance may be called", func,
+                 s->name);
+    } else if (st == fmi2Error && s->mode != M_FATAL) {
+        s->mode = M_ERROR;
+    }
+    return st;
+}
+
+static saved_state *find_state(shim_instance *s, fmi2FMUstate st)
+{
+    for (size_t k = 0; st && k < s->nstates; k++)
+        if (s->states[k].state == st) return &s->states[k];
+    return NULL;
+}
+
+static int remember_state(shim_instance *s, fmi2FMUstate st, double time, int time_known, int mode)
+{
+    saved_state *old = find_state(s, st);
+    if (!old) {
+        if (s->nstates == s->capacity) {
+            size_t cap = s->capacity ? 2 * s->capacity : 8;
+            saved_state *grown = realloc(s->states, cap * sizeof *grown);
+            if (!grown) return -1;
+            s->states = grown;
+            s->capacity = cap;
+        }
+        old = &s->states[s->nstates++];
+    }
+    old->state = st;
+    old->time = time;
+    old->time_known = time_known;
+    old->mode = mode;
+    return 0;
+}
+
+static void forget_state(shim_instance *s, saved_state *rec)
+{
+    *rec = s->states[--s->nstates];
+}
+
+#define INSTANCE_OR_ERROR(func)                    \
+    shim_instance *s = instance_of(c, func);       \
+    if (!s) return fmi2Error;                      \
+    fmi2Status refused_;                           \
+    (void)refused_
+#define REQUIRE(func, allowed) \
+    if (check_mode(s, func, (allowed), &refused_)) return refused_
+
 /* ------------------------------------------------------------ exported FMI API */
 FMI2_EXPORT const char *fmi2GetTypesPlatform(void) { return LOADED() ? real.fmi2GetTypesPlatform() : "default"; }
 
@@ -507,6 +760,22 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 {
     char err[4096] = "";
     int warned = 0;
+    /* pythonfmu dereferences all of these unchecked */
+    if (!functions || !functions->logger || !functions->allocateMemory || !functions->freeMemory ||
+        !instanceName || !fmuResourceLocation) {
+        report(functions, instanceName, fmi2Error, "logStatusError",
+               "fmi2Instantiate refused: instanceName, fmuResourceLocation and the callbacks logger, "
+               "allocateMemory and freeMemory must not be NULL");
+        return NULL;
+    }
+#ifdef SHIM_GUID
+    if (!fmuGUID || strcmp(fmuGUID, SHIM_GUID) != 0) {
+        snprintf(err, sizeof err, "fmi2Instantiate refused: GUID '%.200s' does not match the model description's "
+                 "'%s' of " SHIM_MODEL_ID, fmuGUID ? fmuGUID : "(null)", SHIM_GUID);
+        report(functions, instanceName, fmi2Error, "logStatusError", err);
+        return NULL;
+    }
+#endif
     if (ensure_loaded(err, sizeof err, &warned) != 0) {
         report(functions, instanceName, fmi2Error, "logStatusError", err);
         return NULL;
@@ -515,16 +784,342 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         report(functions, instanceName, fmi2Warning, "logStatusWarning",
                "not every site dir of the build environment is usable on this machine: " SHIM_PY_SITE_DIRS
                "; imports of the FMU's packages may fail");
-    return real.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible,
-                                loggingOn);
+    shim_instance *s = calloc(1, sizeof *s);
+    char *name = strdup(instanceName);
+    if (!s || !name) {
+        free(s);
+        free(name);
+        report(functions, instanceName, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    purge_other_extractions(fmuResourceLocation);
+    fmi2Component r = real.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,
+                                           visible, loggingOn);
+    if (!r) {
+        free(s);
+        free(name);
+        return NULL;
+    }
+    s->magic = SHIM_MAGIC;
+    s->real = r;
+    s->name = name;
+    s->logger = functions->logger;
+    s->env = functions->componentEnvironment;
+    s->mode = M_INSTANTIATED;
+    return s;
 }
 
 FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
 {
-    if (LOADED()) real.fmi2FreeInstance(c);
+    shim_instance *s = (shim_instance *)c;
+    if (!s) return; /* FMI 2.0: a NULL component is ignored */
+    if (s->magic != SHIM_MAGIC) {
+        fprintf(stderr, SHIM_MODEL_ID ": fmi2FreeInstance called with an unknown or freed component %p: "
+                "ignored\n", c);
+        return;
+    }
+    if (s->mode == M_FATAL) {
+        /* pythonfmu released its Python objects when the exception happened; its
+         * destructor would release them again (crash).  Leak its component. */
+        shim_log(s, fmi2Warning, "fmi2FreeInstance: instance '%s' (" SHIM_MODEL_ID ") is in the fatal state; "
+                 "pythonfmu's part of it cannot be released safely and is left allocated", s->name);
+    } else {
+        for (size_t k = 0; k < s->nstates; k++) { /* pythonfmu does not free them with the instance */
+            fmi2FMUstate st = s->states[k].state;
+            real.fmi2FreeFMUstate(s->real, &st);
+        }
+        real.fmi2FreeInstance(s->real);
+    }
+    s->magic = 0;
+    free(s->states);
+    free(s->name);
+    free(s);
 }
 
-#define X_FORWARD(name, ret, params, args, dflt) \
-    FMI2_EXPORT ret name params { return LOADED() ? real.name args : (dflt); }
-FMI2_FUNCTIONS(X_FORWARD)
-#undef X_FORWARD
+FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
+{
+    INSTANCE_OR_ERROR("fmi2SetDebugLogging");
+    REQUIRE("fmi2SetDebugLogging", ANY_BUT_FATAL);
+    if (n > 0 && !cat) return refuse(s, "fmi2SetDebugLogging", "nCategories = %zu with categories = NULL", n);
+    return track(s, "fmi2SetDebugLogging", real.fmi2SetDebugLogging(s->real, on, n, cat));
+}
+
+FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
+                                           fmi2Boolean stopDef, fmi2Real t1)
+{
+    INSTANCE_OR_ERROR("fmi2SetupExperiment");
+    REQUIRE("fmi2SetupExperiment", BIT(M_INSTANTIATED));
+    if (!isfinite(t0)) return refuse(s, "fmi2SetupExperiment", "startTime = %.17g is not finite", t0);
+    if (stopDef && !(t1 >= t0))
+        return refuse(s, "fmi2SetupExperiment", "stopTime = %.17g is before startTime = %.17g", t1, t0);
+    fmi2Status st = track(s, "fmi2SetupExperiment", real.fmi2SetupExperiment(s->real, tolDef, tol, t0, stopDef, t1));
+    if (st <= fmi2Warning) {
+        s->time = t0;
+        s->time_known = 1;
+    }
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    INSTANCE_OR_ERROR("fmi2EnterInitializationMode");
+    REQUIRE("fmi2EnterInitializationMode", BIT(M_INSTANTIATED));
+    fmi2Status st = track(s, "fmi2EnterInitializationMode", real.fmi2EnterInitializationMode(s->real));
+    if (st <= fmi2Warning) {
+        s->mode = M_INIT;
+        if (!s->time_known) { /* fmi2SetupExperiment skipped: start at 0, as pythonfmu does */
+            s->time = 0.0;
+            s->time_known = 1;
+        }
+    }
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    INSTANCE_OR_ERROR("fmi2ExitInitializationMode");
+    REQUIRE("fmi2ExitInitializationMode", BIT(M_INIT));
+    fmi2Status st = track(s, "fmi2ExitInitializationMode", real.fmi2ExitInitializationMode(s->real));
+    if (st <= fmi2Warning) s->mode = M_INITIALIZED;
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c)
+{
+    INSTANCE_OR_ERROR("fmi2Terminate");
+    if (s->mode == M_TERMINATED) return refuse(s, "fmi2Terminate", "the instance is already terminated");
+    REQUIRE("fmi2Terminate", BIT(M_INITIALIZED));
+    fmi2Status st = track(s, "fmi2Terminate", real.fmi2Terminate(s->real));
+    if (st <= fmi2Warning) s->mode = M_TERMINATED;
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c)
+{
+    INSTANCE_OR_ERROR("fmi2Reset");
+    REQUIRE("fmi2Reset", ANY_BUT_FATAL);
+    fmi2Status st = track(s, "fmi2Reset", real.fmi2Reset(s->real));
+    if (st <= fmi2Warning) {
+        s->mode = M_INSTANTIATED;
+        s->time = 0.0;
+        s->time_known = 0;
+    }
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    INSTANCE_OR_ERROR("fmi2DoStep");
+    const char *f = "fmi2DoStep";
+    switch (s->mode) {
+    case M_INITIALIZED: break;
+    case M_INSTANTIATED:
+    case M_INIT:
+        return refuse(s, f, "fmi2DoStep(t = %.17g, h = %.17g) called before the initialization mode was left "
+                      "(state: %s)", t, h, mode_names[s->mode]);
+    case M_TERMINATED:
+        return refuse(s, f, "fmi2DoStep(t = %.17g, h = %.17g) called after fmi2Terminate", t, h);
+    default:
+        REQUIRE(f, BIT(M_INITIALIZED));
+    }
+    if (!(isfinite(h) && h > 0.0))
+        return refuse(s, f, "step size h = %.17g must be positive and finite (t = %.17g)", h, t);
+    if (!isfinite(t) || (s->time_known && fabs(t - s->time) > 1e-9 * fmax(1.0, fabs(s->time))))
+        return refuse(s, f, "communication point t = %.17g differs from the FMU's own time %.17g (h = %.17g)",
+                      t, s->time, h);
+    fmi2Status st = track(s, "fmi2DoStep", real.fmi2DoStep(s->real, t, h, noSetPrior));
+    if (st <= fmi2Warning) {
+        s->time = t + h;
+        s->time_known = 1;
+    }
+    return st; /* fmi2Discard: the slave kept its state and time */
+}
+
+#define GET_FN(name, type)                                                                                   \
+    FMI2_EXPORT fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, type v[])          \
+    {                                                                                                        \
+        INSTANCE_OR_ERROR(#name);                                                                            \
+        REQUIRE(#name, ANY_BUT_FATAL);                                                                       \
+        if (n == 0) return fmi2OK;                                                                           \
+        if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);                \
+        return track(s, #name, real.name(s->real, vr, n, v));                                                       \
+    }
+#define SET_FN(name, type)                                                                                   \
+    FMI2_EXPORT fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, const type v[])    \
+    {                                                                                                        \
+        INSTANCE_OR_ERROR(#name);                                                                            \
+        REQUIRE(#name, BIT(M_INSTANTIATED) | BIT(M_INIT) | BIT(M_INITIALIZED));                              \
+        if (n == 0) return fmi2OK;                                                                           \
+        if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);                \
+        return track(s, #name, real.name(s->real, vr, n, v));                                                       \
+    }
+GET_FN(fmi2GetReal, fmi2Real)
+GET_FN(fmi2GetInteger, fmi2Integer)
+GET_FN(fmi2GetBoolean, fmi2Boolean)
+GET_FN(fmi2GetString, fmi2String)
+SET_FN(fmi2SetReal, fmi2Real)
+SET_FN(fmi2SetInteger, fmi2Integer)
+SET_FN(fmi2SetBoolean, fmi2Boolean)
+SET_FN(fmi2SetString, fmi2String)
+#undef GET_FN
+#undef SET_FN
+
+FMI2_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    INSTANCE_OR_ERROR("fmi2GetFMUstate");
+    REQUIRE("fmi2GetFMUstate", BIT(M_INSTANTIATED) | BIT(M_INIT) | BIT(M_INITIALIZED) | BIT(M_TERMINATED));
+    if (!state) return refuse(s, "fmi2GetFMUstate", "FMUstate = NULL");
+    saved_state *old = find_state(s, *state); /* a state of ours to overwrite, else ignored */
+    fmi2FMUstate fresh = NULL;
+    fmi2Status st = track(s, "fmi2GetFMUstate", real.fmi2GetFMUstate(s->real, &fresh));
+    if (st > fmi2Warning) return st;
+    if (old) { /* pythonfmu always makes a new state: release the one being overwritten */
+        fmi2FMUstate gone = old->state;
+        forget_state(s, old);
+        real.fmi2FreeFMUstate(s->real, &gone);
+    }
+    if (remember_state(s, fresh, s->time, s->time_known, s->mode) != 0) {
+        real.fmi2FreeFMUstate(s->real, &fresh);
+        return refuse(s, "fmi2GetFMUstate", "out of memory");
+    }
+    *state = fresh;
+    return st;
+}
+
+#define UNKNOWN_STATE "unknown FMUstate %p (not made by fmi2GetFMUstate or fmi2DeSerializeFMUstate of this " \
+                      "instance, or already freed)"
+
+FMI2_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{
+    INSTANCE_OR_ERROR("fmi2SetFMUstate");
+    REQUIRE("fmi2SetFMUstate", ANY_BUT_FATAL);
+    saved_state *rec = find_state(s, state);
+    if (!rec) return refuse(s, "fmi2SetFMUstate", UNKNOWN_STATE, state);
+    saved_state saved = *rec;
+    fmi2Status st = track(s, "fmi2SetFMUstate", real.fmi2SetFMUstate(s->real, state));
+    if (st <= fmi2Warning) {
+        s->mode = saved.mode;
+        s->time = saved.time;
+        s->time_known = saved.time_known;
+    }
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    INSTANCE_OR_ERROR("fmi2FreeFMUstate");
+    REQUIRE("fmi2FreeFMUstate", ANY_BUT_FATAL);
+    if (!state || !*state) return fmi2OK; /* FMI 2.0: a NULL state is ignored */
+    saved_state *rec = find_state(s, *state);
+    if (!rec) return refuse(s, "fmi2FreeFMUstate", UNKNOWN_STATE, *state);
+    forget_state(s, rec);
+    fmi2Status st = track(s, "fmi2FreeFMUstate", real.fmi2FreeFMUstate(s->real, state));
+    *state = NULL;
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{
+    INSTANCE_OR_ERROR("fmi2SerializedFMUstateSize");
+    REQUIRE("fmi2SerializedFMUstateSize", ANY_BUT_FATAL);
+    if (!find_state(s, state)) return refuse(s, "fmi2SerializedFMUstateSize", UNKNOWN_STATE, state);
+    if (!size) return refuse(s, "fmi2SerializedFMUstateSize", "size = NULL");
+    size_t n = 0;
+    fmi2Status st = track(s, "fmi2SerializedFMUstateSize", real.fmi2SerializedFMUstateSize(s->real, state, &n));
+    if (st <= fmi2Warning) *size = n + STATE_HEADER_SIZE;
+    return st;
+}
+
+FMI2_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
+{
+    INSTANCE_OR_ERROR("fmi2SerializeFMUstate");
+    REQUIRE("fmi2SerializeFMUstate", ANY_BUT_FATAL);
+    saved_state *rec = find_state(s, state);
+    if (!rec) return refuse(s, "fmi2SerializeFMUstate", UNKNOWN_STATE, state);
+    size_t n = 0;
+    fmi2Status st = track(s, "fmi2SerializedFMUstateSize", real.fmi2SerializedFMUstateSize(s->real, state, &n));
+    if (st > fmi2Warning) return st;
+    if (!bytes || size != n + STATE_HEADER_SIZE)
+        return refuse(s, "fmi2SerializeFMUstate", "size = %zu, but fmi2SerializedFMUstateSize gives %zu", size,
+                      n + STATE_HEADER_SIZE);
+    int32_t mode = rec->mode, known = rec->time_known, zero = 0;
+    memcpy(bytes, state_magic, 8);
+    memcpy(bytes + 8, &mode, 4);
+    memcpy(bytes + 12, &known, 4);
+    memcpy(bytes + 16, &rec->time, 8);
+    memcpy(bytes + 24, &zero, 4);
+    memcpy(bytes + 28, &zero, 4);
+    return track(s, "fmi2SerializeFMUstate", real.fmi2SerializeFMUstate(s->real, state, bytes + STATE_HEADER_SIZE, n));
+}
+
+FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                               fmi2FMUstate *state)
+{
+    INSTANCE_OR_ERROR("fmi2DeSerializeFMUstate");
+    REQUIRE("fmi2DeSerializeFMUstate", ANY_BUT_FATAL);
+    if (!bytes || !state) return refuse(s, "fmi2DeSerializeFMUstate", "serializedState or FMUstate is NULL");
+    int32_t mode = M_INITIALIZED, known = 0;
+    double time = 0.0;
+    size_t skip = 0;
+    if (size >= STATE_HEADER_SIZE && memcmp(bytes, state_magic, 8) == 0) {
+        memcpy(&mode, bytes + 8, 4);
+        memcpy(&known, bytes + 12, 4);
+        memcpy(&time, bytes + 16, 8);
+        skip = STATE_HEADER_SIZE;
+        if (mode < M_INSTANTIATED || mode > M_TERMINATED || !isfinite(time))
+            return refuse(s, "fmi2DeSerializeFMUstate", "corrupt state header (state %d, time %.17g)", (int)mode,
+                          time);
+    } /* else: bytes of an FMU without the shim; time taken from the next fmi2DoStep */
+    saved_state *old = find_state(s, *state);
+    fmi2FMUstate fresh = NULL;
+    fmi2Status st = track(s, "fmi2DeSerializeFMUstate", real.fmi2DeSerializeFMUstate(s->real, bytes + skip, size - skip, &fresh));
+    if (st > fmi2Warning) return st;
+    if (old) {
+        fmi2FMUstate gone = old->state;
+        forget_state(s, old);
+        real.fmi2FreeFMUstate(s->real, &gone);
+    }
+    if (remember_state(s, fresh, time, known, mode) != 0) {
+        real.fmi2FreeFMUstate(s->real, &fresh);
+        return refuse(s, "fmi2DeSerializeFMUstate", "out of memory");
+    }
+    *state = fresh;
+    return st;
+}
+
+/* Not supported by pythonfmu (capability flags false): forwarded, the state is unchanged. */
+#define PASS_FN(name, params, args)                          \
+    FMI2_EXPORT fmi2Status name params                       \
+    {                                                        \
+        INSTANCE_OR_ERROR(#name);                            \
+        REQUIRE(#name, ANY_BUT_FATAL);                       \
+        return real.name args;                               \
+    }
+PASS_FN(fmi2GetDirectionalDerivative,
+        (fmi2Component c, const fmi2ValueReference vu[], size_t nu, const fmi2ValueReference vk[], size_t nk,
+         const fmi2Real dvk[], fmi2Real dvu[]),
+        (s->real, vu, nu, vk, nk, dvk, dvu))
+PASS_FN(fmi2SetRealInputDerivatives,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], const fmi2Real v[]),
+        (s->real, vr, n, order, v))
+PASS_FN(fmi2GetRealOutputDerivatives,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], fmi2Real v[]),
+        (s->real, vr, n, order, v))
+PASS_FN(fmi2CancelStep, (fmi2Component c), (s->real))
+PASS_FN(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (s->real, k, v))
+PASS_FN(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (s->real, k, v))
+PASS_FN(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (s->real, k, v))
+PASS_FN(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (s->real, k, v))
+#undef PASS_FN
+
+/* fmi2LastSuccessfulTime is the shim's own time; the rest goes to pythonfmu. */
+FMI2_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{
+    INSTANCE_OR_ERROR("fmi2GetRealStatus");
+    REQUIRE("fmi2GetRealStatus", ANY_BUT_FATAL);
+    if (k == fmi2LastSuccessfulTime && v && s->time_known) {
+        *v = s->time;
+        return fmi2OK;
+    }
+    return real.fmi2GetRealStatus(s->real, k, v);
+}

@@ -2,15 +2,22 @@
  * Minimal FMI 2.0 co-simulation host in plain C: dlopens the binary of an
  * unzipped FMU and steps it.  Used by tests/test_native_host.py.
  *
- * usage: fmi2_host UNZIPPED_DIR MODEL_IDENTIFIER GUID STEP_SIZE N_STEPS OUT...
+ * usage: fmi2_host [--set VR[:i]=VALUE]... [--ramp VR=RATE]... [--t0 T0]
+ *                  UNZIPPED_DIR MODEL_IDENTIFIER GUID STEP_SIZE N_STEPS OUT...
+ *   --set sets a Real (VR=VALUE) or an Integer (VR:i=VALUE) in the initialization
+ *   mode (inputs keep their value, parameters take it as start value), in the
+ *   order given; --ramp sets the Real input VR to VALUE + RATE * t before the
+ *   step from t (VALUE from its --set, else 0); --t0 is the start time (default 0).
  *   OUT is name=vr (a Real) or name=vr:i (an Integer).
+ *   Step k goes from t0 + k*h (computed, not accumulated).
  * stdout: a header line "# t name...", then one line "t v1 v2 ..." per step
  *         (after the step; %.17g for every number).
  * stderr: every message of the FMU's logger.
  * exit:   0 ok, 1 usage, 2 dlopen/dlsym failed, 3 fmi2Instantiate returned
  *         NULL, 4 another FMI call failed.
  *
- * Build: cc -O2 -o fmi2_host fmi2_host.c -ldl   [-DFMI2_HOST_NO_DLCLOSE]
+ * Build: cc -O2 -ffp-contract=off -o fmi2_host fmi2_host.c -ldl   [-DFMI2_HOST_NO_DLCLOSE]
+ * (no fused multiply-add, so the ramp matches Python's arithmetic bit for bit)
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -49,6 +56,18 @@ typedef fmi2Status (*fComp)(fmi2Component);
 typedef fmi2Status (*fDoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
 typedef fmi2Status (*fGetReal)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
 typedef fmi2Status (*fGetInt)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Integer *);
+typedef fmi2Status (*fSetReal)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2Real *);
+typedef fmi2Status (*fSetInt)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2Integer *);
+
+struct setting {
+    fmi2ValueReference vr;
+    int is_int;
+    double value;
+};
+struct ramp {
+    fmi2ValueReference vr;
+    double base, rate;
+};
 
 static const char *status_name(fmi2Status s)
 {
@@ -91,8 +110,42 @@ static void *sym(void *lib, const char *name)
 
 int main(int argc, char **argv)
 {
+    const char *prog = argv[0];
+    struct setting *settings = calloc(argc, sizeof *settings);
+    struct ramp *ramps = calloc(argc, sizeof *ramps);
+    int nset = 0, nramp = 0;
+    double t0 = 0.0;
+    while (argc > 2 && strncmp(argv[1], "--", 2) == 0) {
+        if (strcmp(argv[1], "--set") == 0) {
+            char *end;
+            settings[nset].vr = (fmi2ValueReference)strtoul(argv[2], &end, 10);
+            settings[nset].is_int = strncmp(end, ":i", 2) == 0;
+            if (settings[nset].is_int) end += 2;
+            if (end == argv[2] || *end != '=') {
+                fprintf(stderr, "fmi2_host: bad --set %s (VR=VALUE or VR:i=VALUE)\n", argv[2]);
+                return 1;
+            }
+            settings[nset++].value = strtod(end + 1, NULL);
+        } else if (strcmp(argv[1], "--ramp") == 0) {
+            char *end;
+            ramps[nramp].vr = (fmi2ValueReference)strtoul(argv[2], &end, 10);
+            if (end == argv[2] || *end != '=') {
+                fprintf(stderr, "fmi2_host: bad --ramp %s (VR=RATE)\n", argv[2]);
+                return 1;
+            }
+            ramps[nramp++].rate = strtod(end + 1, NULL);
+        } else if (strcmp(argv[1], "--t0") == 0) {
+            t0 = strtod(argv[2], NULL);
+        } else {
+            fprintf(stderr, "fmi2_host: unknown option %s\n", argv[1]);
+            return 1;
+        }
+        argv += 2;
+        argc -= 2;
+    }
     if (argc < 6) {
-        fprintf(stderr, "usage: %s DIR MODEL_IDENTIFIER GUID STEP N_STEPS [name=vr[:i]]...\n", argv[0]);
+        fprintf(stderr, "usage: %s [--set VR[:i]=VALUE]... [--t0 T0] DIR MODEL_IDENTIFIER GUID STEP N_STEPS "
+                "[name=vr[:i]]...\n", prog);
         return 1;
     }
     const char *dir = argv[1], *mid = argv[2], *guid = argv[3];
@@ -136,6 +189,8 @@ int main(int argc, char **argv)
     fDoStep doStep = (fDoStep)sym(lib, "fmi2DoStep");
     fGetReal getReal = (fGetReal)sym(lib, "fmi2GetReal");
     fGetInt getInteger = (fGetInt)sym(lib, "fmi2GetInteger");
+    fSetReal setReal = (fSetReal)sym(lib, "fmi2SetReal");
+    fSetInt setInteger = (fSetInt)sym(lib, "fmi2SetInteger");
 
     fprintf(stderr, "fmi2_host: version %s, types platform %s\n", getVersion(), getPlatform());
 
@@ -145,17 +200,32 @@ int main(int argc, char **argv)
         fprintf(stderr, "fmi2_host: fmi2Instantiate returned NULL\n");
         return 3;
     }
-    CHECK(setup(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");
+    CHECK(setup(c, 0, 0.0, t0, 0, 0.0), "fmi2SetupExperiment");
     CHECK(enterInit(c), "fmi2EnterInitializationMode");
+    for (int i = 0; i < nset; i++) {
+        if (settings[i].is_int) {
+            fmi2Integer v = (fmi2Integer)settings[i].value;
+            CHECK(setInteger(c, &settings[i].vr, 1, &v), "fmi2SetInteger");
+        } else {
+            CHECK(setReal(c, &settings[i].vr, 1, &settings[i].value), "fmi2SetReal");
+        }
+    }
     CHECK(exitInit(c), "fmi2ExitInitializationMode");
+    for (int j = 0; j < nramp; j++) /* the base value: the last --set of that VR */
+        for (int i = 0; i < nset; i++)
+            if (!settings[i].is_int && settings[i].vr == ramps[j].vr) ramps[j].base = settings[i].value;
 
     printf("# t");
     for (int i = 0; i < nout; i++) printf(" %s", names[i]);
     printf("\n");
     for (long k = 0; k < n; k++) {
-        double t = (double)k * h;
+        double t = t0 + (double)k * h;
+        for (int j = 0; j < nramp; j++) {
+            fmi2Real v = ramps[j].base + ramps[j].rate * t;
+            CHECK(setReal(c, &ramps[j].vr, 1, &v), "fmi2SetReal");
+        }
         CHECK(doStep(c, t, h, 1), "fmi2DoStep");
-        printf("%.17g", (double)(k + 1) * h);
+        printf("%.17g", t0 + (double)(k + 1) * h);
         for (int i = 0; i < nout; i++) {
             if (is_int[i]) {
                 fmi2Integer v;
