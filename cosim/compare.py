@@ -1,0 +1,488 @@
+"""``puma-cosim compare``: the reproduction of the paper's section 5, with tables and figures.
+
+What it runs:
+
+1. **Scenarios A and B** through the real FMUs (``cosim.master``), one co-simulation per
+   controller variant (:data:`VARIANTS`): the adaptive fuzzy controller with the project's
+   parameter set (``tuned``), the same with the paper-literal set, the fuzzy controller
+   with fixed scaling factors, and the designed PD. Per run: RMS, maximum and
+   steady-state (last 0.5 s) task-space error, peak voltage, electric energy, and in B the
+   recovery time after the pulse (last time after the pulse's end with an error above
+   1 mm); the run's figures (the paper's Figs. 7-11, 13-15) in a subfolder.
+2. **Convergence** against the monolithic reference (``cosim.reference.monolithic``): the
+   largest wrist-centre distance over the 1 ms samples, for h = 1e-3 ... 5e-5 s, Jacobi and
+   Gauss-Seidel, FMU co-simulations of the fixed controllers, with the observed orders.
+3. **Study** (in process, ``cosim.reference.simulate``, identical samples to the FMU path):
+   one-at-a-time variations of the tuned set (universe, thresholds, rate, bound, step,
+   algorithm) in A and B: the data behind the defaults.
+4. **PD design** report (``cosim.pd_design``).
+
+Writes ``OUT/compare.json``, ``OUT/tables.md``, comparison figures ``OUT/*.png`` and the
+runs under ``OUT/<scenario>-<variant>/``. With ``docs=True`` it also rewrites the tables
+between the ``<!-- BEGIN compare:KEY -->`` / ``<!-- END compare:KEY -->`` markers of
+docs/reproduction.md and the figures in docs/figures/reproduction/.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics, scenarios
+
+ROOT = Path(__file__).resolve().parent.parent
+DOC = ROOT / "docs" / "reproduction.md"
+DOC_FIGURES = ROOT / "docs" / "figures" / "reproduction"
+RECOVERY_LEVEL = 1e-3          # m, the goal's "back under 1 mm"
+CONVERGENCE_STEPS = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A controller variant of the comparison."""
+
+    key: str
+    controller: str          # scenarios.CONTROLLERS
+    params: str              # scenarios.VARIANTS
+    label: str
+
+
+VARIANTS = (
+    Variant("fuzzy", "fuzzy", "tuned", "adaptive fuzzy (tuned set)"),
+    Variant("fuzzy-paper", "fuzzy", "paper-literal", "adaptive fuzzy (paper-literal set)"),
+    Variant("fuzzy-fixed", "fuzzy-fixed", "tuned", "fuzzy, fixed scaling (tuned w)"),
+    Variant("pd", "pd", "tuned", "PD (designed gains)"),
+)
+QUICK_VARIANTS = ("fuzzy", "pd")
+
+
+# --------------------------------------------------------------------------- FMU runs
+_FMU_DIR: list[Path] = []
+
+
+def fmu_dir() -> Path:
+    """The built FMUs, resolved once per process (a concurrent edit of the sources must
+    not rebuild them in the middle of a comparison)."""
+    from . import build
+
+    if not _FMU_DIR:
+        _FMU_DIR.append(build.cached_fmus())
+    return _FMU_DIR[0]
+
+
+def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: float,
+             algorithm: str = "jacobi", out: Path | None = None,
+             interval_s: float = 1e-3) -> tuple[np.ndarray, dict]:
+    """One co-simulation of a built-in scenario through the FMUs; (results, run facts)."""
+    import tempfile
+
+    from . import master, recorder
+
+    spec = scenarios.scenario(scenario, controller, variant)
+    system = scenarios.system(spec, fmu_dir())
+    tmp = None
+    if out is None:
+        tmp = tempfile.TemporaryDirectory()
+        out = Path(tmp.name)
+    out.mkdir(parents=True, exist_ok=True)
+    sim = master.Simulation(system, step=step, stop=stop, algorithm=algorithm)
+    sim.observers += (recorder.Recorder(out / "results.csv",
+                                        interval=max(1, round(interval_s / step))),)
+    started = time.perf_counter()
+    try:
+        result = sim.run()
+    finally:
+        sim.close()
+    facts = {"status": str(result.status), "message": result.message,
+             "time_reached_s": sim.time, "wall_time_s": time.perf_counter() - started}
+    data = recorder.read_results(out / "results.csv")
+    if tmp is not None:
+        tmp.cleanup()
+    return data, facts
+
+
+def recovery_time(data: np.ndarray, pulse_end: float, level: float = RECOVERY_LEVEL) -> float:
+    """Time after ``pulse_end`` [s] until the task error stays below ``level`` [m]
+    (0 if it never exceeds it after the pulse, inf if it is still above at the end)."""
+    err = metrics.task_space_error(data)
+    t = data["time"]
+    after = t >= pulse_end - 1e-12
+    above = after & (err > level)
+    if not above.any():
+        return 0.0
+    last = t[above].max()
+    return math.inf if last >= t[-1] - 1e-12 else float(last - pulse_end)
+
+
+def scaling_facts(data: np.ndarray, a0: float) -> dict:
+    """Per joint: largest scale reached, first time it grew, number of resets; for B the
+    scale just before and after the pulse start."""
+    out = {}
+    t = data["time"]
+    for k in (1, 2, 3):
+        name = f"controller.scale[{k}]"
+        if name not in data.dtype.names:
+            return {}
+        s = data[name]
+        grown = s > a0 * (1 + 1e-9)
+        resets = int(np.sum((s[1:] <= a0 * (1 + 1e-9)) & grown[:-1]))
+        out[f"joint{k}"] = {"max": float(s.max()),
+                            "first_growth_s": float(t[grown][0]) if grown.any() else None,
+                            "resets": resets,
+                            "final": float(s[-1])}
+    return out
+
+
+def _row(data: np.ndarray, facts: dict, scenario: str, variant: Variant) -> dict:
+    m = metrics.tracking_metrics(data)
+    row = {"scenario": scenario, "variant": variant.key, "label": variant.label,
+           **{k: m.get(k) for k in ("rms_error_m", "max_error_m", "steady_state_max_error_m",
+                                    "steady_state_rms_error_m", "peak_voltage_V",
+                                    "electric_energy_J")},
+           "status": facts["status"], "time_reached_s": facts["time_reached_s"]}
+    if scenario == "paper-b":
+        row["recovery_s"] = recovery_time(data, 1.3)
+    a0 = 10.0
+    row["scaling"] = scaling_facts(data, a0) if variant.controller == "fuzzy" else {}
+    return row
+
+
+# --------------------------------------------------------------------------- convergence
+def convergence(steps=CONVERGENCE_STEPS, controllers=("pd", "fuzzy-fixed"),
+                scenario: str = "paper-a", stop: float | None = None,
+                rtol: float = 1e-10, atol: float = 1e-12) -> dict:
+    """Co-simulation error against the monolithic reference as a function of h."""
+    from . import reference
+
+    out = {}
+    for ctrl in controllers:
+        lp = reference.loop(scenario, ctrl)
+        t0 = time.perf_counter()
+        ref = reference.monolithic(lp, stop=stop, rtol=rtol, atol=atol)
+        entry = {"reference_wall_s": time.perf_counter() - t0, "reference_nfev": ref.nfev}
+        for alg in reference.ALGORITHMS:
+            errs = []
+            for h in steps:
+                data, facts = run_fmus(scenario, ctrl, scenarios.DEFAULT_VARIANT, h,
+                                       stop or lp.stop, alg)
+                ok = facts["status"] == "ok" and np.all(np.isfinite(
+                    data["plant.pos[1]"]))
+                errs.append(reference.cosim_error(data, ref)["max_m"] if ok else math.inf)
+            finite = [(h, e) for h, e in zip(steps, errs) if math.isfinite(e)]
+            local, slope = (reference.observed_orders(*zip(*finite))
+                            if len(finite) > 1 else ([], math.nan))
+            entry[alg] = {"steps": list(steps), "max_error_m": errs, "local_orders": local,
+                          "order": slope}
+        out[ctrl] = entry
+    return out
+
+
+# --------------------------------------------------------------------------- study
+STUDY = (
+    # (label, overrides relative to the tuned set, step, algorithm)
+    ("tuned (default)", {}, 1e-4, "jacobi"),
+    ("w = 1 (paper)", {"controller.mf_width": 1.0}, 1e-4, "jacobi"),
+    ("w = 0.1", {"controller.mf_width": 0.1}, 1e-4, "jacobi"),
+    ("paper thresholds", {f"controller.threshold[{k + 1}]": t for k, t in
+                          enumerate(scenarios._PAPER_THRESHOLD)}, 1e-4, "jacobi"),
+    ("thresholds 10 x paper", {f"controller.threshold[{k + 1}]": 10 * t for k, t in
+                               enumerate(scenarios._PAPER_THRESHOLD)}, 1e-4, "jacobi"),
+    ("rate 5 1/s", {"controller.rate": 5.0}, 1e-4, "jacobi"),
+    ("rate 20 1/s", {"controller.rate": 20.0}, 1e-4, "jacobi"),
+    ("bound 30", {"controller.scale_max": 30.0}, 1e-4, "jacobi"),
+    ("bound 300", {"controller.scale_max": 300.0}, 1e-4, "jacobi"),
+    ("Gauss-Seidel", {}, 1e-4, "gauss-seidel"),
+    ("h = 1 ms", {}, 1e-3, "jacobi"),
+    ("h = 1 ms, Gauss-Seidel", {}, 1e-3, "gauss-seidel"),
+    ("h = 0.5 ms", {}, 5e-4, "jacobi"),
+    ("h = 0.05 ms", {}, 5e-5, "jacobi"),
+    ("paper model back-EMF Kb/r^2 (w = 1, paper set)",
+     {"controller.mf_width": 1.0, "controller.rate": 5.0, "controller.scale_max": 30.0,
+      **{f"controller.threshold[{k + 1}]": t for k, t in enumerate(scenarios._PAPER_THRESHOLD)},
+      **{f"plant.Kb[{k + 1}]": 0.19 / r ** 2 for k, r in enumerate((62.55, 107.81, 53.15))}},
+     1e-4, "jacobi"),
+)
+
+
+def study(stop: float | None = None) -> list[dict]:
+    """In-process variations of the tuned set in A and B (the data behind the defaults)."""
+    from . import reference
+
+    rows = []
+    for label, overrides, h, alg in STUDY:
+        row = {"label": label, "step_s": h, "algorithm": alg}
+        for scen in ("paper-a", "paper-b"):
+            data = reference.simulate(reference.loop(scen, "fuzzy", overrides), step=h,
+                                      algorithm=alg, stop=stop)
+            m = metrics.tracking_metrics(data)
+            key = scen[-1]
+            row[f"{key}_ss_mm"] = 1e3 * m["steady_state_max_error_m"]
+            row[f"{key}_energy_J"] = m["electric_energy_J"]
+            if scen == "paper-b":
+                row["b_recovery_s"] = recovery_time(data, 1.3)
+            row[f"{key}_final_scale"] = [float(data[f"controller.scale[{k}]"][-1])
+                                         for k in (1, 2, 3)]
+        rows.append(row)
+    return rows
+
+
+# --------------------------------------------------------------------------- tables
+def _mm(x):
+    return "-" if x is None else f"{1e3 * x:.3f}"
+
+
+def results_table(rows: list[dict], scenario: str) -> str:
+    lines = ["| controller | RMS error [mm] | max error [mm] | steady-state max [mm] "
+             "| steady-state RMS [mm] | peak voltage [V] | electric energy [J] |"
+             + (" recovery after pulse [s] |" if scenario == "paper-b" else ""),
+             "|---|---|---|---|---|---|---|" + ("---|" if scenario == "paper-b" else "")]
+    for r in rows:
+        if r["scenario"] != scenario:
+            continue
+        cells = [r["label"], _mm(r["rms_error_m"]), _mm(r["max_error_m"]),
+                 _mm(r["steady_state_max_error_m"]), _mm(r["steady_state_rms_error_m"]),
+                 f"{r['peak_voltage_V']:.4g}", f"{r['electric_energy_J']:.4g}"]
+        if scenario == "paper-b":
+            cells.append(f"{r['recovery_s']:.3f}")
+        if r["status"] != "ok":
+            cells[0] += f" (stopped: {r['status']} at {r['time_reached_s']:.4f} s)"
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def scaling_table(rows: list[dict]) -> str:
+    lines = ["| scenario | controller | joint | largest A | first growth [s] | resets "
+             "| A at the end |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        for j, s in (r.get("scaling") or {}).items():
+            fg = "never" if s["first_growth_s"] is None else f"{s['first_growth_s']:.3f}"
+            lines.append(f"| {r['scenario'][-1].upper()} | {r['label']} | {j[-1]} | "
+                         f"{s['max']:.1f} | {fg} | {s['resets']} | {s['final']:.1f} |")
+    return "\n".join(lines)
+
+
+def convergence_table(conv: dict) -> str:
+    steps = None
+    lines = []
+    for ctrl, entry in conv.items():
+        for alg in ("jacobi", "gauss-seidel"):
+            e = entry[alg]
+            if steps is None:
+                steps = e["steps"]
+                lines = ["| controller | algorithm | " + " | ".join(
+                    f"h = {h:g} s" for h in steps) + " | local orders | fitted order |",
+                    "|---|---|" + "---|" * (len(steps) + 2)]
+            cells = ["diverged" if not math.isfinite(x) else f"{1e3 * x:.4g} mm"
+                     for x in e["max_error_m"]]
+            lines.append(f"| {ctrl} | {alg} | " + " | ".join(cells) + " | "
+                         + ", ".join(f"{o:.2f}" for o in e["local_orders"])
+                         + f" | {e['order']:.2f} |")
+    return "\n".join(lines)
+
+
+def study_table(rows: list[dict]) -> str:
+    lines = ["| variation of the tuned set | h [s] | algorithm | A: steady-state max [mm] "
+             "| A: energy [J] | B: steady-state max [mm] | B: recovery [s] | B: energy [J] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['label']} | {r['step_s']:g} | {r['algorithm']} | "
+                     f"{r['a_ss_mm']:.3f} | {r['a_energy_J']:.0f} | {r['b_ss_mm']:.3f} | "
+                     f"{r['b_recovery_s']:.3f} | {r['b_energy_J']:.0f} |")
+    return "\n".join(lines)
+
+
+def variants_table() -> str:
+    lines = ["| set | parameters of the fuzzy controller |", "|---|---|"]
+    for name, values in scenarios.VARIANTS.items():
+        text = ", ".join(f"{k} = {v:.5g}" for k, v in values.items()) or (
+            "the FMU defaults: A0 = 10, Ku = 5, w = 1, thresholds 7.9858e-4, 3.7101e-4, "
+            "9.3099e-4 rad, rate 5 1/s, bound 30")
+        lines.append(f"| `{name}`{' (default)' if name == scenarios.DEFAULT_VARIANT else ''}"
+                     f" | {text} |")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def comparison_figures(runs: dict, out: Path, dpi: int = 80) -> list[Path]:
+    """Task error of every variant, scaling factors of the adaptive runs, paths, pulse."""
+    plt = _plt()
+    written = []
+    for scen in ("paper-a", "paper-b"):
+        keyed = {k: d for (s, k), d in runs.items() if s == scen}
+        if not keyed:
+            continue
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+        for k, d in keyed.items():
+            e = metrics.task_space_error(d)
+            ax.semilogy(d["time"], np.maximum(e, 1e-7) * 1e3, lw=1, label=k)
+        ax.axhline(0.2, color="k", ls=":", lw=0.8, label="0.2 mm (paper)")
+        if scen == "paper-b":
+            ax.axvspan(1.2, 1.3, color="C7", alpha=0.25, label="5 mm pulse on x (Fig. 12)")
+        ax.set(xlabel="time [s]", ylabel="task-space error [mm]",
+               title=f"{scen}: task-space error (paper Fig. {8 if scen == 'paper-a' else 14})")
+        ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        path = out / f"{scen}_task_error.png"
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        written.append(path)
+
+        fig = plt.figure(figsize=(6, 4.6))
+        ax3 = fig.add_subplot(projection="3d")
+        first = next(iter(keyed.values()))
+        ax3.plot(*[first[f"trajectory.pos_ref[{k}]"] for k in (1, 2, 3)], "k--", lw=1,
+                 label="reference")
+        for k in ("fuzzy", "fuzzy-paper"):
+            if k in keyed:
+                ax3.plot(*[keyed[k][f"plant.pos[{j}]"] for j in (1, 2, 3)], lw=1, label=k)
+        ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
+                title=f"{scen}: wrist centre path (Fig. {7 if scen == 'paper-a' else 13})")
+        ax3.legend(fontsize=7)
+        path = out / f"{scen}_path.png"
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        written.append(path)
+
+        if "fuzzy" in keyed:
+            d = keyed["fuzzy"]
+            fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+            for j, ax in zip((1, 2, 3), axes):
+                ax.plot(d["time"], np.abs(d[f"controller.dq_err[{j}]"]), "C0", lw=0.8)
+                ax.set_yscale("log")
+                ax.set_ylabel(f"|dq{j}| [rad]", color="C0")
+                right = ax.twinx()
+                right.plot(d["time"], d[f"controller.scale[{j}]"], "C3", lw=1)
+                right.set_ylabel("A", color="C3")
+            axes[0].set_title(f"{scen}: scaling factors and joint errors, tuned set "
+                              f"(Figs. {'9-11' if scen == 'paper-a' else '15'})")
+            axes[-1].set_xlabel("time [s]")
+            fig.tight_layout()
+            path = out / f"{scen}_scaling.png"
+            fig.savefig(path, dpi=dpi)
+            plt.close(fig)
+            written.append(path)
+    return written
+
+
+def convergence_figure(conv: dict, out: Path, dpi: int = 80) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, (ctrl, entry) in enumerate(conv.items()):
+        for alg, ls in (("jacobi", "-"), ("gauss-seidel", "--")):
+            e = entry[alg]
+            hs = [h for h, x in zip(e["steps"], e["max_error_m"]) if math.isfinite(x)]
+            xs = [x for x in e["max_error_m"] if math.isfinite(x)]
+            ax.loglog(hs, np.array(xs) * 1e3, ls, marker="o", ms=3, color=f"C{i}",
+                      label=f"{ctrl} {alg} (order {e['order']:.2f})")
+    hs = np.array(CONVERGENCE_STEPS)
+    ax.loglog(hs, hs / hs[0] * 10, "k:", lw=0.8, label="slope 1")
+    ax.set(xlabel="communication step h [s]", ylabel="max |pos - reference| [mm]",
+           title="co-simulation against the monolithic reference (scenario A)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "convergence.png"
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------- docs
+def replace_blocks(text: str, blocks: dict[str, str]) -> str:
+    """Replace the text between ``<!-- BEGIN compare:KEY -->`` and ``<!-- END compare:KEY -->``."""
+    for key, body in blocks.items():
+        begin, end = f"<!-- BEGIN compare:{key} -->", f"<!-- END compare:{key} -->"
+        i, j = text.find(begin), text.find(end)
+        if i < 0 or j < i:
+            continue
+        text = text[:i + len(begin)] + "\n" + body.rstrip() + "\n" + text[j:]
+    return text
+
+
+# --------------------------------------------------------------------------- main
+def compare(out: Path = Path("results/compare"), quick: bool = False, stop: float | None = None,
+            step: float | None = None, variants=None, docs: bool = False,
+            log=print) -> dict:
+    """Run everything (module docstring); returns the data written to compare.json."""
+    from . import pd_design
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    step = step or scenarios.DEFAULT_STEP
+    stop = stop or (0.2 if quick else scenarios.STOP_TIME)
+    keys = variants or (QUICK_VARIANTS if quick else tuple(v.key for v in VARIANTS))
+    chosen = [v for v in VARIANTS if v.key in keys]
+    if len(chosen) != len(keys):
+        unknown = set(keys) - {v.key for v in VARIANTS}
+        raise KeyError(f"unknown variant(s) {sorted(unknown)}; "
+                       f"one of {', '.join(v.key for v in VARIANTS)}")
+    rows, runs = [], {}
+    from . import plots
+    for scen in ("paper-a", "paper-b"):
+        for v in chosen:
+            sub = out / f"{scen}-{v.key}"
+            log(f"co-simulating {scen} with {v.label} (h = {step:g} s, {stop:g} s)")
+            data, facts = run_fmus(scen, v.controller, v.params, step, stop, out=sub)
+            plots.write_figures(data, sub, f"{scen} {v.key}")
+            runs[(scen, v.key)] = data
+            rows.append(_row(data, facts, scen, v))
+    result = {"step_s": step, "stop_s": stop, "quick": quick, "runs": rows,
+              "variants": scenarios.VARIANTS}
+    tables = {"variants": variants_table(), "scenario-a": results_table(rows, "paper-a"),
+              "scenario-b": results_table(rows, "paper-b"), "scaling": scaling_table(rows)}
+    figures = comparison_figures(runs, out)
+    text, designs = pd_design.run(out / "pd-design", figures=not quick)
+    tables["pd-design"] = text.split("\n", 2)[2].strip()
+    result["pd_design"] = [{"joint": d.joint, "Kp": d.Kp, "Kd": d.Kd,
+                            "continuous": d.continuous, "sampled": d.sampled,
+                            "kmax": d.kmax} for d in designs]
+    if not quick:
+        figures += [out / "pd-design" / n for n in
+                    ("pd_bode.png", "pd_step.png", "pd_gain_limit.png")]
+        log("convergence against the monolithic reference")
+        conv = convergence()
+        result["convergence"] = conv
+        tables["convergence"] = convergence_table(conv)
+        figures.append(convergence_figure(conv, out))
+        log("parameter study (in process)")
+        st = study()
+        result["study"] = st
+        tables["study"] = study_table(st)
+    md = ["# puma-cosim compare", "", f"h = {step:g} s, stop {stop:g} s, Jacobi", ""]
+    for key, body in tables.items():
+        md += [f"## {key}", "", body, ""]
+    (out / "tables.md").write_text("\n".join(md))
+    (out / "compare.json").write_text(json.dumps(result, indent=2, default=_json) + "\n")
+    if docs:
+        if quick:
+            raise ValueError("--docs needs the full comparison (not --quick)")
+        DOC_FIGURES.mkdir(parents=True, exist_ok=True)
+        for path in figures:
+            shutil.copyfile(path, DOC_FIGURES / path.name)
+        if DOC.exists():
+            DOC.write_text(replace_blocks(DOC.read_text(), tables))
+    result["tables"] = tables
+    result["figures"] = [str(p) for p in figures]
+    return result
+
+
+def _json(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, complex):
+        return [x.real, x.imag]
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    return str(x)
