@@ -141,9 +141,16 @@ class FuzzyControllerParams:
 class PDControllerParams:
     """Parameters of the task-space PD controller (FMU ``PDController``).
 
-    Defaults are the small-signal gains of the fuzzy controller with the
-    initial scaling (A = 10, Ku = 5, w = 1): Kp = Ku A (9 + 9/w),
-    Kd = Ku A (1 + 3/w) (docs/controller.md).
+    Defaults are the per-joint design of ``cosim.pd_design`` (``puma-cosim
+    design-pd``, docs/reproduction.md): decoupled joint model at the circle's
+    operating point, dominant closed-loop pole pair of damping 0.7 and the
+    largest Kp that damping allows (the loop's pole sum is fixed at
+    -(Ra/La + b/J) by the motor), rounded to 3 significant digits. Sampled
+    margins at h = 1e-4 s with Jacobi's one-step delay: gain margin >= 33 dB,
+    phase margin >= 55 deg; stable up to h = 2 ms under either algorithm.
+    The fuzzy controller's small-signal gains at A = 10 (Kp = Ku A (9 + 9/w)
+    = 900, Kd = Ku A (1 + 3/w) = 200) were the former defaults; their Kd is
+    7-30 times larger, which is what makes them diverge under Jacobi at 1 ms.
 
     Parameters
     ----------
@@ -156,8 +163,8 @@ class PDControllerParams:
     singularity : SingularityParams
     """
 
-    Kp: Vec3 = (900.0, 900.0, 900.0)
-    Kd: Vec3 = (200.0, 200.0, 200.0)
+    Kp: Vec3 = (2390.0, 1960.0, 932.0)
+    Kd: Vec3 = (29.9, 13.7, 5.85)
     dh: DHParams = field(default_factory=DHParams)
     singularity: SingularityParams = field(default_factory=SingularityParams)
 
@@ -202,13 +209,18 @@ class _Controller:
         pos_dist : 3 floats
             Additive measurement disturbance on ``pos`` [m].
         """
-        bad = find_bad_input(pos_ref, vel_ref, pos, vel, q, pos_dist)
-        if bad is not None:
-            return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
+        # one sum is finite when every input is (a finite sum can overflow: then search)
+        if not math.isfinite(sum(pos_ref) + sum(vel_ref) + sum(pos) + sum(vel) + sum(q)
+                             + sum(pos_dist)):
+            bad = find_bad_input(pos_ref, vel_ref, pos, vel, q, pos_dist)
+            if bad is not None:
+                return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
         dx, dxdot = _errors(pos_ref, vel_ref, pos, vel, pos_dist)
         dq, ddq, damped = joint_errors(q, dx, dxdot, self.params.dh, self.params.singularity)
         out = self._compute(dq, ddq, damped)
-        if not _finite(out.v, out.dq_err):
+        v, e = out.v, out.dq_err
+        if (not math.isfinite(v[0] + v[1] + v[2] + e[0] + e[1] + e[2])
+                and not _finite(out.v, out.dq_err)):
             return self.last_output._replace(bad_input="inputs (overflow)",
                                              bad_value=math.inf)
         return out

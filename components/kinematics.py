@@ -58,8 +58,10 @@ def jacobian(q: Vec3, dh: DHParams) -> Mat3:
 
 def wrist_velocity(q: Vec3, dq: Vec3, dh: DHParams) -> Vec3:
     """Wrist centre velocity J(q) dq [m/s]."""
-    j = jacobian(q, dh)
-    return tuple(row[0] * dq[0] + row[1] * dq[1] + row[2] * dq[2] for row in j)
+    (j0, j1, j2), (j3, j4, j5), (j6, j7, j8) = jacobian(q, dh)
+    w1, w2, w3 = dq
+    return (j0 * w1 + j1 * w2 + j2 * w3, j3 * w1 + j4 * w2 + j5 * w3,
+            j6 * w1 + j7 * w2 + j8 * w3)
 
 
 def shoulder_radius(q: Vec3, dh: DHParams) -> float:

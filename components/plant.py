@@ -235,3 +235,148 @@ def power(x: Sequence[float], u: Sequence[float], p: PlantParams) -> Power:
                  sum(a * b for a, b in zip(tau, dq)),
                  sum((km - kb) * r * w * c
                      for km, kb, r, w, c in zip(mo.Km, mo.Kb, mo.gear, dq, i)))
+
+
+def stepper(p: PlantParams):
+    """``step(t, x, h, u, substeps)``: :func:`integrators.integrate` of :func:`derivatives`.
+
+    The same RK4 communication step, bit for bit: the right-hand side of
+    :func:`derivatives` and :func:`dynamics.terms` written out once with the
+    constants of ``p`` bound, every floating-point operation in the same order
+    (the plant FMU's inner loop; ``tests/test_plant.py`` checks the equality).
+    A step that meets a non-finite value, a math error or the optional Coulomb
+    term is redone by the reference path, which raises :class:`NonFiniteError`
+    exactly as before.
+    """
+    from .integrators import integrate
+
+    k = constants(p)
+    if k.coulomb:
+        return lambda t, x, h, u, substeps=1: integrate(derivatives, t, x, h, u, p, substeps)
+    (p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14,
+     p15, p16, p17, p18, p19, p20, p21) = k.model.d_coef
+    v0, va, vb, vc, vd = k.model.v_coef
+    jr1, jr2_, jr3 = k.jr2
+    br1, br2_, br3 = k.br2
+    rk1, rk2, rk3 = k.rkm
+    ra1, ra2, ra3 = k.ra
+    il1, il2, il3 = k.inv_la
+    kb1, kb2, kb3 = k.kbr
+    cos, sin, isfinite = math.cos, math.sin, math.isfinite
+
+    def rhs(q2, q3, dq1, dq2, dq3, i1, i2, i3, v1, v2, v3, e1, e2, e3):
+        # dynamics.terms
+        c2, s2, c3, s3 = cos(q2), sin(q2), cos(q3), sin(q3)
+        c23 = c2 * c3 - s2 * s3
+        s23 = s2 * c3 + c2 * s3
+        ca, sa = c2 * c2 - s2 * s2, 2.0 * s2 * c2
+        cb, sb = c23 * c23 - s23 * s23, 2.0 * s23 * c23
+        cc, sc = c2 * c23 - s2 * s23, s2 * c23 + c2 * s23
+        d12 = p9 * c2 + p10 * s2 + p11 * c23 + p12 * s23
+        d13 = p13 * c23 + p14 * s23
+        t5, t7 = p6 * cb - p5 * sb, p8 * cc - p7 * sc
+        t12 = p12 * c23 - p11 * s23
+        t13 = p14 * c23 - p13 * s23
+        a11 = 2.0 * (p4 * ca - p3 * sa + t5 + t7)
+        b11 = p2 * c3 - p1 * s3 + 2.0 * t5 + t7
+        a12 = p10 * c2 - p9 * s2 + t12
+        b22 = p17 * c3 - p16 * s3
+        b23 = p20 * c3 - p19 * s3
+        e11 = a11 * dq2 + b11 * dq3
+        e12 = a12 * dq2 + t12 * dq3
+        e13 = t13 * (dq2 + dq3)
+        e22 = b22 * dq3
+        e23 = b23 * dq3
+        g3 = vd * c23 - vc * s23
+        d0 = (p0 + p1 * c3 + p2 * s3 + p3 * ca + p4 * sa + p5 * cb + p6 * sb + p7 * cc
+              + p8 * sc)
+        d3 = p15 + p16 * c3 + p17 * s3
+        d4 = p18 + p19 * c3 + p20 * s3
+        cq1 = e11 * dq1 + e12 * dq2 + e13 * dq3
+        cq2 = (e12 * dq1 + e22 * dq2 + e23 * dq3
+               - (0.5 * a11 * dq1 + a12 * dq2 + t13 * dq3) * dq1)
+        cq3 = (e13 * dq1 + e23 * dq2
+               - (0.5 * b11 * dq1 * dq1 + (t12 * dq1 + b23 * dq3) * dq2
+                  + t13 * dq1 * dq3 + 0.5 * b22 * dq2 * dq2))
+        g2 = vb * c2 - va * s2 + g3
+        # derivatives
+        b1 = rk1 * i1 + e1 - cq1 - 0.0 - br1 * dq1
+        b2 = rk2 * i2 + e2 - cq2 - g2 - br2_ * dq2
+        b3 = rk3 * i3 + e3 - cq3 - g3 - br3 * dq3
+        m11, m12, m13 = d0 + jr1, d12, d13
+        m22, m23, m33 = d3 + jr2_, d4, p21 + jr3
+        a11 = m22 * m33 - m23 * m23
+        a12 = m13 * m23 - m12 * m33
+        a13 = m12 * m23 - m13 * m22
+        a22 = m11 * m33 - m13 * m13
+        a23 = m12 * m13 - m11 * m23
+        a33 = m11 * m22 - m12 * m12
+        inv = 1.0 / (m11 * a11 + m12 * a12 + m13 * a13)
+        return ((a11 * b1 + a12 * b2 + a13 * b3) * inv,
+                (a12 * b1 + a22 * b2 + a23 * b3) * inv,
+                (a13 * b1 + a23 * b2 + a33 * b3) * inv,
+                (v1 - ra1 * i1 - kb1 * dq1) * il1,
+                (v2 - ra2 * i2 - kb2 * dq2) * il2,
+                (v3 - ra3 * i3 - kb3 * dq3) * il3)
+
+    def step(t: float, x: Sequence[float], h: float, u: Sequence[float],
+             substeps: int = 1) -> list[float]:
+        n = int(substeps)
+        if n < 1 or n != substeps or not h > 0.0:
+            return integrate(derivatives, t, x, h, u, p, substeps)
+        dt = h / n
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        y0, y1, y2, y3, y4, y5, y6, y7, y8 = x
+        v1, v2, v3, e1, e2, e3 = u
+        try:
+            for _ in range(n):
+                if not isfinite(y0 + y1 + y2):
+                    raise ValueError
+                # k1 = f(y); the first three derivatives are the rates y3, y4, y5
+                f3, f4, f5, f6, f7, f8 = rhs(y1, y2, y3, y4, y5, y6, y7, y8,
+                                             v1, v2, v3, e1, e2, e3)
+                z0, z1, z2 = y0 + half * y3, y1 + half * y4, y2 + half * y5
+                z3, z4, z5 = y3 + half * f3, y4 + half * f4, y5 + half * f5
+                z6, z7, z8 = y6 + half * f6, y7 + half * f7, y8 + half * f8
+                if not isfinite(z0 + z1 + z2):
+                    raise ValueError
+                g3, g4, g5, g6, g7, g8 = rhs(z1, z2, z3, z4, z5, z6, z7, z8,
+                                             v1, v2, v3, e1, e2, e3)
+                k2r0, k2r1, k2r2 = z3, z4, z5
+                z0, z1, z2 = y0 + half * k2r0, y1 + half * k2r1, y2 + half * k2r2
+                z3, z4, z5 = y3 + half * g3, y4 + half * g4, y5 + half * g5
+                z6, z7, z8 = y6 + half * g6, y7 + half * g7, y8 + half * g8
+                if not isfinite(z0 + z1 + z2):
+                    raise ValueError
+                h3, h4, h5, h6, h7, h8 = rhs(z1, z2, z3, z4, z5, z6, z7, z8,
+                                             v1, v2, v3, e1, e2, e3)
+                k3r0, k3r1, k3r2 = z3, z4, z5
+                z0, z1, z2 = y0 + dt * k3r0, y1 + dt * k3r1, y2 + dt * k3r2
+                z3, z4, z5 = y3 + dt * h3, y4 + dt * h4, y5 + dt * h5
+                z6, z7, z8 = y6 + dt * h6, y7 + dt * h7, y8 + dt * h8
+                if not isfinite(z0 + z1 + z2):
+                    raise ValueError
+                j3, j4, j5, j6, j7, j8 = rhs(z1, z2, z3, z4, z5, z6, z7, z8,
+                                             v1, v2, v3, e1, e2, e3)
+                y0, y1, y2, y3, y4, y5, y6, y7, y8 = (
+                    y0 + sixth * (y3 + 2.0 * (k2r0 + k3r0) + z3),
+                    y1 + sixth * (y4 + 2.0 * (k2r1 + k3r1) + z4),
+                    y2 + sixth * (y5 + 2.0 * (k2r2 + k3r2) + z5),
+                    y3 + sixth * (f3 + 2.0 * (g3 + h3) + j3),
+                    y4 + sixth * (f4 + 2.0 * (g4 + h4) + j4),
+                    y5 + sixth * (f5 + 2.0 * (g5 + h5) + j5),
+                    y6 + sixth * (f6 + 2.0 * (g6 + h6) + j6),
+                    y7 + sixth * (f7 + 2.0 * (g7 + h7) + j7),
+                    y8 + sixth * (f8 + 2.0 * (g8 + h8) + j8))
+                if not isfinite(f3 + f4 + f5 + f6 + f7 + f8 + g3 + g4 + g5 + g6 + g7 + g8
+                                + h3 + h4 + h5 + h6 + h7 + h8 + j3 + j4 + j5 + j6 + j7 + j8):
+                    raise ValueError
+        except (ArithmeticError, ValueError):
+            return integrate(derivatives, t, x, h, u, p, substeps)
+        out = [y0, y1, y2, y3, y4, y5, y6, y7, y8]
+        if not isfinite(y0 + y1 + y2 + y3 + y4 + y5 + y6 + y7 + y8):
+            return integrate(derivatives, t, x, h, u, p, substeps)
+        return out
+
+    return step

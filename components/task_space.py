@@ -103,12 +103,16 @@ def inverse_map(j: Mat3, sing: SingularityParams = SingularityParams()
         The damping lambda used [m/rad] (0 when not damped).
     """
     adj = _adjugate(j)
-    det = j[0][0] * adj[0][0] + j[0][1] * adj[1][0] + j[0][2] * adj[2][0]
-    norm = math.sqrt(sum(x * x for row in adj for x in row))
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = adj
+    det = j[0][0] * a0 + j[0][1] * a3 + j[0][2] * a6
+    # the same sum, in the same order, as sum(x * x for x in adj), written out (hot path)
+    norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3 + a4 * a4 + a5 * a5
+                     + a6 * a6 + a7 * a7 + a8 * a8)
     sigma = abs(det) / norm if norm > 0.0 else 0.0
     if sigma >= sing.sigma_onset:
         inv = 1.0 / det
-        return (tuple(tuple(x * inv for x in row) for row in adj), False, 0.0)
+        return (((a0 * inv, a1 * inv, a2 * inv), (a3 * inv, a4 * inv, a5 * inv),
+                 (a6 * inv, a7 * inv, a8 * inv)), False, 0.0)
     ratio = sigma / sing.sigma_onset
     lam2 = sing.lambda_max ** 2 * (1.0 - ratio * ratio)
     # A = J J^T + lam2 I (symmetric positive definite), M = J^T A^-1.

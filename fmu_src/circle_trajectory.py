@@ -9,6 +9,7 @@ from pythonfmu import Fmi2Slave
 
 from components import trajectory
 from slave_support import StepDiscipline, declare, load_lists, save_lists
+from slave_support import fast_get_real, fast_set_real
 
 PARAMETERS = {  # name -> (unit, description)
     "radius": ("m", "circle radius"),
@@ -22,6 +23,7 @@ PARAMETERS = {  # name -> (unit, description)
 
 class CircleTrajectory(Fmi2Slave):
     author = "puma-cosim"
+    get_real, set_real = fast_get_real, fast_set_real   # batched Real access
     description = ("Circular wrist-centre reference x = R sin(w t), y = R cos(w t) about a "
                    "centre, and a rectangular disturbance pulse on the measured x")
 

@@ -9,6 +9,7 @@ from pythonfmu import Fmi2Slave
 from components import controllers
 from controller_support import ControllerPorts
 from slave_support import declare, load_lists, save_lists
+from slave_support import fast_get_real, fast_set_real
 
 PARAMETERS = {  # name -> (unit, description, minimum)
     "A0": ("1/rad", "initial input scaling factor A1 = A2", 0.0),
@@ -22,6 +23,7 @@ PARAMETERS = {  # name -> (unit, description, minimum)
 
 class FuzzyController(Fmi2Slave):
     author = "puma-cosim"
+    get_real, set_real = fast_get_real, fast_set_real   # batched Real access
     description = ("Self-tuning Takagi-Sugeno fuzzy controller with modifiable input "
                    "scaling factors, task space through the inverse Jacobian")
 

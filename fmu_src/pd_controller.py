@@ -10,6 +10,7 @@ from pythonfmu import Fmi2Slave
 from components import controllers
 from controller_support import ControllerPorts
 from slave_support import declare, load_lists, save_lists
+from slave_support import fast_get_real, fast_set_real
 
 PARAMETERS = {  # name -> (unit, description)
     "Kp": ("V/rad", "proportional gain on the joint error"),
@@ -19,6 +20,7 @@ PARAMETERS = {  # name -> (unit, description)
 
 class PDController(Fmi2Slave):
     author = "puma-cosim"
+    get_real, set_real = fast_get_real, fast_set_real   # batched Real access
     description = "Per-joint PD controller in task space through the inverse Jacobian"
 
     def __init__(self, **kwargs):

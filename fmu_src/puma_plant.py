@@ -6,6 +6,7 @@ equal substeps, inputs held constant over the step. Interface per
 shared/DESIGN.md; equations in docs/model.md.
 """
 
+import math
 from dataclasses import replace
 
 from pythonfmu import Fmi2Slave
@@ -14,6 +15,7 @@ from components import integrators, plant
 from components.params import DHParams, MotorParams, PlantParams
 from slave_support import (StepDiscipline, declare, declare_integer, first_non_finite,
                            load_lists, save_lists)
+from slave_support import fast_get_real, fast_set_real
 
 INPUT_NAMES = [f"v[{k}]" for k in (1, 2, 3)] + [f"tau_ext[{k}]" for k in (1, 2, 3)]
 STATE_NAMES = ([f"q[{k}]" for k in (1, 2, 3)] + [f"dq[{k}]" for k in (1, 2, 3)]
@@ -83,6 +85,7 @@ class PumaPlant(Fmi2Slave):
         self.params = PlantParams(
             arm=replace(base.arm, dh=dh),
             motors=MotorParams(**{name: tuple(getattr(self, name)) for name in MOTOR_FIELDS}))
+        self.rk4 = plant.stepper(self.params)      # integrators.integrate, bit for bit
         if not self.clock.initialized:
             self.x[:] = self.q_start + self.dq_start + self.i_start
         self.publish()
@@ -97,7 +100,9 @@ class PumaPlant(Fmi2Slave):
     def get_real(self, vrs):
         if self.stale:
             self.derive()
-        return super().get_real(vrs)
+        return fast_get_real(self, vrs)
+
+    set_real = fast_set_real   # batched Real access (slave_support)
 
     # --- FMI lifecycle ---------------------------------------------------------
     def setup_experiment(self, start_time, *args):
@@ -115,7 +120,7 @@ class PumaPlant(Fmi2Slave):
         if reason is None and self.substeps[0] < 1:
             reason = f"substeps = {self.substeps[0]} must be at least 1"
         u = self.v + self.tau_ext
-        bad = first_non_finite(INPUT_NAMES, u)
+        bad = None if math.isfinite(sum(u)) else first_non_finite(INPUT_NAMES, u)
         if reason is None and bad is not None:
             reason = f"input {bad} is {u[INPUT_NAMES.index(bad)]!r} at t = {current_time!r} s"
         if reason is not None:
@@ -124,9 +129,8 @@ class PumaPlant(Fmi2Slave):
         if self.stale:
             self.derive()
         try:
-            x_new = integrators.integrate(plant.derivatives, current_time, self.x, step_size,
-                                          u, self.params, self.substeps[0])
-            bad = first_non_finite(STATE_NAMES, x_new)
+            x_new = self.rk4(current_time, self.x, step_size, u, self.substeps[0])
+            bad = None if math.isfinite(sum(x_new)) else first_non_finite(STATE_NAMES, x_new)
         except plant.NonFiniteError as error:
             bad = str(error)
         if bad is not None:

@@ -64,6 +64,8 @@ def declare(slave: Fmi2Slave, name: str, values: list, causality: str, unit: str
                    else Fmi2Variability.continuous)
     initial = Fmi2Initial.exact if kind == Fmi2Causality.parameter else None
     names = [name] if len(values) == 1 else [f"{name}[{k + 1}]" for k in range(len(values))]
+    values[:] = [float(v) for v in values]   # what fmi2GetReal hands out is always a float
+    slots = _slots(slave)
     for k, full in enumerate(names):
         def get(k=k):
             return values[k]
@@ -73,11 +75,102 @@ def declare(slave: Fmi2Slave, name: str, values: list, causality: str, unit: str
             if on_set is not None:
                 on_set()
 
-        slave.register_variable(UnitReal(
+        var = UnitReal(
             full, unit, minimum, maximum, causality=kind, variability=variability,
             initial=initial, description=description if len(names) == 1
             else f"{description} ({k + 1})",
-            getter=get, setter=None if kind == Fmi2Causality.output else put))
+            getter=get, setter=None if kind == Fmi2Causality.output else put)
+        slave.register_variable(var)
+        slots[var.value_reference] = (values, k, kind != Fmi2Causality.output and on_set is None)
+
+
+# --- batched Real access ------------------------------------------------------------------
+# pythonfmu's Fmi2Slave.get_real / set_real loop over the value references and call one
+# closure per variable. The slaves use these two instead (``get_real = fast_get_real``):
+# every Real declared with :func:`declare` lives at a slot (list, index), and for each
+# pattern of value references asked for, a straight-line function reading or writing
+# those slots is generated once and reused. Any value reference outside the tables (or
+# a setter with an ``on_set`` hook, or an output) takes pythonfmu's own path, so errors
+# and hooks behave exactly as before.
+_PATTERNS_KEPT = 64
+
+
+def _slots(slave: Fmi2Slave) -> dict:
+    slots = slave.__dict__.get("_real_slots")
+    if slots is None:
+        slots = slave._real_slots = {}
+        slave._real_getters = {}
+        slave._real_setters = {}
+    return slots
+
+
+def _runs(slots: dict, vrs: tuple) -> list[tuple[int, int, int, int]] | None:
+    """``vrs`` as runs (list number, first index, position in vrs, length), or None."""
+    lists: list = []
+    runs: list[list[int]] = []
+    for pos, vr in enumerate(vrs):
+        slot = slots.get(vr)
+        if slot is None:
+            return None
+        values, k = slot[0], slot[1]
+        ident = next((j for j, held in enumerate(lists) if held is values), None)
+        if ident is None:
+            ident = len(lists)
+            lists.append(values)
+        last = runs[-1] if runs else None
+        if last and last[0] == ident and last[1] + last[3] == k and last[2] + last[3] == pos:
+            last[3] += 1
+        else:
+            runs.append([ident, k, pos, 1])
+    return lists, [tuple(r) for r in runs]
+
+
+def _compile(slots: dict, vrs: tuple, setter: bool):
+    found = _runs(slots, vrs)
+    if found is None or (setter and not all(slots[vr][2] for vr in vrs)):
+        return None
+    lists, runs = found
+    env = {f"L{j}": values for j, values in enumerate(lists)}
+    if setter:
+        body = "\n".join(f"    L{j}[{k}:{k + n}] = map(float, v[{p}:{p + n}])" if n > 1
+                         else f"    L{j}[{k}] = float(v[{p}])" for j, k, p, n in runs)
+        code = f"def access(v):\n{body}\n"
+    else:
+        items = ", ".join(f"*L{j}[{k}:{k + n}]" if n > 1 else f"L{j}[{k}]"
+                          for j, k, p, n in runs)
+        code = f"def access():\n    return [{items}]\n"
+    exec(code, env)
+    return env["access"]
+
+
+def fast_get_real(slave: Fmi2Slave, vrs) -> list:
+    """fmi2GetReal: the values of ``vrs``, as pythonfmu's ``get_real`` gives them."""
+    key = tuple(vrs)
+    getters = slave._real_getters
+    access = getters.get(key)
+    if access is None:
+        access = _compile(slave._real_slots, key, setter=False)
+        if access is None:
+            return Fmi2Slave.get_real(slave, vrs)
+        if len(getters) < _PATTERNS_KEPT:
+            getters[key] = access
+    return access()
+
+
+def fast_set_real(slave: Fmi2Slave, vrs, values) -> None:
+    """fmi2SetReal: as pythonfmu's ``set_real``."""
+    key = tuple(vrs)
+    if len(values) != len(key):
+        return Fmi2Slave.set_real(slave, vrs, values)
+    setters = slave._real_setters
+    access = setters.get(key)
+    if access is None:
+        access = _compile(slave._real_slots, key, setter=True)
+        if access is None:
+            return Fmi2Slave.set_real(slave, vrs, values)
+        if len(setters) < _PATTERNS_KEPT:
+            setters[key] = access
+    access(values)
 
 
 def declare_integer(slave: Fmi2Slave, name: str, holder: list, description: str,

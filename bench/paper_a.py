@@ -1,0 +1,198 @@
+"""Wall time, real-time factor and peak memory of paper-a, FMI against no FMI and libcosim.
+
+Run: ``.venv/bin/python bench/paper_a.py [--reps N] [--quick]`` (a few minutes at the
+default 5 repetitions). Every figure is the median of N repetitions, each measured in
+a fresh child process (what ``puma-cosim run`` pays: extraction, loading, stepping),
+the cases interleaved within each repetition so that load from other processes hits
+them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
+
+* ``fmi``        our master, Jacobi, three FMUs, no observer;
+* ``fmi+rec``    the same with the CSV recorder at the CLI's default (every 1 ms);
+* ``inproc``     the same closed loop stepped from ``components`` (bench/closed_loop.py);
+* ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
+* ``floor``      one empty pythonfmu FMU (tests/tiny_fmus/affine.py) under our master:
+                 the per-FMU, per-step cost of pythonfmu + fmpy + the master loop;
+
+and, for growth, ``fmi`` and ``fmi+rec`` at h = 1e-4 s with a 10x longer stop time (20 s).
+Printed: ``wall`` (the whole run), ``loop`` (stepping only), real-time factor
+(simulated / wall), peak RSS of the child, and the ratios against the targets of
+docs/performance.md, each from figures of this same run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT / "bench"))
+
+
+# ------------------------------------------------------------------ child side
+def peak_rss_mb() -> float:
+    """High-water mark of this process's resident memory [MB] (VmHWM; ru_maxrss on Linux
+    keeps the parent's peak across exec, so it is not used)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
+    t_start = time.perf_counter()
+    if case in ("fmi", "fmi+rec", "floor"):
+        from cosim import master, scenarios, ssp
+        from cosim.recorder import Recorder
+
+        observers = []
+        if case == "fmi+rec":
+            observers = [Recorder(Path(out) / "results.csv", interval=max(1, round(1e-3 / step)))]
+        if case == "floor":
+            system = ssp.System(components={"a": Path(fmu_dir) / "Affine.fmu"}, connections=(),
+                                parameters={},
+                                default_experiment=ssp.DefaultExperiment(0.0, stop, step))
+        else:
+            system = scenarios.system(scenarios.scenario("paper-a"), Path(fmu_dir))
+        sim = master.Simulation(system, step=step, stop=stop, observers=observers,
+                                log=lambda *a: None)
+        t0 = time.perf_counter()
+        assert sim.initialize().ok
+        t1 = time.perf_counter()
+        assert sim.step_to(sim.stop).ok
+        t2 = time.perf_counter()
+        sim.close()
+        t3 = time.perf_counter()
+        wall, loop = t3 - t0, t2 - t1
+    elif case == "inproc":
+        import closed_loop
+
+        t0 = time.perf_counter()
+        closed_loop.run("paper-a", "fuzzy", step=step, stop=stop)
+        wall = loop = time.perf_counter() - t0
+    elif case == "libcosim":
+        from libcosimpy.CosimExecution import CosimExecution
+
+        t0 = time.perf_counter()
+        execution = CosimExecution.from_ssp_file(str(Path(fmu_dir) / "paper-a.ssp"),
+                                                 step_size=round(step * 1e9))
+        t1 = time.perf_counter()
+        assert execution.simulate_until(target_time=round(stop * 1e9))
+        t2 = time.perf_counter()
+        wall, loop = t2 - t0, t2 - t1
+    else:
+        raise ValueError(case)
+    rss_mb = peak_rss_mb()
+    return {"wall": wall, "loop": loop, "rss_mb": rss_mb,
+            "process": time.perf_counter() - t_start}
+
+
+# ------------------------------------------------------------------ parent side
+def prepare(folder: Path) -> Path:
+    """The FMUs, paper-a.ssp and the empty Affine FMU in ``folder``."""
+    from pythonfmu.builder import FmuBuilder
+
+    from cosim import build, scenarios, ssp
+
+    build.build_all(folder)
+    ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder), folder / "paper-a.ssp")
+    FmuBuilder.build_FMU(ROOT / "tests" / "tiny_fmus" / "affine.py", dest=folder)
+    return folder
+
+
+def measure(case, step, stop, fmu_dir) -> dict:
+    with tempfile.TemporaryDirectory(prefix="bench_") as out:
+        proc = subprocess.run([sys.executable, __file__, "--child", case, repr(step), repr(stop),
+                               str(fmu_dir), out], capture_output=True, text=True,
+                              env={**os.environ, "PYTHONHASHSEED": "0"})
+    if proc.returncode:
+        raise RuntimeError(f"{case} h={step} stop={stop} failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def median(runs, key):
+    return statistics.median(r[key] for r in runs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reps", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="3 repetitions, no 20 s runs")
+    parser.add_argument("--json", type=Path, help="also write the medians here")
+    args = parser.parse_args()
+    reps = 3 if args.quick else args.reps
+    cases = [(c, h, 2.0) for h in (1e-4, 1e-3) for c in ("fmi", "fmi+rec", "inproc", "libcosim")]
+    cases.append(("floor", 1e-4, 2.0))
+    if not args.quick:
+        cases += [("fmi", 1e-4, 20.0), ("fmi+rec", 1e-4, 20.0), ("inproc", 1e-4, 20.0)]
+    with tempfile.TemporaryDirectory(prefix="bench_fmus_") as tmp:
+        fmu_dir = prepare(Path(tmp))
+        results: dict = {c: [] for c in cases}
+        for rep in range(reps):
+            for c in cases:
+                results[c].append(measure(*c, fmu_dir))
+            print(f"repetition {rep + 1}/{reps} done", file=sys.stderr)
+    med = {c: {k: median(r, k) for k in ("wall", "loop", "rss_mb")} for c, r in results.items()}
+
+    print(f"machine: {os.cpu_count()} cores, {os.uname().machine}, Python "
+          f"{sys.version.split()[0]}; medians of {reps} repetitions (child processes)")
+    print(f"\n{'case':10s} {'h [s]':>7s} {'stop':>5s} {'wall [s]':>9s} {'loop [s]':>9s} "
+          f"{'RTF':>6s} {'us/step':>8s} {'peak RSS [MB]':>14s}")
+    for (c, h, stop), m in med.items():
+        steps = round(stop / h)
+        print(f"{c:10s} {h:7.0e} {stop:5.0f} {m['wall']:9.3f} {m['loop']:9.3f} "
+              f"{stop / m['wall']:6.2f} {m['loop'] / steps * 1e6:8.1f} {m['rss_mb']:14.1f}")
+
+    def ratio(a, b, key="wall"):
+        return med[a][key] / med[b][key]
+
+    rows = []
+    a4, a3 = ("fmi", 1e-4, 2.0), ("fmi", 1e-3, 2.0)
+    rows.append(("paper-a h=1e-4 wall [s] (init + loop)", med[a4]["wall"], "<= 1.0"))
+    rows.append(("paper-a h=1e-4 loop only [s]", med[a4]["loop"], "(<= 1.0)"))
+    for h in (1e-4, 1e-3):
+        rows.append((f"FMI / in-process, h={h:g} (loop)",
+                     ratio(("fmi", h, 2.0), ("inproc", h, 2.0), "loop"), "<= 1.3"))
+        rows.append((f"FMI / in-process, h={h:g} (wall)",
+                     ratio(("fmi", h, 2.0), ("inproc", h, 2.0)), "<= 1.3"))
+        rows.append((f"our master / libcosim, h={h:g} (wall)",
+                     ratio(("fmi", h, 2.0), ("libcosim", h, 2.0)), "<= 1.0"))
+        rows.append((f"our master / libcosim, h={h:g} (loop)",
+                     ratio(("fmi", h, 2.0), ("libcosim", h, 2.0), "loop"), "<= 1.0"))
+    rows.append(("peak RSS, FMI + recorder, 2 s [MB]", med[("fmi+rec", 1e-4, 2.0)]["rss_mb"],
+                 "<= 300"))
+    floor = med[("floor", 1e-4, 2.0)]["loop"] / 20000 * 1e6
+    rows.append(("floor: one empty FMU per step [us]", floor, "-"))
+    rows.append(("3 x floor / FMI step at h=1e-4", 3 * floor / (med[a4]["loop"] / 2e4 * 1e6),
+                 "-"))
+    if not args.quick:
+        for c in ("fmi", "fmi+rec", "inproc"):
+            rows.append((f"{c}: wall(20 s) / wall(2 s)", ratio((c, 1e-4, 20.0), (c, 1e-4, 2.0)),
+                         "~10 (linear)"))
+        for c in ("fmi", "fmi+rec"):
+            rows.append((f"{c}: RSS(20 s) / RSS(2 s)",
+                         ratio((c, 1e-4, 20.0), (c, 1e-4, 2.0), "rss_mb"), "~1 (flat)"))
+    print(f"\n{'figure':44s} {'value':>9s}  target")
+    for name, value, target in rows:
+        print(f"{name:44s} {value:9.3f}  {target}")
+    if args.json:
+        args.json.write_text(json.dumps({f"{c}|{h}|{s}": m for (c, h, s), m in med.items()},
+                                        indent=1))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        print(json.dumps(child(sys.argv[2], float(sys.argv[3]), float(sys.argv[4]),
+                               sys.argv[5], sys.argv[6])))
+    else:
+        main()

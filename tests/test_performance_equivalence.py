@@ -1,0 +1,103 @@
+"""The speed work changes no result: optimized paths equal the unoptimized ones to 1e-12.
+
+* an FMI run of paper-a (Jacobi, h = 1e-4 s) and of paper-b (Gauss-Seidel, h = 1e-3 s,
+  through the disturbance pulse) under our master equals the closed loop stepped
+  in-process with the unoptimized plant path ``integrators.integrate(plant.derivatives)``
+  (``bench/closed_loop.py``), every exchanged sample, to 1e-12 (it is in fact bit-equal);
+* ``plant.stepper`` (the fused RK4 of the PumaPlant FMU) equals ``integrators.integrate``
+  of ``plant.derivatives`` bit for bit, and raises the same errors;
+* the slaves' batched ``get_real``/``set_real`` (``slave_support``) give what pythonfmu's
+  per-variable loop gives, and fall back to it for anything outside their tables.
+"""
+import math
+import random
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import closed_loop  # noqa: E402
+
+from components import integrators, plant  # noqa: E402
+from components.params import PlantParams  # noqa: E402
+from cosim import master, scenarios  # noqa: E402
+
+TOL = 1e-12
+COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in
+           (("trajectory", ("pos_ref", "vel_ref", "pos_dist")),
+            ("plant", ("q", "dq", "i", "pos", "vel")), ("controller", ("v", "dq_err")))
+           for var in names for k in (1, 2, 3)]
+
+
+def fmi_samples(fmu_dir, name, algorithm, step, stop):
+    rows = []
+    reader = []
+
+    def observe(sim, n, t):
+        if not reader:
+            reader.append(sim.reader(COLUMNS))
+        rows.append(reader[0]())
+
+    spec = scenarios.scenario(name)
+    sim = master.Simulation(scenarios.system(spec, fmu_dir), step=step, stop=stop,
+                            algorithm=algorithm, observers=[observe], log=lambda *a: None)
+    assert sim.run().ok
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("name, algorithm, step, stop", [
+    ("paper-a", "jacobi", 1e-4, 0.1),
+    ("paper-b", "gauss-seidel", 1e-3, 1.4),
+])
+def test_fmi_run_equals_the_unoptimized_in_process_loop(project_fmus, name, algorithm,
+                                                        step, stop):
+    fmu_dir = Path(project_fmus["PumaPlant"]).parent
+    got = fmi_samples(fmu_dir, name, algorithm, step, stop)
+    want = np.array(closed_loop.run(name, "fuzzy", step=step, stop=stop, algorithm=algorithm,
+                                    fast=False, every=1)[0])
+    assert got.shape == want.shape == (round(stop / step) + 1, len(COLUMNS))
+    assert np.max(np.abs(got - want)) <= TOL
+
+
+def test_fused_rk4_equals_integrate_of_derivatives_bit_for_bit():
+    p = PlantParams()
+    step = plant.stepper(p)
+    rng = random.Random(7)
+    for _ in range(2000):
+        x = ([rng.uniform(-3, 3) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
+             + [rng.uniform(-20, 20) for _ in range(3)])
+        u = [rng.uniform(-60, 60) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
+        h, n = rng.choice((1e-4, 1e-3, 1e-2)), rng.choice((1, 2, 3))
+        assert step(0.0, x, h, u, n) == integrators.integrate(plant.derivatives, 0.0, x, h, u,
+                                                              p, n)
+    bad = [math.nan] + x[1:]
+    with pytest.raises(plant.NonFiniteError, match=r"q\[1\]"):
+        step(0.0, bad, 1e-4, u, 1)
+
+
+def test_batched_real_access_equals_pythonfmu_loop():
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    from pythonfmu import Fmi2Slave
+    from fuzzy_controller import FuzzyController
+    from puma_plant import PumaPlant
+
+    for slave in (PumaPlant(instance_name="p"), FuzzyController(instance_name="c")):
+        reals = [vr for vr, v in slave.vars.items() if type(v).__name__ == "UnitReal"]
+        rng = random.Random(3)
+        for _ in range(20):
+            vrs = rng.sample(reals, rng.randint(1, len(reals)))
+            assert slave.get_real(vrs) == Fmi2Slave.get_real(slave, vrs)
+            assert slave.get_real(vrs) == Fmi2Slave.get_real(slave, vrs)   # cached pattern
+        inputs = [vr for vr in reals if slave.vars[vr].causality.name == "input"]
+        values = [rng.uniform(-1, 1) for _ in inputs]
+        slave.set_real(inputs, values)
+        assert Fmi2Slave.get_real(slave, inputs) == values
+        outputs = [vr for vr in reals if slave.vars[vr].causality.name == "output"]
+        with pytest.raises(TypeError):          # outputs have no setter, as in pythonfmu
+            slave.set_real(outputs[:1], [1.0])
+        with pytest.raises(KeyError):           # unknown value reference, as in pythonfmu
+            slave.get_real([10_000])
