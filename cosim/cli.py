@@ -2,8 +2,10 @@
 
 Exit codes: 0 success; 1 the run stopped early (an FMU refused a step, failed,
 or produced NaN: the results so far are on disk); 2 bad input (arguments, a
-missing or broken file, an invalid system); 130 interrupted (Ctrl-C), after
-writing the results so far and a summary that says where the run stopped.
+missing or broken file, an invalid system, a reference outside the workspace, an
+output folder in use by another run); 130 interrupted (Ctrl-C), 143 terminated
+(SIGTERM), both after writing the results so far and a summary that says where the
+run stopped.
 """
 
 from __future__ import annotations
@@ -12,11 +14,14 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_TERMINATED = 143  # SIGTERM, after the same orderly stop as Ctrl-C
 
 EPILOG = """\
 examples:
@@ -28,12 +33,20 @@ examples:
   puma-cosim run fmus/paper-a.ssp             any FMI 2.0 co-simulation system (SSP 1.0)
   puma-cosim validate fmus/paper-b.ssp        report every problem of a system file
 
-exit codes: 0 ok, 1 run stopped early (results kept), 2 bad input, 130 interrupted
+exit codes: 0 ok, 1 run stopped early (results kept), 2 bad input, 130 interrupted,
+  143 terminated (SIGTERM); troubleshooting: docs/troubleshooting.md
 """
 
 
 class UsageError(Exception):
     """Bad input from the user: reported in one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage block), exit code 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 # --------------------------------------------------------------------------- parsing
@@ -91,7 +104,7 @@ def parse_set(items: list[str]) -> dict[str, float | int | bool | str]:
 def make_parser() -> argparse.ArgumentParser:
     from .scenarios import CONTROLLERS, SCENARIOS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.",
         epilog=EPILOG)
@@ -123,13 +136,59 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--output-interval", type=_count, default=None, metavar="K",
                      help="record every K-th step (default: every 1 ms of simulated time)")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-workspace-check", action="store_true",
+                     help="run even if the reference leaves the plant's workspace")
 
     validate = sub.add_parser("validate", help="check an SSP file and report every problem")
     validate.add_argument("file", type=Path, metavar="FILE.ssp")
 
+    design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
+                            "largest stable gain against h, Bode and step figures")
+    design.add_argument("--zeta", type=_positive, default=0.7,
+                        help="damping of the dominant closed-loop pair (default 0.7)")
+    design.add_argument("--step", type=_positive, default=1e-4,
+                        help="communication step of the sampled-loop margins [s]")
+    design.add_argument("--out", type=Path, default=Path("results/pd-design"))
+    design.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+    compare = sub.add_parser("compare", help="reproduce scenarios A and B: tables, figures, "
+                             "convergence against the monolithic reference, study")
+    compare.add_argument("--out", type=Path, default=Path("results/compare"))
+    compare.add_argument("--quick", action="store_true",
+                         help="short version: 0.2 s, fuzzy and pd only, no convergence/study")
+    compare.add_argument("--stop", type=_positive, help="stop time [s]")
+    compare.add_argument("--step", type=_positive, help="communication step [s] (default 1e-4)")
+    compare.add_argument("--variants", help="comma-separated: fuzzy,fuzzy-paper,fuzzy-fixed,pd")
+    compare.add_argument("--docs", action="store_true",
+                         help="also rewrite docs/reproduction.md's tables and its figures")
+
     figures = sub.add_parser("fuzzy-figures",
                              help="membership functions and rule surface (paper Figs. 4, 5)")
     figures.add_argument("--out", type=Path, default=Path("results/fuzzy"))
+
+    sweep = sub.add_parser(
+        "sweep", help="grid or Monte Carlo sweep of a scenario on Dask",
+        description="Run a scenario many times with parameters varied (docs/user-guide.md, "
+        "'Sweeps'); one CSV row per run, a figure of the error distribution.")
+    sweep.add_argument("system", metavar="SCENARIO", help="built-in scenario name")
+    sweep.add_argument("--controller", choices=tuple(CONTROLLERS), default="fuzzy")
+    sweep.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi")
+    sweep.add_argument("--step", type=_positive, help="communication step h [s]")
+    sweep.add_argument("--stop", type=_positive, help="stop time [s]")
+    sweep.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...",
+                       help="values of inst.var (or step, stop); grids multiply; repeatable")
+    sweep.add_argument("--monte-carlo", type=_count, default=0, metavar="N",
+                       help="N random draws of the --uniform/--normal parameters")
+    sweep.add_argument("--uniform", action="append", default=[], metavar="NAME=LO,HI")
+    sweep.add_argument("--normal", action="append", default=[], metavar="NAME=MEAN,SD")
+    sweep.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    sweep.add_argument("--set", action="append", default=[], metavar="INST.VAR=VALUE",
+                       help="start value for every run, repeatable")
+    sweep.add_argument("--workers", type=_count, default=min(4, os.cpu_count() or 1),
+                       help="worker processes of the local Dask cluster")
+    sweep.add_argument("--scheduler", metavar="ADDRESS",
+                       help="use this Dask scheduler (e.g. tcp://host:8786), no local cluster")
+    sweep.add_argument("--out", type=Path, help="output folder (default: results/sweep-NAME)")
     return parser
 
 
@@ -185,63 +244,161 @@ class Progress:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    """Write ``data`` atomically: a crash never leaves a half-written file."""
+    """Write ``data`` atomically: a crash never leaves a half-written file.
+
+    The text goes to ``NAME.part`` and replaces ``NAME`` in one rename; if writing
+    fails, the ``.part`` file is removed and the previous ``NAME`` is left untouched.
+    """
     tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def cmd_run(args) -> int:
-    from . import master, metrics, plots, recorder
+    from . import master, ssp, workspace
+    from .locking import LockError, OutLock
 
     system, name, controller = _load_system(args)
     overrides = parse_set(args.set)
     out = args.out or Path("results") / (name if controller in (None, "fuzzy")
                                          else f"{name}-{controller}")
-    out.mkdir(parents=True, exist_ok=True)
     order = [s.strip() for s in args.order.split(",")] if args.order else None
     try:
         sim = master.Simulation(system, step=args.step, stop=args.stop,
                                 algorithm=args.algorithm, order=order, overrides=overrides)
-    except master.SimulationError as error:
+    except (master.SimulationError, ssp.SspError) as error:
         raise UsageError(str(error)) from error
     if sim.n_steps == 0:
         raise UsageError(f"the run from {sim.start} s to {sim.stop} s is shorter than one "
                          f"step of {sim.step} s")
+    if not getattr(args, "no_workspace_check", False):
+        violation = workspace.check_system(system, sim.model_descriptions, sim.overrides,
+                                           sim.start, sim.stop, sim.step)
+        if violation is not None:
+            raise UsageError(f"{violation}; refused before the run "
+                             "(--no-workspace-check runs it anyway)")
+    try:
+        lock = OutLock(out).acquire()
+    except LockError as error:
+        raise UsageError(str(error)) from None
+    except OSError as error:
+        raise UsageError(f"--out {out}: {error.strerror or error}") from None
+    with lock:
+        _clear_previous_results(out)
+        return _run_locked(args, sim, out, name, controller, overrides)
+
+
+_FIGURE_NAMES = ("path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
+                 "scaling_joint3.png", "voltages.png")  # cosim.plots.write_figures
+
+
+def _clear_previous_results(out: Path) -> None:
+    """Remove what an earlier run wrote into ``out``, so no stale file mixes with this run."""
+    previous = out / "summary.json"
+    names = ["results.csv", "results.units.json", "summary.json", *_FIGURE_NAMES]
+    try:
+        names += [str(f) for f in json.loads(previous.read_text()).get("figures", [])]
+    except (OSError, ValueError, AttributeError, TypeError):
+        pass
+    for item in names:
+        if "/" in item or item.startswith("."):
+            continue
+        for path in (out / item, out / (item + ".part")):
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                pass
+
+
+class _StopRequest:
+    """SIGINT/SIGTERM stop the run at the next communication point instead of mid-call.
+
+    The handler only notes the signal; as an observer (after the recorder) this object
+    then raises KeyboardInterrupt from the master's own code, so the FMUs are
+    terminated and freed normally and the last recorded row is a whole step. A
+    second signal interrupts at once.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._previous: dict = {}
+
+    def __enter__(self) -> "_StopRequest":
+        if threading.current_thread() is threading.main_thread():
+            for signum in self.SIGNALS:
+                self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _handle(self, signum, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name if self.signum else "SIGINT"
+
+    def __call__(self, sim, n: int, t: float) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+
+
+def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
+    from . import metrics, plots, recorder
+
     interval = args.output_interval or max(1, round(1e-3 / sim.step))
+    stop_request = _StopRequest()
     sim.observers += (recorder.Recorder(out / "results.csv", interval=interval),
-                      Progress(sim.n_steps))
+                      Progress(sim.n_steps), stop_request)
     started = time.perf_counter()
     interrupted = False
-    try:
-        result = sim.run()
-    except KeyboardInterrupt:
-        interrupted = True
-        result = None
-    finally:
-        sim.close()
-    wall = time.perf_counter() - started
-
-    summary = {
-        "system": name, "controller": controller, "algorithm": sim.algorithm,
-        "order": sim.order if sim.algorithm == "gauss-seidel" else None,
-        "step_s": sim.step, "start_s": sim.start, "stop_s": sim.stop,
-        "steps": sim.n, "time_reached_s": sim.time, "wall_time_s": wall,
-        "real_time_factor": (sim.time - sim.start) / wall if wall > 0 else None,
-        "status": "interrupted" if interrupted else str(result.status),
-        "message": (f"interrupted at t = {sim.time} s" if interrupted else result.message),
-        "overrides": overrides, "results": "results.csv",
-    }
-    data = recorder.read_results(out / "results.csv")
-    if len(data) > 1:
-        summary.update(metrics.tracking_metrics(data))
-        if not args.no_figures:
-            summary["figures"] = [p.name for p in plots.write_figures(data, out, name)]
-    _write_json(out / "summary.json", summary)
+    with stop_request:
+        try:
+            result = sim.run()
+        except KeyboardInterrupt:
+            interrupted = True
+            result = None
+        finally:
+            sim.close()
+        interrupted = interrupted or stop_request.signum is not None
+        wall = time.perf_counter() - started
+        where = f"t = {sim.time!r} s after {sim.n} of {sim.n_steps} steps"
+        summary = {
+            "system": name, "controller": controller, "algorithm": sim.algorithm,
+            "order": sim.order if sim.algorithm == "gauss-seidel" else None,
+            "step_s": sim.step, "start_s": sim.start, "stop_s": sim.stop,
+            "steps": sim.n, "time_reached_s": sim.time, "wall_time_s": wall,
+            "real_time_factor": (sim.time - sim.start) / wall if wall > 0 else None,
+            "status": "interrupted" if interrupted else str(result.status),
+            "message": (f"interrupted by {stop_request.name} at {where}" if interrupted
+                        else result.message),
+            "overrides": overrides, "results": "results.csv",
+        }
+        path = out / "results.csv"
+        data = recorder.read_results(path) if path.is_file() else None
+        if data is None:
+            summary["results"] = None
+        elif len(data) > 1:
+            summary.update(metrics.tracking_metrics(data))
+            if not args.no_figures:
+                summary["figures"] = [p.name for p in plots.write_figures(data, out, name)]
+        _write_json(out / "summary.json", summary)
 
     if interrupted:
-        print(f"interrupted at t = {sim.time} s; results so far in {out}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"interrupted by {stop_request.name} at {where}; results so far in {out}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED if stop_request.signum != signal.SIGTERM else EXIT_TERMINATED
     if not result.ok:
         print(f"run stopped at t = {result.time} s ({result.status}): {result.message}; "
               f"results so far in {out}", file=sys.stderr)
@@ -275,12 +432,38 @@ def cmd_validate(args) -> int:
         system = ssp.read_ssp(args.file)
     except ssp.SspError as error:
         raise UsageError(str(error)) from error
-    problems = validate.validate(system)
+    try:
+        problems = validate.validate(system)
+    except ssp.SspError as error:
+        raise UsageError(str(error)) from error
     for problem in problems:
         print(problem)
     errors = sum(p.severity == validate.ERROR for p in problems)
     print(f"{args.file}: {errors} error(s), {len(problems) - errors} warning(s)")
     return EXIT_USAGE if errors else EXIT_OK
+
+
+def cmd_sweep(args) -> int:
+    from . import build, scenarios
+    from .sweep import SweepError, run_sweep
+
+    if args.system not in scenarios.SCENARIOS:
+        raise UsageError(f"unknown scenario '{args.system}' (built-in: "
+                         f"{', '.join(scenarios.SCENARIOS)})")
+    from .locking import LockError, OutLock
+
+    out = args.out or Path("results") / f"sweep-{args.system}"  # as run_sweep's default
+    try:
+        lock = OutLock(out).acquire()  # one sweep per folder, like run
+    except LockError as error:
+        raise UsageError(str(error)) from None
+    except OSError as error:
+        raise UsageError(f"--out {out}: {error.strerror or error}") from None
+    try:
+        with lock:
+            return run_sweep(args, build.cached_fmus(), parse_set(args.set))
+    except SweepError as error:
+        raise UsageError(str(error)) from error
 
 
 def cmd_fuzzy_figures(args) -> int:
@@ -291,8 +474,38 @@ def cmd_fuzzy_figures(args) -> int:
     return EXIT_OK
 
 
+def cmd_design_pd(args) -> int:
+    from . import pd_design
+
+    text, _ = pd_design.run(args.out, zeta=args.zeta, h=args.step,
+                            figures=not args.no_figures)
+    print(text)
+    print(f"written: {args.out}")
+    return EXIT_OK
+
+
+def cmd_compare(args) -> int:
+    from . import compare
+
+    variants = tuple(v.strip() for v in args.variants.split(",")) if args.variants else None
+    if args.docs and args.quick:
+        raise UsageError("--docs needs the full comparison, not --quick")
+    try:
+        result = compare.compare(args.out, quick=args.quick, stop=args.stop, step=args.step,
+                                 variants=variants, docs=args.docs,
+                                 log=lambda m: print(m, file=sys.stderr))
+    except KeyError as error:
+        raise UsageError(str(error.args[0])) from error
+    print(result["tables"]["scenario-a"])
+    print()
+    print(result["tables"]["scenario-b"])
+    print(f"written: {args.out}/tables.md, {args.out}/compare.json")
+    return EXIT_OK
+
+
 COMMANDS = {"run": cmd_run, "build": cmd_build, "validate": cmd_validate,
-            "fuzzy-figures": cmd_fuzzy_figures}
+            "fuzzy-figures": cmd_fuzzy_figures, "design-pd": cmd_design_pd,
+            "compare": cmd_compare, "sweep": cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:

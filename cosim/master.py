@@ -116,7 +116,7 @@ def default_order(system: System) -> list[str]:
     indeg = dict.fromkeys(names, 0)
     for c in system.connections:
         a, b = c.start_element, c.end_element
-        if a != b and b not in succ[a]:
+        if a != b and a in indeg and b in indeg and b not in succ[a]:  # unknown: validation's
             succ[a].add(b)
             indeg[b] += 1
     ready = [rank[n] for n in names if indeg[n] == 0]
@@ -137,6 +137,76 @@ def default_order(system: System) -> list[str]:
                 heapq.heappush(ready, rank[b])
     return done
 
+
+def order_notes(system: System, order: Sequence[str]) -> list[str]:
+    """What a Gauss-Seidel ``order`` means for feedback loops, one line per cycle.
+
+    For every cycle of the output-feeds-input graph (self-loops aside), the note
+    names its instances and the connections that run against ``order``: their
+    inputs hold the source's value of t_n, not t_{n+1}. Empty for an acyclic system
+    stepped in a topological order.
+    """
+    position = {name: i for i, name in enumerate(order)}
+    succ: dict[str, set[str]] = defaultdict(set)
+    for c in system.connections:
+        if c.start_element != c.end_element and c.start_element in position \
+                and c.end_element in position:
+            succ[c.start_element].add(c.end_element)
+    notes = []
+    for cycle in _cycles(list(system.components), succ):
+        members = set(cycle)
+        back = [str(c) for c in system.connections
+                if c.start_element in members and c.end_element in members
+                and c.start_element != c.end_element
+                and position[c.start_element] > position[c.end_element]]
+        first = min(cycle, key=position.__getitem__)
+        notes.append(f"gauss-seidel: {', '.join(sorted(cycle, key=position.__getitem__))} "
+                     f"form a feedback cycle; the order {', '.join(order)} breaks it at "
+                     f"'{first}': {'; '.join(back)} hold{'s' if len(back) == 1 else ''} "
+                     "the source's value of t_n")
+    return [note.replace("\r", "\\r").replace("\n", "\\n") for note in notes]  # one line
+
+
+def _cycles(names: list[str], succ: Mapping[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one member (iterative Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+    for root in names:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(succ.get(root, ()))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(succ.get(child, ())))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                if len(component) > 1:
+                    found.append(component)
+    return found
 
 
 def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
@@ -161,6 +231,30 @@ def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
     addLoggerProxy(byref(callbacks))
     return callbacks
 
+class ExtractedFmus:
+    """FMU archives extracted once and kept, for runs that reuse them (``cosim.sweep``).
+
+    A :class:`Simulation` whose ``extracted`` is set takes its unzip folders from here
+    and does not delete them on close; the FMUs' Python modules, imported by the first
+    instance, stay valid for the next runs. :meth:`close` deletes the folders.
+    """
+
+    def __init__(self) -> None:
+        self.dirs: dict[str, str] = {}
+
+    def folder(self, fmu) -> str:
+        """The unzip folder of ``fmu`` (extracted on first use)."""
+        key = str(Path(fmu).resolve())
+        if key not in self.dirs:
+            self.dirs[key] = extract(key)
+        return self.dirs[key]
+
+    def close(self) -> None:
+        for d in self.dirs.values():
+            shutil.rmtree(d, ignore_errors=True)
+        self.dirs.clear()
+
+
 class _Slave:
     """One FMU instance: raw FMI functions, precomputed value-reference arrays, state."""
 
@@ -177,7 +271,8 @@ class _Slave:
         self.initialized = False
         self.do_step = self.fn("fmi2DoStep")
         self.get_ops: list[tuple] = []  # (fn, vr array, n, ctypes buffer view)
-        # (fn, vr array, n, ctypes buffer, its numpy view, kind, source indices, factor, offset)
+        # (fn, vr array, n, ctypes buffer, its numpy view or None when the buffer views the
+        #  sources in the output array directly, output array, source indices, factor, offset)
         self.set_ops: list[tuple] = []
 
     def instantiate(self, callbacks: fmi2CallbackFunctions) -> None:
@@ -257,12 +352,16 @@ class Simulation:
         if self.stop is None:
             raise SimulationError("no stop time given and the system has no default stopTime")
         self.step, self.stop = float(self.step), float(self.stop)
+        if not all(map(math.isfinite, (self.step, self.stop, self.start))):
+            raise SimulationError(f"start {self.start!r} s, stop {self.stop!r} s and step "
+                                  f"{self.step!r} s must be finite")
+        if self.stop < self.start:
+            raise SimulationError(f"stop time {self.stop!r} s is before start time "
+                                  f"{self.start!r} s")
         if self.stop > self.start and self.step > self.stop - self.start:
             raise SimulationError(f"the step {self.step!r} s is longer than the run from "
                                   f"{self.start!r} s to {self.stop!r} s")
         self.n_steps = steps_between(self.start, self.stop, self.step)
-        if self.n_steps < 0:
-            raise SimulationError(f"stop time {self.stop!r} is before start time {self.start!r}")
         if algorithm not in ALGORITHMS:
             raise SimulationError(f"unknown algorithm '{algorithm}', expected one of {ALGORITHMS}")
         self.algorithm = algorithm
@@ -284,6 +383,9 @@ class Simulation:
         elif sorted(order) != sorted(names):
             raise SimulationError(f"order {list(order)} must name each instance once: {names}")
         self.order = list(order)
+        if algorithm == "gauss-seidel":
+            for note in order_notes(system, self.order):
+                log("master", "WARNING", "order", note)
         self.messages: dict[str, deque] = {n: deque(maxlen=_MESSAGES_KEPT) for n in names}
         """Recent FMU log messages ``(status, category, message)`` per instance."""
         self.n = 0
@@ -297,6 +399,8 @@ class Simulation:
         self._callbacks = self._make_callbacks()
         self._closed = False
         self._failed_during = ""
+        self.extracted: ExtractedFmus | None = None
+        """Set before :meth:`initialize` to take the FMUs from (and leave them in) a cache."""
 
     # ------------------------------------------------------------------ public API
 
@@ -321,7 +425,14 @@ class Simulation:
         if self._slaves or self._closed:
             raise SimulationError("initialize() was already called")
         self._failed_during = "during initialization"
-        self._load()
+        try:
+            self._load()
+        except Exception as exc:  # fmpy raises bare Exception for a missing/unloadable binary
+            name = list(self.system.components)[min(len(self._slaves),
+                                                     len(self.system.components) - 1)]
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+            return self._end(RunStatus.ERROR, f"instance '{name}': cannot load the FMU "
+                             f"{self.system.components[name]} ({reason})")
         t0 = self.start
         try:
             for s in self._slaves:
@@ -407,7 +518,8 @@ class Simulation:
                 s.component = None
                 s.fmu.freeLibrary()
         if self.result.status is not RunStatus.FATAL:  # libraries stay loaded after Fatal
-            for d in {s.unzipdir for s in self._slaves}:
+            kept = set() if self.extracted is None else set(self.extracted.dirs.values())
+            for d in {s.unzipdir for s in self._slaves} - kept:
                 shutil.rmtree(d, ignore_errors=True)
         for obs in self.observers:
             close = getattr(obs, "close", None)
@@ -468,23 +580,27 @@ class Simulation:
     def _jacobi_step(self, t: float, h: float) -> None:
         """Inputs hold outputs at t for every FMU; then all step; then all outputs are read."""
         slaves = self._slaves
+        set_inputs, get_outputs = self._set_inputs, self._get_outputs
         for s in slaves:
-            self._set_inputs(s)
+            if s.set_ops:
+                set_inputs(s)
         for s in slaves:
             status = s.do_step(s.component, t, h, 1)
             if status > 1:
                 raise FmiCallError(s.name, "fmi2DoStep", status)
         for s in slaves:
-            self._get_outputs(s)
+            get_outputs(s)
 
     def _gauss_seidel_step(self, t: float, h: float) -> None:
         """In ``order``: set the FMU's inputs from the newest outputs, step it, read it."""
+        set_inputs, get_outputs = self._set_inputs, self._get_outputs
         for s in self._ordered:
-            self._set_inputs(s)
+            if s.set_ops:
+                set_inputs(s)
             status = s.do_step(s.component, t, h, 1)
             if status > 1:
                 raise FmiCallError(s.name, "fmi2DoStep", status)
-            self._get_outputs(s)
+            get_outputs(s)
 
     # ------------------------------------------------------------------ internals
 
@@ -496,13 +612,15 @@ class Simulation:
             if status > 1:
                 raise FmiCallError(s.name, fn.__name__, status)
 
-    def _set_inputs(self, s: _Slave) -> None:
-        comp, y = s.component, self._y
-        for fn, vr, n, buf, arr, kind, src, factor, offset in s.set_ops:
-            np.take(y[kind], src, out=arr)
-            if factor is not None:
-                arr *= factor
-                arr += offset
+    @staticmethod
+    def _set_inputs(s: _Slave) -> None:
+        comp = s.component
+        for fn, vr, n, buf, arr, y, src, factor, offset in s.set_ops:
+            if arr is not None:       # else buf views the sources in y: nothing to gather
+                arr[:] = y[src]
+                if factor is not None:
+                    arr *= factor
+                    arr += offset
             status = fn(comp, vr, n, buf)
             if status > 1:
                 raise FmiCallError(s.name, fn.__name__, status)
@@ -515,7 +633,9 @@ class Simulation:
 
     def _nonfinite(self) -> str:
         y = self._y.get("Real")
-        if y is None or np.isfinite(y).all():
+        if y is None or y.dot(self._zeros) == 0.0:  # 0 * (nan or inf) is nan: a cheap test
+            return ""
+        if np.isfinite(y).all():
             return ""
         return ", ".join(f"{name} = {float(y[i])!r}" for name, (kind, i) in self._out_index.items()
                          if kind == "Real" and not math.isfinite(y[i]))
@@ -535,7 +655,8 @@ class Simulation:
         unzipped: dict = {}
         for name, fmu in self.system.components.items():
             if fmu not in unzipped:
-                unzipped[fmu] = extract(str(fmu))
+                unzipped[fmu] = (extract(str(fmu)) if self.extracted is None
+                                 else self.extracted.folder(fmu))
             self._slaves.append(_Slave(name, self.model_descriptions[name], unzipped[fmu]))
         by_name = {s.name: s for s in self._slaves}
         self._ordered = [by_name[n] for n in self.order]
@@ -562,6 +683,7 @@ class Simulation:
             var = dst.variables[c.end_connector]
             inputs[(dst.name, _KIND_OF[var.type])].append((var.valueReference, c))
         for (name, kind), items in inputs.items():
+            items.sort(key=lambda item: item[0])  # by value reference: one run per vector
             s = by_name[name]
             ctype, dtype, _, setter = _KINDS[kind]
             n = len(items)
@@ -571,8 +693,14 @@ class Simulation:
             offset = np.array([c.offset for _, c in items])
             if np.all(factor == 1.0) and np.all(offset == 0.0):
                 factor = offset = None
+            y = self._y[kind]
+            if factor is None and np.array_equal(src, np.arange(src[0], src[0] + n)):
+                buf, arr = (ctype * n).from_buffer(y[src[0]:src[0] + n]), None
+            else:                     # gathered into arr before each set call
+                buf = (ctype * n).from_buffer(arr)
             s.set_ops.append((s.fn(setter), (c_uint * n)(*(vr for vr, _ in items)), n,
-                              (ctype * n).from_buffer(arr), arr, kind, src, factor, offset))
+                              buf, arr, y, src, factor, offset))
+        self._zeros = np.zeros(len(self._y.get("Real", ())))
 
     def _apply_start_values(self) -> None:
         values: dict[str, dict[str, Value]] = {n: dict(v) for n, v in self.system.parameters.items()}

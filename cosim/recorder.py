@@ -7,7 +7,9 @@ go to the sidecar ``results.units.json`` (``{column: unit}``, '' when none; ``ti
 """
 from __future__ import annotations
 
+import io
 import json
+import os
 import time as _time
 from pathlib import Path
 from typing import Sequence
@@ -63,7 +65,9 @@ class Recorder:
         self._read = sim.reader(names)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         units = {"time": "s", **{name: sim.unit(name) for name in names}}
-        self.units_path.write_text(json.dumps(units, indent=1) + "\n")
+        part = self.units_path.with_name(self.units_path.name + ".part")
+        part.write_text(json.dumps(units, indent=1) + "\n")
+        os.replace(part, self.units_path)  # whole file or none, like summary.json
         self._file = open(self.path, "w", newline="\n")
         self._file.write(",".join(["time", *names]) + "\n")
         self.flush()
@@ -76,21 +80,26 @@ class Recorder:
         self._last_flush = _time.monotonic() if now is None else now
 
     def close(self) -> None:
-        """Flush and close the file (called by ``Simulation.close``)."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        """Flush and close the file (called by ``Simulation.close``); idempotent."""
+        file, self._file = self._file, None
+        if file is not None:
+            file.close()
 
 
 def read_results(path: str | Path) -> np.ndarray:
     """Read a results CSV into a NumPy structured array (float64 fields, ``time`` first).
 
-    Field names are the header cells exactly (``instance.variable``).
+    Field names are the header cells exactly (``instance.variable``). A final line
+    without a newline (the tail of a run killed mid-write) is ignored.
     """
     path = Path(path)
     with open(path) as f:
         header = f.readline().rstrip("\n").split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2, dtype=np.float64)
+        body = f.read()
+    # A run killed mid-write may leave a last line without its newline: drop it, so
+    # that a crashed run's file still reads (every complete row is a whole sample).
+    body = body[:body.rfind("\n") + 1]
+    data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
     if data.size == 0:
         data = data.reshape(0, len(header))
     out = np.empty(len(data), dtype=[(name, np.float64) for name in header])

@@ -25,6 +25,19 @@ DEFAULT_STEP = 1e-4                        # s, communication step
 CONTROLLERS = {"fuzzy": "FuzzyController", "fuzzy-fixed": "FuzzyController",
                "pd": "PDController"}
 
+# Named parameter sets of the fuzzy controllers (docs/reproduction.md). The FMU's own
+# defaults (components.controllers.FuzzyControllerParams) are the paper's values
+# (``paper-literal``: universe w = 1, the paper's thresholds, rate 5 1/s, bound 30);
+# the scenarios run ``tuned`` unless told otherwise: the set chosen by the study in
+# docs/reproduction.md (w = 0.2, thresholds 30 x the paper's, rate 10 1/s, bound 150).
+_PAPER_THRESHOLD = (7.9858e-4, 3.7101e-4, 9.3099e-4)
+VARIANTS: dict[str, dict[str, float]] = {
+    "paper-literal": {},
+    "tuned": {"mf_width": 0.2, "rate": 10.0, "scale_max": 150.0,
+              **{f"threshold[{k + 1}]": 30 * t for k, t in enumerate(_PAPER_THRESHOLD)}},
+}
+DEFAULT_VARIANT = "tuned"
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -61,9 +74,12 @@ def start_angles() -> tuple[float, float, float]:
     return inverse_kinematics(START_POSITION, DHParams(), *START_BRANCH)
 
 
-def scenario(name: str, controller: str = "fuzzy") -> Scenario:
+def scenario(name: str, controller: str = "fuzzy", variant: str = DEFAULT_VARIANT) -> Scenario:
     """The built-in scenario ``paper-a`` or ``paper-b`` with ``controller``
-    (``fuzzy``, ``fuzzy-fixed`` or ``pd``)."""
+    (``fuzzy``, ``fuzzy-fixed`` or ``pd``); a fuzzy controller gets the parameter set
+    ``variant`` (:data:`VARIANTS`; fuzzy-fixed keeps its rate at 0)."""
+    if variant not in VARIANTS:
+        raise KeyError(f"unknown variant {variant!r}; one of {', '.join(VARIANTS)}")
     if name not in SCENARIOS:
         raise KeyError(f"unknown scenario {name!r}; built-in: {', '.join(SCENARIOS)}")
     if controller not in CONTROLLERS:
@@ -71,6 +87,8 @@ def scenario(name: str, controller: str = "fuzzy") -> Scenario:
     parameters = {"plant": {**_vector("q_start", start_angles()),
                             **_vector("tau_ext", (0.0, 0.0, 0.0))}, "controller": {},
                   "trajectory": {}}
+    if controller in ("fuzzy", "fuzzy-fixed"):
+        parameters["controller"].update(VARIANTS[variant])
     if controller == "fuzzy-fixed":
         parameters["controller"]["rate"] = 0.0
     description = SCENARIOS[name]

@@ -10,8 +10,10 @@ systems, system-level connectors, parameter mappings) is rejected with :class:`S
 from __future__ import annotations
 
 import dataclasses
+import math
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Union
@@ -32,7 +34,13 @@ _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 
 
 class SspError(ValueError):
-    """A system description that cannot be read or written; the message names file and element."""
+    """A system description that cannot be read or written; the message names file and element.
+
+    The message is always one line: line breaks taken from the file are shown as ``\\n``.
+    """
+
+    def __init__(self, message: str):
+        super().__init__(str(message).replace("\r", "\\r").replace("\n", "\\n"))
 
 
 @dataclass(frozen=True)
@@ -126,12 +134,35 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
         return _parse_ssd(path.read_bytes(), str(path), _folder_reader(path.parent))
     if not zipfile.is_zipfile(path):
         raise SspError(f"{path}: not an SSP archive (not a zip file)")
-    with zipfile.ZipFile(path) as archive:
-        if SSD_NAME not in archive.namelist():
-            raise SspError(f"{path}: archive has no {SSD_NAME}")
-        dest = Path(unpack_dir) if unpack_dir else Path(tempfile.mkdtemp(prefix="ssp-"))
-        return _parse_ssd(archive.read(SSD_NAME), f"{path}:{SSD_NAME}",
-                          _archive_reader(archive, path, dest))
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if SSD_NAME not in archive.namelist():
+                raise SspError(f"{path}: archive has no {SSD_NAME}")
+            dest = Path(unpack_dir) if unpack_dir else Path(tempfile.mkdtemp(prefix="ssp-"))
+            return _parse_ssd(_read_member(archive, SSD_NAME, path), f"{path}:{SSD_NAME}",
+                              _archive_reader(archive, path, dest))
+    except SspError:
+        raise
+    except _BROKEN_ZIP as exc:  # a damaged central directory, detected on opening
+        raise SspError(f"{path}: broken SSP archive ({_reason(exc)})") from None
+
+
+# what zipfile and zlib raise for damaged, truncated or unsupported archive members
+_BROKEN_ZIP = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError,
+               NotImplementedError, RuntimeError, ValueError, OverflowError)
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _read_member(archive: zipfile.ZipFile, member: str, path: Path) -> bytes:
+    try:
+        return archive.read(member)
+    except _BROKEN_ZIP as exc:
+        raise SspError(f"{path}: cannot read '{member}' from the archive "
+                       f"({_reason(exc)})") from None
 
 
 def _folder_reader(folder: Path):
@@ -152,7 +183,14 @@ def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path):
         if member not in names:
             raise SspError(f"{where}: '{source}' not found in {path}")
         if member not in extracted:
-            extracted[member] = Path(archive.extract(member, dest))
+            try:
+                extracted[member] = Path(archive.extract(member, dest))
+            except _BROKEN_ZIP as exc:
+                raise SspError(f"{where}: cannot extract '{source}' from {path} "
+                               f"({_reason(exc)})") from None
+            except OSError as exc:
+                raise SspError(f"{where}: cannot extract '{source}' from {path} "
+                               f"({exc.strerror or exc})") from None
         return extracted[member]
     return resolve
 
@@ -161,7 +199,8 @@ def _parse_xml(data: bytes, where: str) -> etree._Element:
     try:
         return etree.fromstring(data, etree.XMLParser(resolve_entities=False))
     except etree.XMLSyntaxError as exc:
-        raise SspError(f"{where}: broken XML at line {exc.lineno}: {exc.msg}") from None
+        msg = " ".join(str(exc.msg).split())  # libxml2 messages may span lines
+        raise SspError(f"{where}: broken XML at line {exc.lineno}: {msg}") from None
 
 
 def _where(file: str, el: etree._Element) -> str:
@@ -182,14 +221,21 @@ def _float(el: etree._Element, name: str, file: str, default: float | None = Non
             raise SspError(f"{_where(file, el)} lacks attribute '{name}'")
         return default
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise SspError(f"{_where(file, el)}: {name}='{text}' is not a number") from None
+    if not math.isfinite(value):
+        raise SspError(f"{_where(file, el)}: {name}='{text}' is not a finite number")
+    return value
 
 
 def _parse_ssd(data: bytes, file: str, resolve) -> System:
     root = _parse_xml(data, file)
     if root.tag != _SSD + "SystemStructureDescription":
+        namespace = etree.QName(root).namespace
+        if etree.QName(root).localname == "SystemStructureDescription":
+            raise SspError(f"{_where(file, root)} has the namespace '{namespace}', not the "
+                           f"SSP 1.0 namespace '{NS_SSD}'")
         raise SspError(f"{_where(file, root)} is not an ssd:SystemStructureDescription")
     system = root.find(_SSD + "System")
     if system is None:
@@ -261,7 +307,12 @@ def _read_bindings(component: etree._Element, file: str, resolve) -> dict[str, V
         if source is not None:
             ssv = resolve(source, _where(file, binding))
             ssv_file = str(ssv)
-            pset = _parse_xml(ssv.read_bytes(), ssv_file)
+            try:
+                data = ssv.read_bytes()
+            except OSError as exc:
+                raise SspError(f"{_where(file, binding)}: cannot read '{source}' "
+                               f"({exc.strerror or exc})") from None
+            pset = _parse_xml(data, ssv_file)
         else:
             ssv_file = file
             pset = binding.find(f"{_SSD}ParameterValues/{_SSV}ParameterSet")
@@ -286,9 +337,15 @@ def _parameter_value(par: etree._Element, file: str) -> Value:
         text = _attr(typed, "value", file)
         try:
             if kind == "Real":
-                return float(text)
+                value = float(text)
+                if not math.isfinite(value):
+                    raise ValueError
+                return value
             if kind in ("Integer", "Enumeration"):
-                return int(text)
+                value = int(text)
+                if not -2**31 <= value < 2**31:  # fmi2Integer is a 32-bit int
+                    raise ValueError
+                return value
             if kind == "Boolean":
                 return {"true": True, "false": False, "1": True, "0": False}[text]
             return text

@@ -6,7 +6,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-from cosim.ssp import System, Value
+from cosim.ssp import SspError, System, Value
 
 ERROR = "error"
 WARNING = "warning"
@@ -21,19 +21,32 @@ class Problem:
     severity: str
     message: str
 
-    def __str__(self) -> str:
-        return f"{self.severity}: {self.message}"
+    def __str__(self) -> str:  # one line, even for names with line breaks
+        text = self.message.replace("\r", "\\r").replace("\n", "\\n")
+        return f"{self.severity}: {text}"
 
 
 def read_model_descriptions(system: System) -> dict:
-    """``{instance: fmpy ModelDescription}``; each FMU file is read once."""
+    """``{instance: fmpy ModelDescription}``; each FMU file is read once.
+
+    Raises
+    ------
+    SspError
+        an FMU file is missing, not a zip, or has no readable modelDescription.xml
+        (the message names the instance and the file).
+    """
     from fmpy import read_model_description
 
     cache: dict = {}
     out = {}
     for name, fmu in system.components.items():
         if fmu not in cache:
-            cache[fmu] = read_model_description(str(fmu))
+            try:
+                cache[fmu] = read_model_description(str(fmu))
+            except Exception as exc:  # fmpy raises bare Exception, zipfile, lxml errors
+                reason = " ".join(str(exc).split()) or type(exc).__name__
+                raise SspError(f"instance '{name}': {fmu} is not a readable FMU "
+                               f"({reason})") from None
         out[name] = cache[fmu]
     return out
 

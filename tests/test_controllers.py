@@ -85,11 +85,12 @@ def test_pd_by_hand():
     assert out.v == pytest.approx(expected, abs=1e-9) and out.scale is None
 
 
-def test_default_pd_matches_fuzzy_small_signal():
+def test_fuzzy_small_signal_pd_gains_match_the_fuzzy_controller():
+    # Kp = Ku A (9 + 9/w) = 900, Kd = Ku A (1 + 3/w) = 200 at A = 10, Ku = 5, w = 1
     tiny = np.array([1e-7, -2e-7, 3e-7])
     ins = inputs(dq=tiny, ddq=-tiny)
     vf = FuzzyController(FuzzyControllerParams(adaptive=False)).output(*ins).v
-    vp = PDController().output(*ins).v
+    vp = PDController(PDControllerParams(Kp=(900.0,) * 3, Kd=(200.0,) * 3)).output(*ins).v
     assert vf == pytest.approx(vp, rel=1e-5)
 
 

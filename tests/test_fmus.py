@@ -99,8 +99,9 @@ def test_controller_equals_the_in_process_component(instance, model):
         names = V3("v") + V3("scale") + V3("dq_err")
     else:
         start = {"Kp[1]": 300.0, "Kd[3]": 15.0, "a2": 0.3}
+        default = controllers.PDControllerParams()
         reference = controllers.PDController(controllers.PDControllerParams(
-            Kp=(300.0, 900.0, 900.0), Kd=(200.0, 200.0, 15.0), dh=DHParams(a2=0.3)))
+            Kp=(300.0, *default.Kp[1:]), Kd=(*default.Kd[:2], 15.0), dh=DHParams(a2=0.3)))
         names = V3("v") + V3("dq_err")
     fmu = instance(model, initialize=False)
     fmu.slave.setupExperiment(startTime=0.0)
@@ -191,23 +192,40 @@ def test_reset_gives_a_fresh_instance(instance, model):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_wrong_do_steps_are_refused_with_a_message(instance, model):
+    """The native shim refuses wrong doSteps with fmi2Error (status 3) and a message naming
+    the function, the instance and the values; fmi2SetFMUstate leaves the error state."""
     def refused(fmu, t, h, words):
         fmu.log.clear()
         with pytest.raises(FMICallException) as info:
             fmu.slave.doStep(t, h)
-        assert "status 2" in str(info.value)                 # fmi2Discard
-        assert any(words in text for _, text in fmu.log), fmu.log
+        assert "status 3" in str(info.value)                 # fmi2Error
+        assert any(words in text and "fmi2DoStep" in text and f"'{fmu.name}'" in text
+                   for _, text in fmu.log), fmu.log
+        with pytest.raises(FMICallException, match="status 3"):   # now in the error state
+            fmu.slave.doStep(t, 1e-3)
 
     early = instance(model, initialize=False)
+    early.name = early.slave.instanceName
     refused(early, 0.0, 1e-3, "before the initialization mode was left")
     fmu = instance(model)
-    refused(fmu, 0.0, 0.0, "must be positive")
-    refused(fmu, 0.0, -1e-3, "must be positive")
-    refused(fmu, 0.5, 1e-3, "differs from the FMU's own time")
-    fmu.slave.doStep(0.0, 1e-3)                               # still usable
-    refused(fmu, 0.0, 1e-3, "differs from the FMU's own time")
+    fmu.name = fmu.slave.instanceName
+    start = fmu.slave.getFMUstate()
+    refused(fmu, 0.0, 0.0, "h = 0 must be positive")
+    fmu.slave.setFMUstate(start)                              # leaves the error state
+    refused(fmu, 0.0, -1e-3, "h = -0.001 must be positive")
+    fmu.slave.setFMUstate(start)
+    refused(fmu, 0.5, 1e-3, "t = 0.5 differs from the FMU's own time 0")
+    fmu.slave.setFMUstate(start)
+    fmu.slave.doStep(0.0, 1e-3)                               # usable again
+    after_one = fmu.slave.getFMUstate()
+    refused(fmu, 0.0, 1e-3, "t = 0 differs from the FMU's own time 0.001")
+    fmu.slave.setFMUstate(after_one)
     fmu.slave.terminate()
     refused(fmu, 1e-3, 1e-3, "after fmi2Terminate")
+    fmu.slave.setFMUstate(start)                              # the time is restored with the state
+    fmu.slave.doStep(0.0, 1e-3)
+    for state in (start, after_one):
+        fmu.slave.freeFMUstate(state)
 
 
 def test_non_finite_plant_input_is_discarded_and_named(instance):
