@@ -9,6 +9,8 @@ Run: ``.venv/bin/python bench/plant.py``. Prints medians over repetitions
 * one ``integrators.integrate`` communication step at h = 1e-4 s and 1e-3 s
   with the plant FMU's default substep count, and the same step by the fused
   ``plant.stepper`` (bit-identical; what the PumaPlant FMU runs),
+* one fmi2DoStep of the built PumaPlant FMU through fmpy at h = 1e-4 s and 1e-3 s
+  (set the six inputs, step, get the 15 outputs: what a master pays per step),
 
 and the ratios to the product, all measured in the same run.
 """
@@ -61,6 +63,42 @@ def derivatives_rne(t, x, u, p):
     return list(dq) + ddq + di
 
 
+def fmu_step_us(h: float, steps: int = 2000, repeat: int = 7) -> float:
+    """Median cost [us] of one set-inputs, doStep, get-outputs cycle of PumaPlant via fmpy."""
+    import tempfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from cosim.build import build_fmu
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu = build_fmu("PumaPlant", Path(tmp))
+        md = read_model_description(str(fmu))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        inputs = [vr[f"{n}[{k}]"] for n in ("v", "tau_ext") for k in (1, 2, 3)]
+        outputs = [vr[f"{n}[{k}]"] for n in ("q", "dq", "i", "pos", "vel") for k in (1, 2, 3)]
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), tmp + "/x"),
+                          modelIdentifier="PumaPlant", instanceName="plant")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        values = [1.0, 2.0, -1.0, 0.0, 0.0, 0.0]
+        costs, n = [], 0
+        for _ in range(repeat):
+            start = timeit.default_timer()
+            for _ in range(steps):
+                slave.setReal(inputs, values)
+                slave.doStep(n * h, h)
+                slave.getReal(outputs)
+                n += 1
+            costs.append((timeit.default_timer() - start) / steps * 1e6)
+        slave.terminate()
+        slave.freeInstance()
+    return statistics.median(costs)
+
+
 def median_us(fn, number):
     runs = timeit.repeat(fn, number=number, repeat=15)
     return statistics.median(runs) / number * 1e6
@@ -93,9 +131,13 @@ def main() -> None:
         cost_np = median_us(lambda: integrators.integrate(derivatives_numpy, 0.0, x, h, u, p,
                                                           DEFAULT_SUBSTEPS), 1000)
         rows.append((f"step RK4 h = {h:g} s, numpy rhs", cost_np, cost_np / base))
-    print(f"{'case':52s} {'median [us]':>12s} {'/ rhs':>8s}")
+    for h in (1e-4, 1e-3):
+        cost = fmu_step_us(h)
+        rows.append((f"FMU  PumaPlant set + doStep + get via fmpy, h = {h:g} s", cost,
+                     cost / base))
+    print(f"{'case':60s} {'median [us]':>12s} {'/ rhs':>8s}")
     for name, cost, ratio in rows:
-        print(f"{name:52s} {cost:12.2f} {ratio:8.2f}")
+        print(f"{name:60s} {cost:12.2f} {ratio:8.2f}")
     steps = 2.0 / 1e-4
     print(f"2 s of plant at h = 1e-4 s: {steps * rows[4][1] * 1e-6:.2f} s of RK4 "
           "(plant only, no FMI)")

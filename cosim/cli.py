@@ -102,7 +102,7 @@ def parse_set(items: list[str]) -> dict[str, float | int | bool | str]:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from .scenarios import CONTROLLERS, SCENARIOS
+    from .scenarios import CONTROLLERS, DEFAULT_VARIANT, SCENARIOS, VARIANTS
 
     parser = _Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -130,6 +130,10 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--stop", type=_number, help="stop time [s] (default: the system's)")
     run.add_argument("--controller", choices=tuple(CONTROLLERS),
                      help="controller of a built-in scenario (default: fuzzy)")
+    run.add_argument("--variant", choices=tuple(VARIANTS),
+                     help=f"fuzzy parameter set of a built-in scenario (default: "
+                     f"{DEFAULT_VARIANT}; paper-literal = the paper's values, "
+                     "docs/reproduction.md)")
     run.add_argument("--set", action="append", default=[], metavar="INST.VAR=VALUE",
                      help="start value or parameter, repeatable")
     run.add_argument("--out", type=Path, help="output folder (default: results/NAME)")
@@ -199,7 +203,8 @@ def _load_system(args):
 
     if args.system in scenarios.SCENARIOS:
         controller = args.controller or "fuzzy"
-        spec = scenarios.scenario(args.system, controller)
+        spec = scenarios.scenario(args.system, controller,
+                                  args.variant or scenarios.DEFAULT_VARIANT)
         return scenarios.system(spec, build.cached_fmus()), args.system, controller
     path = Path(args.system)
     if path.suffix.lower() not in (".ssp", ".ssd"):
@@ -207,8 +212,8 @@ def _load_system(args):
                          f"{', '.join(scenarios.SCENARIOS)}) and not an .ssp file")
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
-    if args.controller:
-        raise UsageError("--controller applies to the built-in scenarios only")
+    if args.controller or args.variant:
+        raise UsageError("--controller and --variant apply to the built-in scenarios only")
     try:
         return ssp.read_ssp(path), path.stem, None
     except ssp.SspError as error:
@@ -264,8 +269,9 @@ def cmd_run(args) -> int:
 
     system, name, controller = _load_system(args)
     overrides = parse_set(args.set)
-    out = args.out or Path("results") / (name if controller in (None, "fuzzy")
-                                         else f"{name}-{controller}")
+    suffix = "".join(f"-{word}" for word in (controller, args.variant)
+                     if word not in (None, "fuzzy"))
+    out = args.out or Path("results") / f"{name}{suffix}"
     order = [s.strip() for s in args.order.split(",")] if args.order else None
     try:
         sim = master.Simulation(system, step=args.step, stop=args.stop,
@@ -356,6 +362,7 @@ class _StopRequest:
 
 def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     from . import metrics, plots, recorder
+    from .scenarios import DEFAULT_VARIANT
 
     interval = args.output_interval or max(1, round(1e-3 / sim.step))
     stop_request = _StopRequest()
@@ -375,7 +382,9 @@ def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
         wall = time.perf_counter() - started
         where = f"t = {sim.time!r} s after {sim.n} of {sim.n_steps} steps"
         summary = {
-            "system": name, "controller": controller, "algorithm": sim.algorithm,
+            "system": name, "controller": controller,
+            "variant": (args.variant or DEFAULT_VARIANT) if controller in ("fuzzy", "fuzzy-fixed")
+            else None, "algorithm": sim.algorithm,
             "order": sim.order if sim.algorithm == "gauss-seidel" else None,
             "step_s": sim.step, "start_s": sim.start, "stop_s": sim.stop,
             "steps": sim.n, "time_reached_s": sim.time, "wall_time_s": wall,

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from components.kinematics import inverse_kinematics
 from components.params import DHParams
+from components.scaling import PAPER_THRESHOLD
 
 from .ssp import Connection, DefaultExperiment, System
 
@@ -30,11 +31,10 @@ CONTROLLERS = {"fuzzy": "FuzzyController", "fuzzy-fixed": "FuzzyController",
 # (``paper-literal``: universe w = 1, the paper's thresholds, rate 5 1/s, bound 30);
 # the scenarios run ``tuned`` unless told otherwise: the set chosen by the study in
 # docs/reproduction.md (w = 0.2, thresholds 30 x the paper's, rate 10 1/s, bound 150).
-_PAPER_THRESHOLD = (7.9858e-4, 3.7101e-4, 9.3099e-4)
 VARIANTS: dict[str, dict[str, float]] = {
     "paper-literal": {},
     "tuned": {"mf_width": 0.2, "rate": 10.0, "scale_max": 150.0,
-              **{f"threshold[{k + 1}]": 30 * t for k, t in enumerate(_PAPER_THRESHOLD)}},
+              **{f"threshold[{k + 1}]": 30 * t for k, t in enumerate(PAPER_THRESHOLD)}},
 }
 DEFAULT_VARIANT = "tuned"
 

@@ -11,7 +11,7 @@ from dataclasses import replace
 
 from pythonfmu import Fmi2Slave
 
-from components import integrators, plant
+from components import plant
 from components.params import DHParams, MotorParams, PlantParams
 from slave_support import (StepDiscipline, declare, declare_integer, first_non_finite,
                            load_lists, save_lists)
