@@ -157,7 +157,7 @@ def main() -> None:
         return med[a][key] / med[b][key]
 
     rows = []
-    a4, a3 = ("fmi", 1e-4, 2.0), ("fmi", 1e-3, 2.0)
+    a4 = ("fmi", 1e-4, 2.0)
     rows.append(("paper-a h=1e-4 wall [s] (init + loop)", med[a4]["wall"], "<= 1.0"))
     rows.append(("paper-a h=1e-4 loop only [s]", med[a4]["loop"], "(<= 1.0)"))
     for h in (1e-4, 1e-3):

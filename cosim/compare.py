@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from components.scaling import PAPER_THRESHOLD
+
 from . import metrics, scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -190,9 +192,9 @@ STUDY = (
     ("w = 1 (paper)", {"controller.mf_width": 1.0}, 1e-4, "jacobi"),
     ("w = 0.1", {"controller.mf_width": 0.1}, 1e-4, "jacobi"),
     ("paper thresholds", {f"controller.threshold[{k + 1}]": t for k, t in
-                          enumerate(scenarios._PAPER_THRESHOLD)}, 1e-4, "jacobi"),
+                          enumerate(PAPER_THRESHOLD)}, 1e-4, "jacobi"),
     ("thresholds 10 x paper", {f"controller.threshold[{k + 1}]": 10 * t for k, t in
-                               enumerate(scenarios._PAPER_THRESHOLD)}, 1e-4, "jacobi"),
+                               enumerate(PAPER_THRESHOLD)}, 1e-4, "jacobi"),
     ("rate 5 1/s", {"controller.rate": 5.0}, 1e-4, "jacobi"),
     ("rate 20 1/s", {"controller.rate": 20.0}, 1e-4, "jacobi"),
     ("bound 30", {"controller.scale_max": 30.0}, 1e-4, "jacobi"),
@@ -204,7 +206,7 @@ STUDY = (
     ("h = 0.05 ms", {}, 5e-5, "jacobi"),
     ("paper model back-EMF Kb/r^2 (w = 1, paper set)",
      {"controller.mf_width": 1.0, "controller.rate": 5.0, "controller.scale_max": 30.0,
-      **{f"controller.threshold[{k + 1}]": t for k, t in enumerate(scenarios._PAPER_THRESHOLD)},
+      **{f"controller.threshold[{k + 1}]": t for k, t in enumerate(PAPER_THRESHOLD)},
       **{f"plant.Kb[{k + 1}]": 0.19 / r ** 2 for k, r in enumerate((62.55, 107.81, 53.15))}},
      1e-4, "jacobi"),
 )

@@ -197,7 +197,7 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     t_stop = float(stop if stop is not None else lp.stop)
     n_steps = int(round(t_stop / h))
     interval = interval or max(1, round(1e-3 / h))
-    pp, tp, dh = lp.plant, lp.trajectory, lp.plant.arm.dh
+    pp, tp = lp.plant, lp.trajectory
     ctrl = lp.make_controller()
     with_scale = isinstance(lp.controller, controllers.FuzzyControllerParams)
     x = list(lp.q_start) + [0.0] * 6
@@ -328,7 +328,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
     def errors(t, x):
         pos_ref, vel_ref = trajectory.reference(t, tp)
         dist = trajectory.disturbance(t, tp)
-        q, dq = tuple(x[0:3]), tuple(x[3:6])
+        q = tuple(x[0:3])
         pos, vel = plant.outputs(x, pp)
         dx = tuple(pos_ref[k] - (pos[k] + dist[k]) for k in range(3))
         dxdot = tuple(vel_ref[k] - vel[k] for k in range(3))

@@ -8,8 +8,8 @@ start time. ``pos_dist`` is the additive disturbance on the measured position.
 from pythonfmu import Fmi2Slave
 
 from components import trajectory
-from slave_support import StepDiscipline, declare, load_lists, save_lists
-from slave_support import fast_get_real, fast_set_real
+from slave_support import (StepDiscipline, declare, fast_get_real, fast_set_real,
+                           load_lists, save_lists)
 
 PARAMETERS = {  # name -> (unit, description)
     "radius": ("m", "circle radius"),

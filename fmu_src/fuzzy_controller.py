@@ -8,8 +8,7 @@ from pythonfmu import Fmi2Slave
 
 from components import controllers
 from controller_support import ControllerPorts
-from slave_support import declare, load_lists, save_lists
-from slave_support import fast_get_real, fast_set_real
+from slave_support import declare, fast_get_real, fast_set_real, load_lists, save_lists
 
 PARAMETERS = {  # name -> (unit, description, minimum)
     "A0": ("1/rad", "initial input scaling factor A1 = A2", 0.0),

@@ -13,9 +13,8 @@ from pythonfmu import Fmi2Slave
 
 from components import plant
 from components.params import DHParams, MotorParams, PlantParams
-from slave_support import (StepDiscipline, declare, declare_integer, first_non_finite,
-                           load_lists, save_lists)
-from slave_support import fast_get_real, fast_set_real
+from slave_support import (StepDiscipline, declare, declare_integer, fast_get_real,
+                           fast_set_real, first_non_finite, load_lists, save_lists)
 
 INPUT_NAMES = [f"v[{k}]" for k in (1, 2, 3)] + [f"tau_ext[{k}]" for k in (1, 2, 3)]
 STATE_NAMES = ([f"q[{k}]" for k in (1, 2, 3)] + [f"dq[{k}]" for k in (1, 2, 3)]

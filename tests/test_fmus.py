@@ -140,7 +140,7 @@ def test_trajectory_outputs_the_reference_at_the_end_of_each_step(instance):
     assert pulses == 10      # [1.2, 1.3) at h = 10 ms
 
 
-def _drive(fmu: "Instance", model: str, t0: float, h: float, n: int) -> list[list[float]]:
+def _drive(fmu, model: str, t0: float, h: float, n: int) -> list[list[float]]:
     """Step ``n`` times from t0 with inputs that depend on time; all outputs per step."""
     outputs = [v.name for v in fmu.md.modelVariables if v.causality == "output"]
     inputs = [v.name for v in fmu.md.modelVariables if v.causality == "input"]

@@ -25,7 +25,6 @@ from pathlib import Path
 
 import pytest
 
-from cosim import cli
 from cosim.master import RunStatus, Simulation
 from cosim.recorder import Recorder, read_results
 from cosim.ssp import Connection, System, write_ssp
