@@ -29,9 +29,13 @@ examples:
   puma-cosim run paper-b --controller pd      scenario B with the PD controller
   puma-cosim run paper-a --step 1e-3 --algorithm gauss-seidel --out results/a-gs
   puma-cosim run paper-a --set controller.rate=20 --set plant.substeps=2
+  puma-cosim run paper-a --variant paper-literal   the paper's own parameter values
   puma-cosim build --out fmus                 the FMUs and paper-a.ssp, paper-b.ssp
   puma-cosim run fmus/paper-a.ssp             any FMI 2.0 co-simulation system (SSP 1.0)
   puma-cosim validate fmus/paper-b.ssp        report every problem of a system file
+  puma-cosim design-pd                        PD gains, margins, stable gain against h
+  puma-cosim compare --docs                   scenarios A and B, all controllers, report
+  puma-cosim sweep paper-b --grid controller.rate=5,10,20 --workers 2
 
 exit codes: 0 ok, 1 run stopped early (results kept), 2 bad input, 130 interrupted,
   143 terminated (SIGTERM); troubleshooting: docs/troubleshooting.md
