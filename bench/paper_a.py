@@ -8,7 +8,7 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 
 * ``fmi``        our master, Jacobi, three FMUs, no observer;
 * ``fmi+rec``    the same with the CSV recorder at the CLI's default (every 1 ms);
-* ``inproc``     the same closed loop stepped from ``components`` (bench/closed_loop.py);
+* ``inproc``     the same closed loop stepped from ``components`` (cosim.reference.simulate);
 * ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
 * ``floor``      one empty pythonfmu FMU (tests/tiny_fmus/affine.py) under our master:
                  the per-FMU, per-step cost of pythonfmu + fmpy + the master loop;
@@ -75,10 +75,11 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         t3 = time.perf_counter()
         wall, loop = t3 - t0, t2 - t1
     elif case == "inproc":
-        import closed_loop
+        from cosim import reference
 
+        lp = reference.loop("paper-a", "fuzzy")
         t0 = time.perf_counter()
-        closed_loop.run("paper-a", "fuzzy", step=step, stop=stop)
+        reference.simulate(lp, step=step, stop=stop, interval=round(stop / step))
         wall = loop = time.perf_counter() - t0
     elif case == "libcosim":
         from libcosimpy.CosimExecution import CosimExecution

@@ -7,8 +7,7 @@ Run: ``.venv/bin/python bench/plant.py``. Prints medians over repetitions
 * the same right-hand side with numpy arrays and ``numpy.linalg.solve``,
 * the same right-hand side with D, c + g straight from four ``rne`` calls,
 * one ``integrators.integrate`` communication step at h = 1e-4 s and 1e-3 s
-  with the plant FMU's default substep count, and the same step by the fused
-  ``plant.stepper`` (bit-identical; what the PumaPlant FMU runs),
+  with the plant FMU's default substep count (what the PumaPlant FMU runs),
 * one fmi2DoStep of the built PumaPlant FMU through fmpy at h = 1e-4 s and 1e-3 s
   (set the six inputs, step, get the 15 outputs: what a master pays per step),
 
@@ -123,11 +122,6 @@ def main() -> None:
         cost = median_us(lambda: integrators.integrate(plant.derivatives, 0.0, x, h, u, p,
                                                        DEFAULT_SUBSTEPS), 5000)
         rows.append((f"step RK4 h = {h:g} s, substeps = {DEFAULT_SUBSTEPS}", cost, cost / base))
-        fused = plant.stepper(p)
-        assert fused(0.0, x, h, u, DEFAULT_SUBSTEPS) == integrators.integrate(
-            plant.derivatives, 0.0, x, h, u, p, DEFAULT_SUBSTEPS)
-        cost_f = median_us(lambda: fused(0.0, x, h, u, DEFAULT_SUBSTEPS), 5000)
-        rows.append((f"step fused plant.stepper h = {h:g} s (the FMU's)", cost_f, cost_f / base))
         cost_np = median_us(lambda: integrators.integrate(derivatives_numpy, 0.0, x, h, u, p,
                                                           DEFAULT_SUBSTEPS), 1000)
         rows.append((f"step RK4 h = {h:g} s, numpy rhs", cost_np, cost_np / base))
@@ -139,7 +133,7 @@ def main() -> None:
     for name, cost, ratio in rows:
         print(f"{name:60s} {cost:12.2f} {ratio:8.2f}")
     steps = 2.0 / 1e-4
-    print(f"2 s of plant at h = 1e-4 s: {steps * rows[4][1] * 1e-6:.2f} s of RK4 "
+    print(f"2 s of plant at h = 1e-4 s: {steps * rows[3][1] * 1e-6:.2f} s of RK4 "
           "(plant only, no FMI)")
 
 

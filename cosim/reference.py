@@ -231,9 +231,9 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
         if algorithm == "jacobi":
             new_out = ctrl.step(h, *inputs(tr, po))
             x = integrators.integrate(f, t, x, h, (*v_held, 0.0, 0.0, 0.0), pp)
-            tr = traj_out((n + 1) * h)
+            tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
         else:
-            tr = traj_out((n + 1) * h)
+            tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
             x = integrators.integrate(f, t, x, h, (*v_held, 0.0, 0.0, 0.0), pp)
         if not all(math.isfinite(v) for v in x):
             break

@@ -11,7 +11,7 @@ from dataclasses import replace
 
 from pythonfmu import Fmi2Slave
 
-from components import plant
+from components import integrators, plant
 from components.params import DHParams, MotorParams, PlantParams
 from slave_support import (StepDiscipline, declare, declare_integer, fast_get_real,
                            fast_set_real, first_non_finite, load_lists, save_lists)
@@ -84,7 +84,6 @@ class PumaPlant(Fmi2Slave):
         self.params = PlantParams(
             arm=replace(base.arm, dh=dh),
             motors=MotorParams(**{name: tuple(getattr(self, name)) for name in MOTOR_FIELDS}))
-        self.rk4 = plant.stepper(self.params)      # integrators.integrate, bit for bit
         if not self.clock.initialized:
             self.x[:] = self.q_start + self.dq_start + self.i_start
         self.publish()
@@ -128,7 +127,8 @@ class PumaPlant(Fmi2Slave):
         if self.stale:
             self.derive()
         try:
-            x_new = self.rk4(current_time, self.x, step_size, u, self.substeps[0])
+            x_new = integrators.integrate(plant.derivatives, current_time, self.x,
+                                          step_size, u, self.params, self.substeps[0])
             bad = None if math.isfinite(sum(x_new)) else first_non_finite(STATE_NAMES, x_new)
         except plant.NonFiniteError as error:
             bad = str(error)

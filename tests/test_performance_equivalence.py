@@ -2,14 +2,11 @@
 
 * an FMI run of paper-a (Jacobi, h = 1e-4 s) and of paper-b (Gauss-Seidel, h = 1e-3 s,
   through the disturbance pulse) under our master equals the closed loop stepped
-  in-process with the unoptimized plant path ``integrators.integrate(plant.derivatives)``
-  (``bench/closed_loop.py``), every exchanged sample, to 1e-12 (it is in fact bit-equal);
-* ``plant.stepper`` (the fused RK4 of the PumaPlant FMU) equals ``integrators.integrate``
-  of ``plant.derivatives`` bit for bit, and raises the same errors;
+  in-process from ``components`` (``cosim.reference.simulate``), every exchanged sample,
+  to 1e-12 (it is in fact bit-equal);
 * the slaves' batched ``get_real``/``set_real`` (``slave_support``) give what pythonfmu's
   per-variable loop gives, and fall back to it for anything outside their tables.
 """
-import math
 import random
 import sys
 from pathlib import Path
@@ -17,14 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim import master, reference, scenarios
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
-
-import closed_loop  # noqa: E402
-
-from components import integrators, plant  # noqa: E402
-from components.params import PlantParams  # noqa: E402
-from cosim import master, scenarios  # noqa: E402
 
 TOL = 1e-12
 COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in
@@ -57,26 +49,11 @@ def test_fmi_run_equals_the_unoptimized_in_process_loop(project_fmus, name, algo
                                                         step, stop):
     fmu_dir = Path(project_fmus["PumaPlant"]).parent
     got = fmi_samples(fmu_dir, name, algorithm, step, stop)
-    want = np.array(closed_loop.run(name, "fuzzy", step=step, stop=stop, algorithm=algorithm,
-                                    fast=False, every=1)[0])
+    loop = reference.simulate(reference.loop(name, "fuzzy"), step=step, algorithm=algorithm,
+                              stop=stop, interval=1)
+    want = np.column_stack([loop[c] for c in COLUMNS])
     assert got.shape == want.shape == (round(stop / step) + 1, len(COLUMNS))
     assert np.max(np.abs(got - want)) <= TOL
-
-
-def test_fused_rk4_equals_integrate_of_derivatives_bit_for_bit():
-    p = PlantParams()
-    step = plant.stepper(p)
-    rng = random.Random(7)
-    for _ in range(2000):
-        x = ([rng.uniform(-3, 3) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
-             + [rng.uniform(-20, 20) for _ in range(3)])
-        u = [rng.uniform(-60, 60) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
-        h, n = rng.choice((1e-4, 1e-3, 1e-2)), rng.choice((1, 2, 3))
-        assert step(0.0, x, h, u, n) == integrators.integrate(plant.derivatives, 0.0, x, h, u,
-                                                              p, n)
-    bad = [math.nan] + x[1:]
-    with pytest.raises(plant.NonFiniteError, match=r"q\[1\]"):
-        step(0.0, bad, 1e-4, u, 1)
 
 
 def test_batched_real_access_equals_pythonfmu_loop():
