@@ -6,7 +6,7 @@ Both map the same inputs to joint voltages (docs/controller.md):
     dX    = pos_ref - X,  dXdot = vel_ref - vel task-space errors [m], [m/s]
     dq    = J^-1(q) dX,   ddq = J^-1(q) dXdot   (components.task_space)
     fuzzy:  v_i = Ku f(A_i dq_i, A_i ddq_i)     (components.fuzzy, components.scaling)
-    PD:     v_i = Kp_i dq_i + Kd_i ddq_i
+    PD:     v_i = Kp_i dq_i + Kd_i ddq_i, clipped to +-v_max
 
 Step semantics (the contract of the FMU wrappers in fmu_src/):
 
@@ -158,6 +158,11 @@ class PDControllerParams:
         Proportional gains [V/rad].
     Kd : 3 floats
         Derivative gains [V s/rad].
+    v_max : float
+        Voltage limit [V]: v_i is clipped to [-v_max, v_max]. Default 60 V, the
+        fuzzy controller's output range Ku * 12 at Ku = 5, so both drive the
+        motors within the same limit (without it the designed gains command
+        14 kV at the start, next to the shoulder singularity).
     dh : DHParams
         The controller's kinematic parameters.
     singularity : SingularityParams
@@ -165,8 +170,15 @@ class PDControllerParams:
 
     Kp: Vec3 = (2390.0, 1960.0, 932.0)
     Kd: Vec3 = (29.9, 13.7, 5.85)
+    v_max: float = 60.0
     dh: DHParams = field(default_factory=DHParams)
     singularity: SingularityParams = field(default_factory=SingularityParams)
+
+
+def pd_voltage(p: PDControllerParams, dq: Vec3, ddq: Vec3) -> Vec3:
+    """The PD law: v_i = Kp_i dq_i + Kd_i ddq_i [V], clipped to [-v_max, v_max]."""
+    kp, kd, limit = p.Kp, p.Kd, p.v_max
+    return tuple(min(limit, max(-limit, kp[i] * dq[i] + kd[i] * ddq[i])) for i in range(3))
 
 
 class _Controller:
@@ -334,6 +346,4 @@ class PDController(_Controller):
         return ControllerOutput(ZERO3, None, ZERO3, False)
 
     def _compute(self, dq, ddq, damped):
-        kp, kd = self.params.Kp, self.params.Kd
-        v = tuple(kp[i] * dq[i] + kd[i] * ddq[i] for i in range(3))
-        return ControllerOutput(v, None, dq, damped)
+        return ControllerOutput(pd_voltage(self.params, dq, ddq), None, dq, damped)

@@ -43,7 +43,7 @@ from components.task_space import joint_errors
 from . import scenarios
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
-CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width")
+CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max")
 MOTOR_FIELDS = tuple(f.name for f in fields(MotorParams) if f.name not in ("Tc", "Tc_width"))
 TRAJECTORY_FIELDS = ("radius", "rate", "dist_amplitude", "dist_start", "dist_duration")
 
@@ -345,7 +345,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
                      else (cp.A0,) * 3)
             v = _fuzzy_voltage(cp, fz, scale, e, de)
         else:
-            v = tuple(cp.Kp[i] * e[i] + cp.Kd[i] * de[i] for i in range(3))
+            v = controllers.pd_voltage(cp, e, de)
         dx = plant.derivatives(t, x, (*v, 0.0, 0.0, 0.0), pp)
         if adaptive:
             grow = cp.rate * cp.A0

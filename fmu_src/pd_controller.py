@@ -2,7 +2,7 @@
 
 A thin pythonfmu slave over ``components.controllers.PDController``: the same
 inputs and inverse-Jacobian error mapping as the FuzzyController, then
-v_i = Kp_i dq_i + Kd_i ddq_i.
+v_i = Kp_i dq_i + Kd_i ddq_i, clipped to [-v_max, v_max].
 """
 
 from pythonfmu import Fmi2Slave
@@ -14,6 +14,7 @@ from slave_support import declare, fast_get_real, fast_set_real, load_lists, sav
 PARAMETERS = {  # name -> (unit, description)
     "Kp": ("V/rad", "proportional gain on the joint error"),
     "Kd": ("V.s/rad", "derivative gain on the joint rate error"),
+    "v_max": ("V", "voltage limit of every motor command"),
 }
 
 
@@ -27,12 +28,14 @@ class PDController(Fmi2Slave):
         self.ports = ControllerPorts(self, with_scale=False)
         defaults = controllers.PDControllerParams()
         for name, (unit, text) in PARAMETERS.items():
-            setattr(self, name, list(getattr(defaults, name)))
+            value = getattr(defaults, name)
+            setattr(self, name, list(value) if name != "v_max" else [value])
             declare(self, name, getattr(self, name), "parameter", unit, text, minimum=0.0)
 
     def make_controller(self) -> controllers.PDController:
         return controllers.PDController(controllers.PDControllerParams(
-            Kp=tuple(self.Kp), Kd=tuple(self.Kd), dh=self.ports.kinematics()))
+            Kp=tuple(self.Kp), Kd=tuple(self.Kd), v_max=self.v_max[0],
+            dh=self.ports.kinematics()))
 
     def setup_experiment(self, start_time, *args):
         self.ports.clock.start(start_time)

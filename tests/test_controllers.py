@@ -85,6 +85,15 @@ def test_pd_by_hand():
     assert out.v == pytest.approx(expected, abs=1e-9) and out.scale is None
 
 
+def test_pd_voltage_is_clipped_at_v_max():
+    p = PDControllerParams(Kp=(100.0, 200.0, 300.0), Kd=(1.0, 2.0, 3.0))
+    raw = [p.Kp[i] * DQ[i] + p.Kd[i] * DDQ[i] for i in range(3)]
+    limit = 0.5 * max(abs(v) for v in raw)
+    out = PDController(PDControllerParams(Kp=p.Kp, Kd=p.Kd, v_max=limit)).step(1e-3, *inputs())
+    assert out.v == pytest.approx([min(limit, max(-limit, v)) for v in raw], abs=1e-12)
+    assert max(abs(v) for v in out.v) == limit and PDControllerParams().v_max == 60.0
+
+
 def test_fuzzy_small_signal_pd_gains_match_the_fuzzy_controller():
     # Kp = Ku A (9 + 9/w) = 900, Kd = Ku A (1 + 3/w) = 200 at A = 10, Ku = 5, w = 1
     tiny = np.array([1e-7, -2e-7, 3e-7])
