@@ -71,6 +71,12 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
         bottom.semilogy(t, np.maximum(error, 1e-9) * 1e3, "k", lw=1)
         bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
         bottom.set(xlabel="time [s]", ylabel="|error| [mm]")
+        dist_name = trajectory + ".pos_dist[1]"
+        if dist_name in results.dtype.names and np.any(results[dist_name] != 0.0):
+            on = t[results[dist_name] != 0.0]
+            for ax in (top, bottom):
+                ax.axvspan(on[0], on[-1], color="0.85", zorder=0,
+                           label="disturbance pulse" if ax is bottom else None)
         bottom.legend(fontsize=8)
         written.append(_save(fig, out_dir / "task_error.png"))
 
