@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from components.controllers import INPUT_NAMES
 from components.params import DHParams
-from slave_support import StepDiscipline, declare
+from slave_support import StepDiscipline, declare, load_lists, save_lists
 
 INPUTS = {  # name -> (unit, description)
     "pos_ref": ("m", "reference wrist centre position"),
@@ -109,3 +109,35 @@ class ControllerPorts:
         else:
             self.controller = make_controller()
             self.controller.set_state(state["controller"])
+
+
+def controller_lifecycle(parameters: tuple[str, ...]):
+    """The FMI lifecycle methods of a controller slave, for its class body.
+
+    The slave has ``self.ports`` (a :class:`ControllerPorts`), list attributes named in
+    ``parameters`` and ``make_controller()``. pythonfmu finds a slave class only when it
+    derives from ``Fmi2Slave`` directly, so the shared methods come from here instead of
+    a base class. Returns setup_experiment, exit_initialization_mode, do_step,
+    terminate, _get_fmu_state and _set_fmu_state.
+    """
+    def setup_experiment(self, start_time, *args):
+        self.ports.clock.start(start_time)
+
+    def exit_initialization_mode(self):
+        self.ports.start(self.make_controller())
+
+    def do_step(self, current_time, step_size):
+        return self.ports.step(current_time, step_size)
+
+    def terminate(self):
+        self.ports.clock.terminated = True
+
+    def get_fmu_state(self):
+        return {"ports": self.ports.state(), "parameters": save_lists(self, parameters)}
+
+    def set_fmu_state(self, state):
+        load_lists(self, state["parameters"])
+        self.ports.restore(state["ports"], self.make_controller)
+
+    return (setup_experiment, exit_initialization_mode, do_step, terminate,
+            get_fmu_state, set_fmu_state)

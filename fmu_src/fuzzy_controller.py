@@ -7,8 +7,8 @@ control law and the scaling mechanism are in docs/controller.md.
 from pythonfmu import Fmi2Slave
 
 from components import controllers
-from controller_support import ControllerPorts
-from slave_support import declare, fast_get_real, fast_set_real, load_lists, save_lists
+from controller_support import ControllerPorts, controller_lifecycle
+from slave_support import declare, fast_get_real, fast_set_real
 
 PARAMETERS = {  # name -> (unit, description, minimum)
     "A0": ("1/rad", "initial input scaling factor A1 = A2", 0.0),
@@ -41,21 +41,6 @@ class FuzzyController(Fmi2Slave):
             rate=self.rate[0], scale_max=self.scale_max[0], mf_width=self.mf_width[0],
             dh=self.ports.kinematics()))
 
-    def setup_experiment(self, start_time, *args):
-        self.ports.clock.start(start_time)
-
-    def exit_initialization_mode(self):
-        self.ports.start(self.make_controller())
-
-    def do_step(self, current_time, step_size):
-        return self.ports.step(current_time, step_size)
-
-    def terminate(self):
-        self.ports.clock.terminated = True
-
-    def _get_fmu_state(self):
-        return {"ports": self.ports.state(), "parameters": save_lists(self, tuple(PARAMETERS))}
-
-    def _set_fmu_state(self, state):
-        load_lists(self, state["parameters"])
-        self.ports.restore(state["ports"], self.make_controller)
+    # FMI lifecycle and complete state, shared by the controller slaves
+    (setup_experiment, exit_initialization_mode, do_step, terminate,
+     _get_fmu_state, _set_fmu_state) = controller_lifecycle(tuple(PARAMETERS))

@@ -8,8 +8,8 @@ v_i = Kp_i dq_i + Kd_i ddq_i, clipped to [-v_max, v_max].
 from pythonfmu import Fmi2Slave
 
 from components import controllers
-from controller_support import ControllerPorts
-from slave_support import declare, fast_get_real, fast_set_real, load_lists, save_lists
+from controller_support import ControllerPorts, controller_lifecycle
+from slave_support import declare, fast_get_real, fast_set_real
 
 PARAMETERS = {  # name -> (unit, description)
     "Kp": ("V/rad", "proportional gain on the joint error"),
@@ -37,21 +37,6 @@ class PDController(Fmi2Slave):
             Kp=tuple(self.Kp), Kd=tuple(self.Kd), v_max=self.v_max[0],
             dh=self.ports.kinematics()))
 
-    def setup_experiment(self, start_time, *args):
-        self.ports.clock.start(start_time)
-
-    def exit_initialization_mode(self):
-        self.ports.start(self.make_controller())
-
-    def do_step(self, current_time, step_size):
-        return self.ports.step(current_time, step_size)
-
-    def terminate(self):
-        self.ports.clock.terminated = True
-
-    def _get_fmu_state(self):
-        return {"ports": self.ports.state(), "parameters": save_lists(self, tuple(PARAMETERS))}
-
-    def _set_fmu_state(self, state):
-        load_lists(self, state["parameters"])
-        self.ports.restore(state["ports"], self.make_controller)
+    # FMI lifecycle and complete state, shared by the controller slaves
+    (setup_experiment, exit_initialization_mode, do_step, terminate,
+     _get_fmu_state, _set_fmu_state) = controller_lifecycle(tuple(PARAMETERS))
