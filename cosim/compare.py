@@ -81,21 +81,21 @@ def fmu_dir() -> Path:
 def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: float,
              algorithm: str = "jacobi", out: Path | None = None,
              interval_s: float = 1e-3) -> tuple[np.ndarray, dict]:
-    """One co-simulation of a built-in scenario through the FMUs; (results, run facts)."""
-    import tempfile
+    """One co-simulation of a built-in scenario through the FMUs; (results, run facts).
 
+    With ``out`` the samples are also written to ``out/results.csv``.
+    """
     from . import master, recorder
 
     spec = scenarios.scenario(scenario, controller, variant)
     system = scenarios.system(spec, fmu_dir())
-    tmp = None
-    if out is None:
-        tmp = tempfile.TemporaryDirectory()
-        out = Path(tmp.name)
-    out.mkdir(parents=True, exist_ok=True)
+    interval = max(1, round(interval_s / step))
+    memory = recorder.MemoryRecorder(interval=interval)
     sim = master.Simulation(system, step=step, stop=stop, algorithm=algorithm)
-    sim.observers += (recorder.Recorder(out / "results.csv",
-                                        interval=max(1, round(interval_s / step))),)
+    sim.observers += (memory,)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        sim.observers += (recorder.Recorder(out / "results.csv", interval=interval),)
     started = time.perf_counter()
     try:
         result = sim.run()
@@ -103,9 +103,7 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
         sim.close()
     facts = {"status": str(result.status), "message": result.message,
              "time_reached_s": sim.time, "wall_time_s": time.perf_counter() - started}
-    data = recorder.read_results(out / "results.csv")
-    if tmp is not None:
-        tmp.cleanup()
+    data = memory.table()
     return data, facts
 
 

@@ -102,7 +102,41 @@ def read_results(path: str | Path) -> np.ndarray:
     data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
     if data.size == 0:
         data = data.reshape(0, len(header))
-    out = np.empty(len(data), dtype=[(name, np.float64) for name in header])
-    for i, name in enumerate(header):
+    return structured(header, data)
+
+
+def structured(names: Sequence[str], rows) -> np.ndarray:
+    """Rows of samples (``time`` first) as a structured array with float64 fields ``names``."""
+    data = np.asarray(rows, dtype=np.float64).reshape(-1, len(names))
+    out = np.empty(len(data), dtype=[(name, np.float64) for name in names])
+    for i, name in enumerate(names):
         out[name] = data[:, i]
     return out
+
+
+class MemoryRecorder:
+    """Observer keeping every ``interval``-th communication point in memory.
+
+    ``variables`` not exchanged by the system are skipped; :meth:`table` gives the
+    samples as :func:`read_results` would (``time`` first).
+    """
+
+    def __init__(self, variables: Sequence[str] | None = None, interval: int | None = None):
+        self.variables = None if variables is None else list(variables)
+        self.interval = interval
+        self.names: list[str] = []
+        self.rows: list[tuple] = []
+        self._read = None
+
+    def __call__(self, sim, n: int, t: float) -> None:
+        if self._read is None:
+            exchanged = sim.output_names
+            self.names = (exchanged if self.variables is None
+                          else [v for v in self.variables if v in set(exchanged)])
+            self._read = sim.reader(self.names)
+            self.interval = self.interval or max(1, round(1e-3 / sim.step))
+        if n % self.interval == 0:
+            self.rows.append((t, *self._read().tolist()))
+
+    def table(self) -> np.ndarray:
+        return structured(["time", *self.names], self.rows)

@@ -41,6 +41,7 @@ from components.params import DHParams, MotorParams, PlantParams
 from components.task_space import joint_errors
 
 from . import scenarios
+from .recorder import structured
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max")
@@ -160,14 +161,6 @@ def _columns(with_scale: bool) -> list[str]:
     return cols
 
 
-def _structured(rows: list[list[float]], cols: list[str]) -> np.ndarray:
-    data = np.asarray(rows, dtype=float)
-    out = np.empty(len(rows), dtype=[(c, "f8") for c in cols])
-    for j, c in enumerate(cols):
-        out[c] = data[:, j]
-    return out
-
-
 def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
              stop: float | None = None, interval: int | None = None) -> np.ndarray:
     """Run the sampled closed loop in process with the master's exchange semantics.
@@ -243,7 +236,7 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
         out, v_held = new_out, new_out.v
         if (n + 1) % interval == 0 or n + 1 == n_steps:
             record((n + 1) * h, tr, x, po, out)
-    return _structured(rows, _columns(with_scale))
+    return structured(_columns(with_scale), rows)
 
 
 # --------------------------------------------------------------------------- monolithic

@@ -166,9 +166,8 @@ def _extracted():
 
 def run_one(run: Run, fmu_dir: str) -> dict:
     """Execute one run; a row for the CSV. Never raises for a failed run."""
-    import numpy as np
-
     from . import master, metrics, scenarios
+    from .recorder import MemoryRecorder
 
     row = {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()},
            "status": "", "message": "", "steps": 0, "wall_time_s": math.nan,
@@ -177,31 +176,15 @@ def run_one(run: Run, fmu_dir: str) -> dict:
     try:
         system = scenarios.system(scenarios.scenario(run.scenario, run.controller),
                                   Path(fmu_dir))
-        samples: list = []
-        reader: list = []
-        holder: dict = {}
-
-        def observe(sim, n, t):
-            if not reader:
-                names = [c for c in RECORDED if c in set(sim.output_names)]
-                reader.append((names, sim.reader(names)))
-                holder["interval"] = run.output_interval or max(1, round(1e-3 / sim.step))
-            if n % holder["interval"] == 0:
-                samples.append((t, *reader[0][1]()))
-
+        recorder = MemoryRecorder(RECORDED, run.output_interval)
         sim = master.Simulation(system, step=run.step, stop=run.stop, algorithm=run.algorithm,
-                                overrides=run.overrides, observers=[observe],
+                                overrides=run.overrides, observers=[recorder],
                                 log=lambda *args: None)
         sim.extracted = _extracted()
         result = sim.run()
         row.update(status=str(result.status), message=result.message, steps=result.steps)
-        if len(samples) > 1:
-            names = ["time", *reader[0][0]]
-            data = np.array(samples)
-            table = np.empty(len(data), dtype=[(n, np.float64) for n in names])
-            for i, n in enumerate(names):
-                table[n] = data[:, i]
-            row.update(metrics.tracking_metrics(table))
+        if len(recorder.rows) > 1:
+            row.update(metrics.tracking_metrics(recorder.table()))
     except Exception as error:        # a failed run is recorded, never fatal to the sweep
         row.update(status="exception", message=f"{type(error).__name__}: {error}")
     row["wall_time_s"] = time.perf_counter() - started

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from cosim import master, reference, scenarios
+from cosim.recorder import MemoryRecorder
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,19 +27,12 @@ COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in
 
 
 def fmi_samples(fmu_dir, name, algorithm, step, stop):
-    rows = []
-    reader = []
-
-    def observe(sim, n, t):
-        if not reader:
-            reader.append(sim.reader(COLUMNS))
-        rows.append(reader[0]())
-
+    memory = MemoryRecorder(COLUMNS, interval=1)
     spec = scenarios.scenario(name)
     sim = master.Simulation(scenarios.system(spec, fmu_dir), step=step, stop=stop,
-                            algorithm=algorithm, observers=[observe], log=lambda *a: None)
+                            algorithm=algorithm, observers=[memory], log=lambda *a: None)
     assert sim.run().ok
-    return np.array(rows)
+    return np.column_stack([memory.table()[c] for c in COLUMNS])
 
 
 @pytest.mark.parametrize("name, algorithm, step, stop", [
