@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import site
 import subprocess
@@ -74,10 +75,14 @@ def _c_string(s: str) -> str:
 
 
 def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
-                 extra_args: tuple[str, ...] = (), guid: str | None = None) -> Path:
+                 extra_args: tuple[str, ...] = (), guid: str | None = None,
+                 fast_module: str | None = None) -> Path:
     """Compile the shim for ``model_identifier`` with ``facts`` (see build_facts) into ``out``.
 
     With ``guid``, fmi2Instantiate refuses any other GUID (as the FMI standard intends).
+    With ``fast_module`` (the FMU's vendored ``slave_support``, see :func:`fast_module_of`),
+    the shim serves fmi2GetReal, fmi2SetReal and fmi2DoStep of the initialized slave
+    itself instead of through pythonfmu (docs/native-hosts.md).
     """
     compiler = shutil.which(cc)
     if compiler is None:
@@ -96,6 +101,8 @@ def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
     }
     if guid is not None:
         defines["SHIM_GUID"] = guid
+    if fast_module is not None:
+        defines["SHIM_FAST_MODULE"] = fast_module
     args = [compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(out), str(SHIM_SOURCE)]
     args[1:1] = [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
     include = sysconfig.get_paths()["include"]
@@ -119,9 +126,19 @@ def _model_identity(zf: zipfile.ZipFile) -> tuple[str, str]:
     return cs.get("modelIdentifier"), root.get("guid")
 
 
-def install_shim(fmu_path, cc: str = "cc") -> None:
+def fast_module_of(names: list[str]) -> str | None:
+    """``<package>.slave_support`` if the FMU (file ``names``) ships exactly one vendored
+    ``resources/<package>/slave_support.py`` (cosim.build), else None."""
+    found = [n.split("/")[1] for n in names
+             if re.fullmatch(r"resources/pumacosim_\w+/slave_support\.py", n)]
+    return f"{found[0]}.slave_support" if len(found) == 1 else None
+
+
+def install_shim(fmu_path, cc: str = "cc", serve: bool = True) -> None:
     """Rewrite the FMU at ``fmu_path`` in place so its linux64 binary loads in any host.
 
+    With ``serve`` (and a vendored ``slave_support``), the shim serves the stepping calls
+    itself (:func:`compile_shim`); ``serve=False`` forwards every call to pythonfmu.
     Idempotent: on an FMU that already has the shim, only the shim is rebuilt.
     """
     fmu_path = Path(fmu_path)
@@ -136,7 +153,8 @@ def install_shim(fmu_path, cc: str = "cc") -> None:
         facts = build_facts()
         out = fmu_path.with_name(fmu_path.name + ".shim-tmp")  # same directory: atomic replace
         with tempfile.TemporaryDirectory(prefix="fmu_shim_") as tmp:
-            shim = compile_shim(Path(tmp) / f"{mid}.so", mid, facts, cc=cc, guid=guid)
+            shim = compile_shim(Path(tmp) / f"{mid}.so", mid, facts, cc=cc, guid=guid,
+                                fast_module=fast_module_of(names) if serve else None)
             try:
                 _rewrite(zin, out, binary, real, shimmed, shim, facts)
             except BaseException:

@@ -8,6 +8,14 @@ Variables are declared with :func:`declare`, which binds the FMI scalar
 slave, and records a unit, a description and an optional range that the
 model description carries (pythonfmu writes none of these by itself).
 
+The native shim (``cosim/native/fmu_shim.c``) serves fmi2GetReal, fmi2SetReal
+of inputs and fmi2DoStep of an initialized slave without pythonfmu: it reads
+and writes the declared lists itself and calls ``do_step`` directly (see
+:func:`shim_interface`). A slave therefore keeps its declared lists (updates
+them in place, never rebinds them), and its ``get_real`` may do more than read
+them only after a value was set through pythonfmu (the shim takes pythonfmu's
+path then, until the next doStep).
+
 :class:`StepDiscipline` checks each ``fmi2DoStep`` before the model runs: the
 slave must be initialized and not terminated, the step size positive and
 finite, and the communication point equal to the slave's own time. A refused
@@ -18,6 +26,7 @@ in between fmi2OK, fmi2Discard and fmi2Fatal); the slave's state is untouched.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Callable, Sequence
 from xml.etree.ElementTree import Element
 
@@ -81,7 +90,8 @@ def declare(slave: Fmi2Slave, name: str, values: list, causality: str, unit: str
             else f"{description} ({k + 1})",
             getter=get, setter=None if kind == Fmi2Causality.output else put)
         slave.register_variable(var)
-        slots[var.value_reference] = (values, k, kind != Fmi2Causality.output and on_set is None)
+        slots[var.value_reference] = (values, k, kind != Fmi2Causality.output and on_set is None,
+                                      kind == Fmi2Causality.input and on_set is None)
 
 
 # --- batched Real access ------------------------------------------------------------------
@@ -101,7 +111,39 @@ def _slots(slave: Fmi2Slave) -> dict:
         slots = slave._real_slots = {}
         slave._real_getters = {}
         slave._real_setters = {}
+        _constructed.slave = slave
     return slots
+
+
+# --- the native shim's view of a slave ----------------------------------------------------
+_constructed = threading.local()   # the slave whose variables were declared last, per thread
+
+
+def shim_interface(instance_name: str):
+    """What the native shim needs to serve the slave constructed last in this thread.
+
+    Called by the shim right after pythonfmu instantiated (or reset) the slave
+    ``instance_name``, in the same thread. Returns None unless that slave was
+    constructed since the last call, else
+    ``(do_step, log_queue, drain_log, slots)``: the bound ``do_step``, pythonfmu's
+    list of pending log messages, a function emptying it into
+    ``[(status, category, message)]``, and one ``(vr, list, index, settable)``
+    per Real, ``settable`` for inputs without an ``on_set`` hook.
+    """
+    slave = getattr(_constructed, "slave", None)
+    _constructed.slave = None
+    if slave is None or slave.instance_name != instance_name:
+        return None
+    queue = slave.log_queue
+
+    def drain_log() -> list[tuple[int, str, str]]:
+        messages = [(int(m.status), m.category or "", str(m.msg)) for m in queue]
+        del queue[:len(messages)]
+        return messages
+
+    slots = tuple((vr, values, k, settable_input)
+                  for vr, (values, k, _, settable_input) in slave._real_slots.items())
+    return slave.do_step, queue, drain_log, slots
 
 
 def _runs(slots: dict, vrs: tuple) -> list[tuple[int, int, int, int]] | None:

@@ -41,6 +41,8 @@
  *   SHIM_PY_STDLIB      ':'-separated stdlib directories (module search path)
  *   SHIM_PY_SITE_DIRS   Python list literal of the build env's site dirs
  *   SHIM_GUID           (optional) the model description's guid, checked at fmi2Instantiate
+ *   SHIM_FAST_MODULE    (optional) the FMU's vendored slave_support module: serve the
+ *                       stepping calls without pythonfmu (see "served by the shim" below)
  * Compiled with Python.h on the include path (for PyConfig's layout only; no
  * Python symbol is linked: everything is resolved with dlsym).  With
  * -DSHIM_NO_PYTHON_H the shim instead sets PYTHONHOME for the duration of
@@ -605,6 +607,12 @@ typedef struct {
     int mode;
 } saved_state;
 
+typedef struct { /* one Real of the slave: element `index` of the Python list `list` */
+    void *list;
+    long index;
+    int settable; /* an input without an on_set hook */
+} fast_slot;
+
 struct shim_instance {
     unsigned magic;
     fmi2Component real; /* pythonfmu's component */
@@ -616,6 +624,15 @@ struct shim_instance {
     int time_known;
     saved_state *states;
     size_t nstates, capacity;
+    /* served by the shim (SHIM_FAST_MODULE); all NULL/0 when not */
+    void *do_step, *log_queue, *drain_log; /* the slave's bound do_step, pythonfmu's log list, drain */
+    fast_slot *slots;                       /* indexed by value reference */
+    size_t nslots;
+    int dirty;         /* a value was set through pythonfmu since the last served doStep */
+    int fatal_served;  /* the fatal exception came from a served doStep: pythonfmu is intact */
+    int log_on;        /* pythonfmu's debug-logging switch and categories, mirrored */
+    char **categories;
+    size_t ncategories;
 };
 typedef struct shim_instance shim_instance;
 
@@ -623,15 +640,12 @@ typedef struct shim_instance shim_instance;
 #define STATE_HEADER_SIZE 32
 static const char state_magic[8] = {'P', 'C', 'S', 'H', 'I', 'M', '0', '1'};
 
-static void shim_vlog(shim_instance *s, fmi2Status status, const char *fmt, va_list ap)
+/* Passes `msg` to the host's logger (or stderr without one), '%' escaped: the host sees a format. */
+static void emit(shim_instance *s, fmi2Status status, const char *category, const char *msg)
 {
-    char msg[4096], buf[8192];
+    char buf[8192];
     size_t j = 0;
-    const char *category = status == fmi2Fatal ? "logStatusFatal"
-                           : status == fmi2Error ? "logStatusError"
-                           : status == fmi2Warning ? "logStatusWarning" : "logAll";
-    vsnprintf(msg, sizeof msg, fmt, ap);
-    for (const char *p = msg; *p && j + 2 < sizeof buf; p++) { /* the host sees a printf format */
+    for (const char *p = msg; *p && j + 2 < sizeof buf; p++) {
         if (*p == '%') buf[j++] = '%';
         buf[j++] = *p;
     }
@@ -640,6 +654,16 @@ static void shim_vlog(shim_instance *s, fmi2Status status, const char *fmt, va_l
         s->logger(s->env, s->name, status, category, buf);
     else
         fprintf(stderr, "%s: %s\n", s && s->name ? s->name : SHIM_MODEL_ID, msg);
+}
+
+static void shim_vlog(shim_instance *s, fmi2Status status, const char *fmt, va_list ap)
+{
+    char msg[4096];
+    const char *category = status == fmi2Fatal ? "logStatusFatal"
+                           : status == fmi2Error ? "logStatusError"
+                           : status == fmi2Warning ? "logStatusWarning" : "logAll";
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    emit(s, status, category, msg);
 }
 
 static void shim_log(shim_instance *s, fmi2Status status, const char *fmt, ...)
@@ -741,6 +765,290 @@ static void forget_state(shim_instance *s, saved_state *rec)
     *rec = s->states[--s->nstates];
 }
 
+/* -------------------------------------------------------------- served by the shim
+ * With SHIM_FAST_MODULE (an FMU whose slave is built on fmu_src/slave_support.py),
+ * the calls of the stepping loop of an initialized instance do not go through
+ * pythonfmu, whose C++ layer builds Python lists of value references and values
+ * and calls a Python method for every fmi2GetReal/fmi2SetReal:
+ *   fmi2GetReal   reads the floats straight from the slave's declared lists;
+ *   fmi2SetReal   of inputs (without on_set hook) writes them there;
+ *   fmi2DoStep    calls the slave's do_step(t, h) and forwards its log messages as
+ *                 pythonfmu does (only with debug logging on, filtered by category);
+ *                 True gives fmi2OK, False fmi2Discard, an exception fmi2Fatal.
+ * Right after pythonfmu instantiated (or reset) the slave, the shim asks
+ * slave_support.shim_interface(instance name) for its do_step, log queue and lists.
+ * Everything else, any value reference outside the lists, every call outside the
+ * initialized state, and every get after a value was set through pythonfmu (until
+ * the next doStep: a slave may derive data lazily after a set) goes to pythonfmu.
+ * Results are those of pythonfmu's path bit for bit (tests/test_native_fast.py). */
+#ifdef SHIM_FAST_MODULE
+typedef void PyObj;
+static struct {
+    int (*GILEnsure)(void);
+    void (*GILRelease)(int);
+    PyObj *(*ImportModule)(const char *);
+    PyObj *(*GetAttrString)(PyObj *, const char *);
+    PyObj *(*CallNoArgs)(PyObj *);
+    PyObj *(*CallFunctionObjArgs)(PyObj *, ...);
+    PyObj *(*FloatFromDouble)(double);
+    double (*FloatAsDouble)(PyObj *);
+    ptrdiff_t (*ListSize)(PyObj *);
+    PyObj *(*ListGetItem)(PyObj *, ptrdiff_t);
+    int (*ListSetItem)(PyObj *, ptrdiff_t, PyObj *);
+    ptrdiff_t (*TupleSize)(PyObj *);
+    PyObj *(*TupleGetItem)(PyObj *, ptrdiff_t);
+    long (*LongAsLong)(PyObj *);
+    int (*IsTrue)(PyObj *);
+    const char *(*UnicodeAsUTF8)(PyObj *);
+    PyObj *(*UnicodeFromString)(const char *);
+    PyObj *(*Str)(PyObj *);
+    PyObj *(*ErrOccurred)(void);
+    void (*ErrFetch)(PyObj **, PyObj **, PyObj **);
+    void (*ErrNormalize)(PyObj **, PyObj **, PyObj **);
+    void (*ErrClear)(void);
+    void (*IncRef)(PyObj *);
+    void (*DecRef)(PyObj *);
+    PyObj *None;
+    int ok;
+} py;
+static pthread_once_t py_once = PTHREAD_ONCE_INIT;
+
+static void resolve_py(void)
+{
+#define PY(field, symbol) *(void **)(&py.field) = pysym(symbol); if (!py.field) return;
+    PY(GILEnsure, "PyGILState_Ensure") PY(GILRelease, "PyGILState_Release")
+    PY(ImportModule, "PyImport_ImportModule") PY(GetAttrString, "PyObject_GetAttrString")
+    PY(CallNoArgs, "PyObject_CallNoArgs") PY(CallFunctionObjArgs, "PyObject_CallFunctionObjArgs")
+    PY(FloatFromDouble, "PyFloat_FromDouble") PY(FloatAsDouble, "PyFloat_AsDouble")
+    PY(ListSize, "PyList_Size") PY(ListGetItem, "PyList_GetItem") PY(ListSetItem, "PyList_SetItem")
+    PY(TupleSize, "PyTuple_Size") PY(TupleGetItem, "PyTuple_GetItem") PY(LongAsLong, "PyLong_AsLong")
+    PY(IsTrue, "PyObject_IsTrue") PY(UnicodeAsUTF8, "PyUnicode_AsUTF8")
+    PY(UnicodeFromString, "PyUnicode_FromString") PY(Str, "PyObject_Str")
+    PY(ErrOccurred, "PyErr_Occurred") PY(ErrFetch, "PyErr_Fetch") PY(ErrNormalize, "PyErr_NormalizeException")
+    PY(ErrClear, "PyErr_Clear") PY(IncRef, "Py_IncRef") PY(DecRef, "Py_DecRef") PY(None, "_Py_NoneStruct")
+#undef PY
+    py.ok = 1;
+}
+
+/* Drops what the shim holds of the slave (GIL held by the caller). */
+static void fast_drop(shim_instance *s)
+{
+    for (size_t k = 0; k < s->nslots; k++)
+        if (s->slots[k].list) py.DecRef(s->slots[k].list);
+    free(s->slots);
+    s->slots = NULL;
+    s->nslots = 0;
+    if (s->do_step) py.DecRef(s->do_step);
+    if (s->log_queue) py.DecRef(s->log_queue);
+    if (s->drain_log) py.DecRef(s->drain_log);
+    s->do_step = s->log_queue = s->drain_log = NULL;
+}
+
+/* The slave's lists, from shim_interface(name) = (do_step, log_queue, drain_log, ((vr, list, index, settable), ...)). */
+static int fast_take(shim_instance *s, PyObj *iface)
+{
+    PyObj *table = py.TupleGetItem(iface, 3);
+    ptrdiff_t n = table ? py.TupleSize(table) : -1;
+    size_t top = 0;
+    if (n < 0) return -1;
+    for (ptrdiff_t k = 0; k < n; k++) {
+        long vr = py.LongAsLong(py.TupleGetItem(py.TupleGetItem(table, k), 0));
+        if (vr < 0 || vr > 1000000) return -1;
+        if ((size_t)vr + 1 > top) top = (size_t)vr + 1;
+    }
+    s->slots = calloc(top ? top : 1, sizeof *s->slots);
+    if (!s->slots) return -1;
+    s->nslots = top;
+    for (ptrdiff_t k = 0; k < n; k++) {
+        PyObj *row = py.TupleGetItem(table, k);
+        fast_slot *slot = &s->slots[py.LongAsLong(py.TupleGetItem(row, 0))];
+        if (slot->list) py.DecRef(slot->list);
+        slot->list = py.TupleGetItem(row, 1);
+        py.IncRef(slot->list);
+        slot->index = py.LongAsLong(py.TupleGetItem(row, 2));
+        slot->settable = py.IsTrue(py.TupleGetItem(row, 3)) == 1;
+    }
+    s->do_step = py.TupleGetItem(iface, 0);
+    s->log_queue = py.TupleGetItem(iface, 1);
+    s->drain_log = py.TupleGetItem(iface, 2);
+    py.IncRef(s->do_step);
+    py.IncRef(s->log_queue);
+    py.IncRef(s->drain_log);
+    return py.ErrOccurred() ? -1 : 0;
+}
+
+/* After pythonfmu made a new slave object (fmi2Instantiate, fmi2Reset): take its lists. */
+static void fast_claim(shim_instance *s)
+{
+    pthread_once(&py_once, resolve_py);
+    if (!py.ok) return;
+    int g = py.GILEnsure();
+    fast_drop(s);
+    PyObj *module = py.ImportModule(SHIM_FAST_MODULE);
+    PyObj *fn = module ? py.GetAttrString(module, "shim_interface") : NULL;
+    PyObj *name = fn ? py.UnicodeFromString(s->name) : NULL;
+    PyObj *iface = name ? py.CallFunctionObjArgs(fn, name, NULL) : NULL;
+    if (!iface || iface == py.None || py.TupleSize(iface) != 4 || fast_take(s, iface) != 0) {
+        if (py.ErrOccurred()) py.ErrClear();
+        fast_drop(s);
+        shim_log(s, fmi2Warning, "instance '%s' (" SHIM_MODEL_ID "): " SHIM_FAST_MODULE ".shim_interface() gave "
+                 "no slave; every call goes through pythonfmu", s->name);
+    }
+    if (iface) py.DecRef(iface);
+    if (name) py.DecRef(name);
+    if (fn) py.DecRef(fn);
+    if (module) py.DecRef(module);
+    py.GILRelease(g);
+}
+
+static void fast_release(shim_instance *s)
+{
+    if (!py.ok || !(s->do_step || s->slots)) return;
+    int g = py.GILEnsure();
+    fast_drop(s);
+    py.GILRelease(g);
+}
+
+#define SERVED(s) ((s)->do_step && (s)->mode == M_INITIALIZED)
+
+/* 1 if `vr` are all in the slave's lists (and settable ones, for a set). */
+static int fast_covers(const shim_instance *s, const fmi2ValueReference vr[], size_t n, int for_set)
+{
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= s->nslots || !s->slots[vr[i]].list || (for_set && !s->slots[vr[i]].settable)) return 0;
+    return 1;
+}
+
+/* fmi2GetReal served: 1 done, 0 not served (nothing to undo). */
+static int fast_get(shim_instance *s, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    if (!SERVED(s) || s->dirty || !fast_covers(s, vr, n, 0)) return 0;
+    int g = py.GILEnsure(), done = 1;
+    for (size_t i = 0; i < n && done; i++) {
+        const fast_slot *slot = &s->slots[vr[i]];
+        PyObj *item = py.ListGetItem(slot->list, slot->index);
+        double x = item ? py.FloatAsDouble(item) : -1.0;
+        if (x == -1.0 && py.ErrOccurred()) {
+            py.ErrClear();
+            done = 0;
+        }
+        v[i] = x;
+    }
+    py.GILRelease(g);
+    return done;
+}
+
+/* fmi2SetReal served: 1 done, 0 not served (pythonfmu then sets every value again). */
+static int fast_set(shim_instance *s, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    if (!SERVED(s) || !fast_covers(s, vr, n, 1)) return 0;
+    int g = py.GILEnsure(), done = 1;
+    for (size_t i = 0; i < n && done; i++) {
+        const fast_slot *slot = &s->slots[vr[i]];
+        PyObj *x = py.FloatFromDouble(v[i]);
+        if (!x || py.ListSetItem(slot->list, slot->index, x) != 0) { /* SetItem takes x even on failure */
+            py.ErrClear();
+            done = 0;
+        }
+    }
+    py.GILRelease(g);
+    return done;
+}
+
+static int category_enabled(const shim_instance *s, const char *category)
+{
+    if (!s->log_on) return 0;
+    if (s->ncategories == 0) return 1;
+    for (size_t k = 0; k < s->ncategories; k++)
+        if (strcmp(s->categories[k], category) == 0) return 1;
+    return 0;
+}
+
+/* Forwards and empties the slave's pending log messages (GIL held). */
+static void fast_flush_log(shim_instance *s)
+{
+    if (py.ListSize(s->log_queue) <= 0) return;
+    PyObj *messages = py.CallNoArgs(s->drain_log);
+    ptrdiff_t n = messages ? py.ListSize(messages) : -1;
+    for (ptrdiff_t k = 0; k < n; k++) {
+        PyObj *m = py.ListGetItem(messages, k);
+        fmi2Status status = (fmi2Status)py.LongAsLong(py.TupleGetItem(m, 0));
+        const char *category = py.UnicodeAsUTF8(py.TupleGetItem(m, 1));
+        const char *text = py.UnicodeAsUTF8(py.TupleGetItem(m, 2));
+        if (category && text && category_enabled(s, category))
+            emit(s, status, *category ? category : NULL, text);
+    }
+    if (messages) py.DecRef(messages);
+    if (py.ErrOccurred()) py.ErrClear();
+}
+
+/* "Type: text" of the pending exception, which is cleared (GIL held). */
+static void fast_exception_text(char *buf, size_t len)
+{
+    PyObj *type = NULL, *value = NULL, *tb = NULL;
+    py.ErrFetch(&type, &value, &tb);
+    py.ErrNormalize(&type, &value, &tb);
+    PyObj *name = type ? py.GetAttrString(type, "__name__") : NULL;
+    PyObj *text = value ? py.Str(value) : NULL;
+    const char *n = name ? py.UnicodeAsUTF8(name) : NULL, *t = text ? py.UnicodeAsUTF8(text) : NULL;
+    snprintf(buf, len, "%s: %s", n ? n : "exception", t ? t : "?");
+    if (py.ErrOccurred()) py.ErrClear();
+    PyObj *held[] = {name, text, type, value, tb};
+    for (size_t k = 0; k < sizeof held / sizeof *held; k++)
+        if (held[k]) py.DecRef(held[k]);
+}
+
+/* fmi2DoStep served (the caller checked the calling sequence and time). */
+static fmi2Status fast_do_step(shim_instance *s, fmi2Real t, fmi2Real h)
+{
+    char why[2048] = "";
+    int g = py.GILEnsure();
+    PyObj *pt = py.FloatFromDouble(t), *ph = py.FloatFromDouble(h);
+    PyObj *r = pt && ph ? py.CallFunctionObjArgs(s->do_step, pt, ph, NULL) : NULL;
+    int truth = r ? py.IsTrue(r) : -1;
+    if (truth < 0) fast_exception_text(why, sizeof why);
+    if (r) py.DecRef(r);
+    if (pt) py.DecRef(pt);
+    if (ph) py.DecRef(ph);
+    fast_flush_log(s);
+    py.GILRelease(g);
+    if (truth < 0) {
+        s->mode = M_FATAL;
+        s->fatal_served = 1;
+        shim_log(s, fmi2Fatal, "fmi2DoStep(t = %.17g, h = %.17g) failed with fmi2Fatal for instance '%s' "
+                 "(" SHIM_MODEL_ID "): the Python slave raised %s; the instance is unusable, only "
+                 "fmi2FreeInstance may be called", t, h, s->name, why);
+        return fmi2Fatal;
+    }
+    if (truth == 0) return fmi2Discard; /* the slave kept its state and time, and logged why */
+    s->dirty = 0;
+    return fmi2OK;
+}
+#else
+#define SERVED(s) 0
+static void fast_claim(shim_instance *s) { (void)s; }
+static void fast_release(shim_instance *s) { (void)s; }
+static int fast_get(shim_instance *s, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{ (void)s; (void)vr; (void)n; (void)v; return 0; }
+static int fast_set(shim_instance *s, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{ (void)s; (void)vr; (void)n; (void)v; return 0; }
+static fmi2Status fast_do_step(shim_instance *s, fmi2Real t, fmi2Real h) { (void)s; (void)t; (void)h; return fmi2Error; }
+#endif
+
+/* Mirrors pythonfmu's debug-logging switch (for the served doStep's messages). */
+static void remember_logging(shim_instance *s, int on, size_t n, const fmi2String cat[])
+{
+    for (size_t k = 0; k < s->ncategories; k++) free(s->categories[k]);
+    free(s->categories);
+    s->categories = NULL;
+    s->ncategories = 0;
+    s->log_on = on != 0;
+    if (n == 0) return;
+    s->categories = calloc(n, sizeof *s->categories);
+    for (size_t k = 0; s->categories && k < n; k++)
+        if (cat[k] && (s->categories[s->ncategories] = strdup(cat[k]))) s->ncategories++;
+}
+
 #define INSTANCE_OR_ERROR(func)                    \
     shim_instance *s = instance_of(c, func);       \
     if (!s) return fmi2Error;                      \
@@ -806,6 +1114,8 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     s->logger = functions->logger;
     s->env = functions->componentEnvironment;
     s->mode = M_INSTANTIATED;
+    remember_logging(s, loggingOn, 0, NULL);
+    fast_claim(s);
     return s;
 }
 
@@ -818,7 +1128,8 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
                 "ignored\n", c);
         return;
     }
-    if (s->mode == M_FATAL) {
+    fast_release(s);
+    if (s->mode == M_FATAL && !s->fatal_served) {
         /* pythonfmu released its Python objects when the exception happened; its
          * destructor would release them again (crash).  Leak its component. */
         shim_log(s, fmi2Warning, "fmi2FreeInstance: instance '%s' (" SHIM_MODEL_ID ") is in the fatal state; "
@@ -831,6 +1142,7 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
         real.fmi2FreeInstance(s->real);
     }
     s->magic = 0;
+    remember_logging(s, 0, 0, NULL);
     free(s->states);
     free(s->name);
     free(s);
@@ -841,7 +1153,9 @@ FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size
     INSTANCE_OR_ERROR("fmi2SetDebugLogging");
     REQUIRE("fmi2SetDebugLogging", ANY_BUT_FATAL);
     if (n > 0 && !cat) return refuse(s, "fmi2SetDebugLogging", "nCategories = %zu with categories = NULL", n);
-    return track(s, "fmi2SetDebugLogging", real.fmi2SetDebugLogging(s->real, on, n, cat));
+    fmi2Status st = track(s, "fmi2SetDebugLogging", real.fmi2SetDebugLogging(s->real, on, n, cat));
+    if (st <= fmi2Warning) remember_logging(s, on, n, cat);
+    return st;
 }
 
 FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
@@ -903,6 +1217,8 @@ FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c)
         s->mode = M_INSTANTIATED;
         s->time = 0.0;
         s->time_known = 0;
+        s->dirty = 0;
+        fast_claim(s); /* pythonfmu made a new slave object */
     }
     return st;
 }
@@ -927,7 +1243,8 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
     if (!isfinite(t) || (s->time_known && fabs(t - s->time) > 1e-9 * fmax(1.0, fabs(s->time))))
         return refuse(s, f, "communication point t = %.17g differs from the FMU's own time %.17g (h = %.17g)",
                       t, s->time, h);
-    fmi2Status st = track(s, "fmi2DoStep", real.fmi2DoStep(s->real, t, h, noSetPrior));
+    fmi2Status st = SERVED(s) ? fast_do_step(s, t, h)
+                              : track(s, "fmi2DoStep", real.fmi2DoStep(s->real, t, h, noSetPrior));
     if (st <= fmi2Warning) {
         s->time = t + h;
         s->time_known = 1;
@@ -935,32 +1252,36 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
     return st; /* fmi2Discard: the slave kept its state and time */
 }
 
-#define GET_FN(name, type)                                                                                   \
+/* SERVE(...) is the served path (fast_get/fast_set, 1 if it answered) or 0. */
+#define GET_FN(name, type, SERVE)                                                                            \
     FMI2_EXPORT fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, type v[])          \
     {                                                                                                        \
         INSTANCE_OR_ERROR(#name);                                                                            \
         REQUIRE(#name, ANY_BUT_FATAL);                                                                       \
         if (n == 0) return fmi2OK;                                                                           \
         if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);                \
-        return track(s, #name, real.name(s->real, vr, n, v));                                                       \
+        if (SERVE) return fmi2OK;                                                                            \
+        return track(s, #name, real.name(s->real, vr, n, v));                                                \
     }
-#define SET_FN(name, type)                                                                                   \
+#define SET_FN(name, type, SERVE)                                                                            \
     FMI2_EXPORT fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, const type v[])    \
     {                                                                                                        \
         INSTANCE_OR_ERROR(#name);                                                                            \
         REQUIRE(#name, BIT(M_INSTANTIATED) | BIT(M_INIT) | BIT(M_INITIALIZED));                              \
         if (n == 0) return fmi2OK;                                                                           \
         if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);                \
-        return track(s, #name, real.name(s->real, vr, n, v));                                                       \
+        if (SERVE) return fmi2OK;                                                                            \
+        s->dirty = 1;                                                                                        \
+        return track(s, #name, real.name(s->real, vr, n, v));                                                \
     }
-GET_FN(fmi2GetReal, fmi2Real)
-GET_FN(fmi2GetInteger, fmi2Integer)
-GET_FN(fmi2GetBoolean, fmi2Boolean)
-GET_FN(fmi2GetString, fmi2String)
-SET_FN(fmi2SetReal, fmi2Real)
-SET_FN(fmi2SetInteger, fmi2Integer)
-SET_FN(fmi2SetBoolean, fmi2Boolean)
-SET_FN(fmi2SetString, fmi2String)
+GET_FN(fmi2GetReal, fmi2Real, fast_get(s, vr, n, v))
+GET_FN(fmi2GetInteger, fmi2Integer, 0)
+GET_FN(fmi2GetBoolean, fmi2Boolean, 0)
+GET_FN(fmi2GetString, fmi2String, 0)
+SET_FN(fmi2SetReal, fmi2Real, fast_set(s, vr, n, v))
+SET_FN(fmi2SetInteger, fmi2Integer, 0)
+SET_FN(fmi2SetBoolean, fmi2Boolean, 0)
+SET_FN(fmi2SetString, fmi2String, 0)
 #undef GET_FN
 #undef SET_FN
 
@@ -996,6 +1317,7 @@ FMI2_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
     saved_state *rec = find_state(s, state);
     if (!rec) return refuse(s, "fmi2SetFMUstate", UNKNOWN_STATE, state);
     saved_state saved = *rec;
+    s->dirty = 1;
     fmi2Status st = track(s, "fmi2SetFMUstate", real.fmi2SetFMUstate(s->real, state));
     if (st <= fmi2Warning) {
         s->mode = saved.mode;
