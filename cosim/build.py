@@ -250,6 +250,7 @@ def build_isolated_fmu(script: Path, helpers: Iterable[Path], model: str, dest: 
 
 
 def _rewrite_model_description(fmu: Path, model: str) -> None:
+    """Complete the model description and add the bytecode of every shipped module."""
     with zipfile.ZipFile(fmu) as src:
         entries = [(info, src.read(info)) for info in src.infolist()]
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as dst:
@@ -257,6 +258,34 @@ def _rewrite_model_description(fmu: Path, model: str) -> None:
             if info.filename == "modelDescription.xml":
                 data = complete_model_description(data, RANGES.get(model, {}))
             dst.writestr(info, data)
+        for name, pyc in bytecode(entries):
+            dst.writestr(name, pyc)
+
+
+def bytecode(entries) -> list[tuple[str, bytes]]:
+    """``(archive name, checked-hash .pyc)`` for each ``resources/**.py`` in ``entries``.
+
+    An FMU is extracted to a fresh folder for every run, where Python would compile
+    every module again (about 25 ms for a slave with ``components``). Hash-based pycs
+    (PEP 552) are valid wherever the source is unchanged, whatever the file times.
+    """
+    import importlib.util
+    import py_compile
+
+    out = []
+    with tempfile.TemporaryDirectory(prefix="puma_cosim_pyc_") as tmp:
+        for info, data in entries:
+            name = info.filename
+            if not (name.startswith("resources/") and name.endswith(".py")):
+                continue
+            source = Path(tmp, name)
+            source.parent.mkdir(parents=True, exist_ok=True)
+            source.write_bytes(data)
+            cached = Path(importlib.util.cache_from_source(str(source)))
+            py_compile.compile(str(source), cfile=str(cached), dfile=name, doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+            out.append((cached.relative_to(tmp).as_posix(), cached.read_bytes()))
+    return out
 
 
 def build_fmu(model: str, out_dir: Path) -> Path:

@@ -29,6 +29,8 @@ from fmpy import calloc, extract, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from cosim import exchange
+from cosim.exchange import Call, Plan
 from cosim.fmi_errors import FmiCallError, FmiStatus
 from cosim.ssp import System, Value
 from cosim.validate import ERROR, read_model_descriptions, validate
@@ -46,6 +48,13 @@ _KINDS = {
 }
 _KIND_OF = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 _MESSAGES_KEPT = 50
+_STEPS_PER_CALL = 256   # steps per native call at most: signals are seen between calls
+
+
+def _interval(hook) -> int:
+    """Steps between calls of an observer or manipulator (its ``interval``, default 1)."""
+    k = getattr(hook, "interval", None)
+    return int(k) if k else 1
 
 
 class SimulationError(RuntimeError):
@@ -269,11 +278,8 @@ class _Slave:
         self.callable = True  # False after Error (then only fmi2FreeInstance) or Fatal
         self.freeable = True  # False after Fatal: no call at all
         self.initialized = False
-        self.do_step = self.fn("fmi2DoStep")
-        self.get_ops: list[tuple] = []  # (fn, vr array, n, ctypes buffer view)
-        # (fn, vr array, n, ctypes buffer, its numpy view or None when the buffer views the
-        #  sources in the output array directly, output array, source indices, factor, offset)
-        self.set_ops: list[tuple] = []
+        self.gets: list[dict] = []   # keyword arguments of its get Calls (exchange.Call)
+        self.sets: list[dict] = []   # ... and of its set Calls
 
     def instantiate(self, callbacks: fmi2CallbackFunctions) -> None:
         """fmi2Instantiate as co-simulation slave, invisible, with logging on."""
@@ -287,6 +293,15 @@ class _Slave:
     def fn(self, name: str):
         """The FMI function ``name`` (ctypes, argtypes set by fmpy)."""
         return getattr(self.fmu.dll, name)
+
+    def calls(self, kind: int) -> list[Call]:
+        """This instance's calls of one step of ``kind`` (exchange.SET, STEP, GET)."""
+        if kind == exchange.STEP:
+            return [Call(exchange.STEP, self.name, "fmi2DoStep", self.fn("fmi2DoStep"),
+                         self.component)]
+        specs = self.sets if kind == exchange.SET else self.gets
+        return [Call(kind, self.name, spec["function"], self.fn(spec["function"]), self.component,
+                     **{k: v for k, v in spec.items() if k != "function"}) for spec in specs]
 
     def call(self, name: str, *args) -> None:
         """Call an FMI function on this instance; FmiCallError for Discard and worse."""
@@ -330,6 +345,12 @@ class Simulation:
         an optional ``close()`` is called by :meth:`close`
     manipulators : write-only hooks ``f(sim, n, t)``, before the step from ``t_n``
     log : FMU log callback, see :data:`LogCallback`; default :func:`print_log`
+    runner : how a step's plan is repeated, :func:`exchange.run_native` (default, where a
+        C compiler is available) or :func:`exchange.run_python`; the samples are the same
+
+    Hooks are called every step unless they have an attribute ``interval`` (steps): then
+    only at the n with ``n % interval == 0`` (the master runs the steps in between in one
+    native call).
 
     Raises
     ------
@@ -341,7 +362,7 @@ class Simulation:
                  start: float | None = None, algorithm: str = "jacobi",
                  order: Sequence[str] | None = None, overrides: Mapping[str, Value] | None = None,
                  observers: Iterable[Hook] = (), manipulators: Iterable[Hook] = (),
-                 log: LogCallback = print_log):
+                 log: LogCallback = print_log, runner=None):
         de = system.default_experiment
         self.system = system
         self.start = float(de.start if start is None else start)
@@ -369,6 +390,7 @@ class Simulation:
         self.observers = tuple(observers)
         self.manipulators = tuple(manipulators)
         self.log = log
+        self.runner = runner
         self.model_descriptions = read_model_descriptions(system)
         problems = validate(system, self.model_descriptions, self.overrides)
         errors = [str(p) for p in problems if p.severity == ERROR]
@@ -438,6 +460,7 @@ class Simulation:
             for s in self._slaves:
                 s.instantiate(self._callbacks)
                 s.call("fmi2SetupExperiment", 0, 0.0, t0, 1, self.stop)  # no tolerance
+            self._make_plans()
             self._apply_start_values()
             for s in self._slaves:
                 s.call("fmi2EnterInitializationMode")
@@ -469,24 +492,27 @@ class Simulation:
         target = steps_between(self.start, t_end, self.step)
         if target < self.n:
             raise SimulationError(f"t={t_end!r} lies before the current time {self.time!r}")
-        advance = self._jacobi_step if self.algorithm == "jacobi" else self._gauss_seidel_step
-        t0, h, observers, manipulators = self.start, self.step, self.observers, self.manipulators
+        t0, h = self.start, self.step
+        observers = [(obs, _interval(obs)) for obs in self.observers]
+        manipulators = [(m, _interval(m)) for m in self.manipulators]
+        every = [k for _, k in observers + manipulators]
         n = self.n
         try:
             while n < target:
-                t = t0 + n * h
-                for m in manipulators:
-                    m(self, n, t)
-                advance(t, h)
-                bad = self._nonfinite()
-                if bad:
-                    return self._end(RunStatus.NONFINITE,
-                                     f"non-finite value at t={t0 + (n + 1) * h!r}: {bad}")
-                n += 1
-                self.n = n
-                t = t0 + n * h
-                for obs in observers:
-                    obs(self, n, t)
+                for m, k in manipulators:
+                    if n % k == 0:
+                        m(self, n, t0 + n * h)
+                upto = min([target, n + _STEPS_PER_CALL] + [n - n % k + k for k in every])
+                done = self._advance(n, upto)
+                n = self.n = n + done.steps
+                if done.failed is not None:
+                    raise FmiCallError(done.failed.instance, done.failed.function, done.status)
+                if done.nonfinite:
+                    return self._end(RunStatus.NONFINITE, f"non-finite value at "
+                                     f"t={t0 + (n + 1) * h!r}: {self._nonfinite()}")
+                for obs, k in observers:
+                    if n % k == 0:
+                        obs(self, n, t0 + n * h)
         except FmiCallError as exc:
             return self._fail(exc)
         return RunResult(RunStatus.OK, self.time, self.n)
@@ -577,65 +603,35 @@ class Simulation:
 
     # ------------------------------------------------------------------ algorithms
 
-    def _jacobi_step(self, t: float, h: float) -> None:
-        """Inputs hold outputs at t for every FMU; then all step; then all outputs are read."""
-        slaves = self._slaves
-        set_inputs, get_outputs = self._set_inputs, self._get_outputs
-        for s in slaves:
-            if s.set_ops:
-                set_inputs(s)
-        for s in slaves:
-            status = s.do_step(s.component, t, h, 1)
-            if status > 1:
-                raise FmiCallError(s.name, "fmi2DoStep", status)
-        for s in slaves:
-            get_outputs(s)
+    def _make_plans(self) -> None:
+        """The calls of one step under the algorithm, and of one propagation."""
+        check = self._y.get("Real")
+        check = check if check is not None and len(check) else None
+        sets = [c for s in self._slaves for c in s.calls(exchange.SET)]
+        gets = [c for s in self._slaves for c in s.calls(exchange.GET)]
+        if self.algorithm == "jacobi":   # inputs hold the outputs at t_n for every FMU
+            calls = sets + [c for s in self._slaves for c in s.calls(exchange.STEP)] + gets
+        else:                            # in order: newest outputs, step, read
+            calls = [c for s in self._ordered for kind in (exchange.SET, exchange.STEP, exchange.GET)
+                     for c in s.calls(kind)]
+        self._step_plan = Plan(calls, check)
+        self._propagation = Plan(gets + sets, None)
+        if self.runner is None:
+            self.runner = exchange.runner()
 
-    def _gauss_seidel_step(self, t: float, h: float) -> None:
-        """In ``order``: set the FMU's inputs from the newest outputs, step it, read it."""
-        set_inputs, get_outputs = self._set_inputs, self._get_outputs
-        for s in self._ordered:
-            if s.set_ops:
-                set_inputs(s)
-            status = s.do_step(s.component, t, h, 1)
-            if status > 1:
-                raise FmiCallError(s.name, "fmi2DoStep", status)
-            get_outputs(s)
-
-    # ------------------------------------------------------------------ internals
-
-    @staticmethod
-    def _get_outputs(s: _Slave) -> None:
-        comp = s.component
-        for fn, vr, n, buf in s.get_ops:
-            status = fn(comp, vr, n, buf)
-            if status > 1:
-                raise FmiCallError(s.name, fn.__name__, status)
-
-    @staticmethod
-    def _set_inputs(s: _Slave) -> None:
-        comp = s.component
-        for fn, vr, n, buf, arr, y, src, factor, offset in s.set_ops:
-            if arr is not None:       # else buf views the sources in y: nothing to gather
-                arr[:] = y[src]
-                if factor is not None:
-                    arr *= factor
-                    arr += offset
-            status = fn(comp, vr, n, buf)
-            if status > 1:
-                raise FmiCallError(s.name, fn.__name__, status)
+    def _advance(self, n: int, upto: int) -> exchange.Outcome:
+        """Steps n .. upto - 1."""
+        return self.runner(self._step_plan, self.start, self.step, n, upto)
 
     def _propagate(self) -> None:
-        for s in self._slaves:
-            self._get_outputs(s)
-        for s in self._slaves:
-            self._set_inputs(s)
+        """Every output read, then every input set from them."""
+        done = self.runner(self._propagation, self.start, self.step, 0, 1)
+        if done.failed is not None:
+            raise FmiCallError(done.failed.instance, done.failed.function, done.status)
 
     def _nonfinite(self) -> str:
         y = self._y.get("Real")
-        if y is None or y.dot(self._zeros) == 0.0:  # 0 * (nan or inf) is nan: a cheap test
-            return ""
-        if np.isfinite(y).all():
+        if y is None or np.isfinite(y).all():
             return ""
         return ", ".join(f"{name} = {float(y[i])!r}" for name, (kind, i) in self._out_index.items()
                          if kind == "Real" and not math.isfinite(y[i]))
@@ -668,15 +664,14 @@ class Simulation:
                     self._out_index[f"{s.name}.{var.name}"] = (kind, len(outputs[kind]))
                     outputs[kind].append((s, var))
         for kind, entries in outputs.items():
-            ctype, dtype, getter, _ = _KINDS[kind]
+            _, dtype, getter, _ = _KINDS[kind]
             y = self._y[kind] = np.zeros(len(entries), dtype)
             for s in self._slaves:
                 mine = [(self._out_index[f"{s.name}.{v.name}"][1], v) for o, v in entries if o is s]
                 if mine:
                     first, n = mine[0][0], len(mine)
-                    view = (ctype * n).from_buffer(y[first:first + n])
-                    vr = (c_uint * n)(*(v.valueReference for _, v in mine))
-                    s.get_ops.append((s.fn(getter), vr, n, view))
+                    s.gets.append({"function": getter, "values": y[first:first + n],
+                                   "vr": (c_uint * n)(*(v.valueReference for _, v in mine))})
         inputs: dict[tuple[str, str], list] = defaultdict(list)
         for c in self.system.connections:
             dst = by_name[c.end_element]
@@ -685,7 +680,7 @@ class Simulation:
         for (name, kind), items in inputs.items():
             items.sort(key=lambda item: item[0])  # by value reference: one run per vector
             s = by_name[name]
-            ctype, dtype, _, setter = _KINDS[kind]
+            _, dtype, _, setter = _KINDS[kind]
             n = len(items)
             arr = np.zeros(n, dtype)
             src = np.array([self._out_index[c.source][1] for _, c in items], dtype=np.intp)
@@ -694,13 +689,12 @@ class Simulation:
             if np.all(factor == 1.0) and np.all(offset == 0.0):
                 factor = offset = None
             y = self._y[kind]
+            spec = {"function": setter, "vr": (c_uint * n)(*(vr for vr, _ in items))}
             if factor is None and np.array_equal(src, np.arange(src[0], src[0] + n)):
-                buf, arr = (ctype * n).from_buffer(y[src[0]:src[0] + n]), None
-            else:                     # gathered into arr before each set call
-                buf = (ctype * n).from_buffer(arr)
-            s.set_ops.append((s.fn(setter), (c_uint * n)(*(vr for vr, _ in items)), n,
-                              buf, arr, y, src, factor, offset))
-        self._zeros = np.zeros(len(self._y.get("Real", ())))
+                spec["values"] = y[src[0]:src[0] + n]      # the sources themselves: no gather
+            else:
+                spec.update(values=arr, source=y, index=src, factor=factor, offset=offset)
+            s.sets.append(spec)
 
     def _apply_start_values(self) -> None:
         values: dict[str, dict[str, Value]] = {n: dict(v) for n, v in self.system.parameters.items()}

@@ -41,17 +41,19 @@ class CircleTrajectory(Fmi2Slave):
             value = getattr(defaults, name)
             setattr(self, name, list(value) if name == "centre" else [value])
             declare(self, name, getattr(self, name), "parameter", unit, text,
-                    on_set=lambda: self.publish(self.clock.time))
-        self.publish(0.0)
+                    on_set=self.changed)
+        self.changed()
 
-    def params(self) -> trajectory.CircleTrajectoryParams:
-        return trajectory.CircleTrajectoryParams(
+    def changed(self) -> None:
+        """A parameter was set: new parameter set, outputs at the current time."""
+        self.params = trajectory.CircleTrajectoryParams(
             radius=self.radius[0], centre=tuple(self.centre), rate=self.rate[0],
             dist_amplitude=self.dist_amplitude[0], dist_start=self.dist_start[0],
             dist_duration=self.dist_duration[0])
+        self.publish(self.clock.time)
 
     def publish(self, t: float) -> None:
-        p = self.params()
+        p = self.params
         pos, vel = trajectory.reference(t, p)
         self.pos_ref[:], self.vel_ref[:] = pos, vel
         self.pos_dist[:] = trajectory.disturbance(t, p)
@@ -82,4 +84,4 @@ class CircleTrajectory(Fmi2Slave):
     def _set_fmu_state(self, state):
         load_lists(self, state["parameters"])
         self.clock.restore(state["clock"])
-        self.publish(self.clock.time)
+        self.changed()

@@ -84,6 +84,7 @@ class PumaPlant(Fmi2Slave):
         self.params = PlantParams(
             arm=replace(base.arm, dh=dh),
             motors=MotorParams(**{name: tuple(getattr(self, name)) for name in MOTOR_FIELDS}))
+        plant.constants(self.params)   # the closed-form dynamics are fitted now, not in a step
         if not self.clock.initialized:
             self.x[:] = self.q_start + self.dq_start + self.i_start
         self.publish()

@@ -80,7 +80,8 @@ def test_project_fmus_ship_only_uniquely_named_modules(project_fmus):
             script = z.read("resources/slavemodule.txt").decode().strip()
         vendored = {t for t in top if t.startswith(f"pumacosim_{model.lower()}_")}
         assert len(vendored) == 1, top
-        assert top == vendored | {f"{script}.py", "slavemodule.txt", "native_shim.json", "pythonfmu"}
+        assert top == vendored | {f"{script}.py", "slavemodule.txt", "native_shim.json", "pythonfmu",
+                                  "__pycache__"}
         assert script.endswith(next(iter(vendored)).rsplit("_", 1)[1])
         packages |= vendored
     assert len(packages) == 4

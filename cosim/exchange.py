@@ -1,0 +1,197 @@
+"""The FMI calls of one communication step as a plan, and two ways to repeat it.
+
+:class:`Plan` holds the calls of one step in order (see ``cosim/native/exchange.c``):
+set (gathered from the output arrays), doStep, get (into the output arrays). The master
+builds one plan per algorithm and one for the initial propagation. :func:`run_native`
+repeats a plan in compiled C, one ctypes call for many steps; :func:`run_python` does
+the same in Python and is used where no C compiler is available. Both give the same
+samples bit for bit (tests/test_exchange.py).
+
+The library is compiled on first use with the machine's ``cc`` into the cache folder
+(``$PUMA_COSIM_CACHE``, default ``~/.cache/puma-cosim``), one file per source digest.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from ctypes import (POINTER, Structure, byref, c_double, c_int32, c_int64, c_size_t, c_uint,
+                    c_void_p)
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+SET, STEP, GET = 0, 1, 2
+DONE, FAILED, NONFINITE = 0, 1, 2
+SOURCE = Path(__file__).parent / "native" / "exchange.c"
+CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fvisibility=hidden")
+
+
+@dataclass
+class Call:
+    """One FMI call of a step. ``values`` is what a set passes / where a get writes;
+    a set with ``source`` first gathers ``values[:] = source[index]`` (then
+    ``values *= factor; values += offset`` if ``factor`` is not None)."""
+
+    kind: int
+    instance: str
+    function: str
+    fn: object                       # ctypes function of the FMU
+    component: int
+    vr: ctypes.Array | None = None
+    values: np.ndarray | None = None
+    source: np.ndarray | None = None
+    index: np.ndarray | None = None
+    factor: np.ndarray | None = None
+    offset: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.n = 0 if self.values is None else len(self.values)
+        self.buffer = None if self.values is None else np.ctypeslib.as_ctypes(self.values)
+
+
+@dataclass
+class Outcome:
+    """``steps`` completed; then ``failed``: the call that answered worse than fmi2Warning
+    (with its ``status``), or ``nonfinite``: the next step left a non-finite output."""
+
+    steps: int
+    failed: Call | None = None
+    status: int = 0
+    nonfinite: bool = False
+
+
+class Plan:
+    """The calls of one step, and ``check``: the Real outputs tested for finiteness."""
+
+    def __init__(self, calls: list[Call], check: np.ndarray | None):
+        self.calls = calls
+        self.check = check
+        self._native = None
+
+    def native_ops(self):
+        """The calls as the C structs of exchange.c (built once; keeps the buffers alive)."""
+        if self._native is None:
+            ops = (_Op * max(1, len(self.calls)))()
+            for op, call in zip(ops, self.calls):
+                op.kind = call.kind
+                op.real = int(call.values is None or call.values.dtype == np.float64)
+                op.fn = ctypes.cast(call.fn, c_void_p)
+                op.component = call.component
+                op.vr = ctypes.cast(call.vr, POINTER(c_uint)) if call.vr is not None else None
+                op.n = call.n
+                op.values = ctypes.cast(call.buffer, c_void_p) if call.buffer is not None else None
+                if call.source is not None:
+                    op.source = call.source.ctypes.data
+                    op.index = call.index.ctypes.data
+                    if call.factor is not None:
+                        op.factor = call.factor.ctypes.data
+                        op.offset = call.offset.ctypes.data
+            self._native = ops
+        return self._native
+
+
+class _Op(Structure):
+    _fields_ = [("kind", c_int32), ("real", c_int32), ("fn", c_void_p), ("component", c_void_p),
+                ("vr", POINTER(c_uint)), ("n", c_size_t), ("values", c_void_p),
+                ("source", c_void_p), ("index", c_void_p), ("factor", c_void_p),
+                ("offset", c_void_p)]
+
+
+def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
+    """Steps ``n_from .. n_to - 1`` of ``plan``, each doStep at ``t0 + n*h``."""
+    check = plan.check
+    for n in range(n_from, n_to):
+        t = t0 + n * h
+        for call in plan.calls:
+            if call.kind == STEP:
+                status = call.fn(call.component, t, h, 1)
+            else:
+                if call.source is not None:
+                    call.values[:] = call.source[call.index]
+                    if call.factor is not None:
+                        call.values *= call.factor
+                        call.values += call.offset
+                status = call.fn(call.component, call.vr, call.n, call.buffer)
+            if status > 1:
+                return Outcome(n - n_from, call, status)
+        if check is not None and not np.isfinite(check).all():
+            return Outcome(n - n_from, nonfinite=True)
+    return Outcome(n_to - n_from)
+
+
+def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
+    """As :func:`run_python`, in one call of the compiled loop.
+
+    The call keeps the GIL: Python FMUs take it for nearly all of a step anyway, and
+    handing it back and forth for each of a step's calls costs about 3 % of paper-a.
+    Other threads and signal handlers run between calls (the master makes one call per
+    at most 256 steps).
+    """
+    ops = plan.native_ops()
+    done, failed, status = c_int64(), c_int64(), c_int32()
+    check = plan.check
+    rc = _library().exchange_run(
+        ops, len(plan.calls), t0, h, n_from, n_to,
+        None if check is None else check.ctypes.data, 0 if check is None else len(check),
+        byref(done), byref(failed), byref(status))
+    if rc == FAILED:
+        return Outcome(done.value, plan.calls[failed.value], status.value)
+    return Outcome(done.value, nonfinite=rc == NONFINITE)
+
+
+def runner():
+    """:func:`run_native` if the library compiles here (once per machine), else
+    :func:`run_python` (with a warning)."""
+    try:
+        _library()
+        return run_native
+    except RuntimeError as exc:
+        warnings.warn(f"{exc}; the master steps in Python instead (slower, same results)")
+        return run_python
+
+
+_LIB = None
+
+
+def _library():
+    global _LIB
+    if _LIB is None:
+        path = _compiled()
+        lib = ctypes.PyDLL(str(path))   # holds the GIL: see run_native
+        lib.exchange_run.restype = ctypes.c_int
+        lib.exchange_run.argtypes = [POINTER(_Op), c_size_t, c_double, c_double, c_int64, c_int64,
+                                     c_void_p, c_size_t, POINTER(c_int64), POINTER(c_int64),
+                                     POINTER(c_int32)]
+        _LIB = lib
+    return _LIB
+
+
+def _compiled() -> Path:
+    """``exchange-<digest>.so`` in the cache, compiled if missing (atomically)."""
+    source = SOURCE.read_bytes()
+    digest = hashlib.sha256(source + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    root = Path(os.environ.get("PUMA_COSIM_CACHE") or Path.home() / ".cache" / "puma-cosim")
+    path = root / f"exchange-{digest}.so"
+    if path.is_file():
+        return path
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise RuntimeError("no C compiler (cc) to build cosim/native/exchange.c")
+    root.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="exchange-", suffix=".so", dir=root)
+    os.close(fd)
+    try:
+        proc = subprocess.run([cc, *CFLAGS, "-o", tmp, str(SOURCE)], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {SOURCE.name} failed: {proc.stderr.strip()}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
