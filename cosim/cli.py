@@ -227,6 +227,8 @@ def _load_system(args):
 class Progress:
     """An observer that draws a progress bar on a terminal once a run exceeds 1 s."""
 
+    interval = 256   # steps between calls (cosim.master: hooks with an interval)
+
     def __init__(self, total_steps: int, stream=sys.stderr):
         self.total = max(total_steps, 1)
         self.stream = stream
@@ -235,7 +237,7 @@ class Progress:
         self.shown = False
 
     def __call__(self, sim, n: int, t: float) -> None:
-        if n % 256 or not self.stream.isatty():
+        if not self.stream.isatty():
             return
         now = time.perf_counter()
         if now >= self.next_draw:
@@ -325,17 +327,18 @@ def _clear_previous_results(out: Path) -> None:
 
 
 class _StopRequest:
-    """SIGINT/SIGTERM stop the run at the next communication point instead of mid-call.
+    """SIGINT/SIGTERM stop the run at the next recorded communication point, not mid-call.
 
-    The handler only notes the signal; as an observer (after the recorder) this object
-    then raises KeyboardInterrupt from the master's own code, so the FMUs are
-    terminated and freed normally and the last recorded row is a whole step. A
+    The handler only notes the signal; as an observer (after the recorder, with its
+    interval) this object then raises KeyboardInterrupt from the master's own code, so
+    the FMUs are terminated and freed normally and the last row is the last step. A
     second signal interrupts at once.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, interval: int = 1):
+        self.interval = interval   # called (and so stopping) with the recorder's rows
         self.signum: int | None = None
         self._previous: dict = {}
 
@@ -369,7 +372,7 @@ def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     from .scenarios import DEFAULT_VARIANT
 
     interval = args.output_interval or max(1, round(1e-3 / sim.step))
-    stop_request = _StopRequest()
+    stop_request = _StopRequest(interval)
     sim.observers += (recorder.Recorder(out / "results.csv", interval=interval),
                       Progress(sim.n_steps), stop_request)
     started = time.perf_counter()
