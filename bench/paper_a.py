@@ -9,9 +9,14 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 * ``fmi``        our master, Jacobi, three FMUs, no observer;
 * ``fmi+rec``    the same with the CSV recorder at the CLI's default (every 1 ms);
 * ``inproc``     the same closed loop stepped from ``components`` (cosim.reference.simulate);
+                 its ``wall`` includes importing ``components`` and building the loop;
 * ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
 * ``floor``      one empty pythonfmu FMU (tests/tiny_fmus/affine.py) under our master:
                  the per-FMU, per-step cost of pythonfmu + fmpy + the master loop;
+* ``fmi-pyloop`` ``fmi`` with the master's Python loop (exchange.run_python) instead of
+                 the compiled one, h = 1e-4 s only;
+* ``fmi-fwd``    ``fmi`` with FMUs whose shim forwards every call to pythonfmu
+                 (``install_shim(serve=False)``), h = 1e-4 s only;
 
 and, for growth, ``fmi`` and ``fmi+rec`` at h = 1e-4 s with a 10x longer stop time (20 s).
 Printed: ``wall`` (the whole run), ``loop`` (stepping only), real-time factor
@@ -51,8 +56,8 @@ def peak_rss_mb() -> float:
 
 def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
     t_start = time.perf_counter()
-    if case in ("fmi", "fmi+rec", "floor"):
-        from cosim import master, scenarios, ssp
+    if case in ("fmi", "fmi+rec", "floor", "fmi-pyloop", "fmi-fwd"):
+        from cosim import exchange, master, scenarios, ssp
         from cosim.recorder import Recorder
 
         observers = []
@@ -63,9 +68,11 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
                                 parameters={},
                                 default_experiment=ssp.DefaultExperiment(0.0, stop, step))
         else:
-            system = scenarios.system(scenarios.scenario("paper-a"), Path(fmu_dir))
+            folder = Path(fmu_dir) / "forwarded" if case == "fmi-fwd" else Path(fmu_dir)
+            system = scenarios.system(scenarios.scenario("paper-a"), folder)
+        runner = exchange.run_python if case == "fmi-pyloop" else None
         sim = master.Simulation(system, step=step, stop=stop, observers=observers,
-                                log=lambda *a: None)
+                                log=lambda *a: None, runner=runner)
         t0 = time.perf_counter()
         assert sim.initialize().ok
         t1 = time.perf_counter()
@@ -74,13 +81,22 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         sim.close()
         t3 = time.perf_counter()
         wall, loop = t3 - t0, t2 - t1
-    elif case == "inproc":
+    elif case == "inproc":          # wall: loading the model code too, as an FMU does
+        import numpy  # noqa: F401  (loaded before an FMU's code, too: fmpy imports it)
+
+        t0 = time.perf_counter()
+        import components.controllers  # noqa: F401  (what the loop steps)
+        import components.plant  # noqa: F401
+        import components.trajectory  # noqa: F401
+        loading = time.perf_counter() - t0
         from cosim import reference
 
-        lp = reference.loop("paper-a", "fuzzy")
         t0 = time.perf_counter()
+        lp = reference.loop("paper-a", "fuzzy")
+        t1 = time.perf_counter()
         reference.simulate(lp, step=step, stop=stop, interval=round(stop / step))
-        wall = loop = time.perf_counter() - t0
+        t2 = time.perf_counter()
+        wall, loop = loading + t2 - t0, t2 - t1
     elif case == "libcosim":
         from libcosimpy.CosimExecution import CosimExecution
 
@@ -100,12 +116,19 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
 
 # ------------------------------------------------------------------ parent side
 def prepare(folder: Path) -> Path:
-    """The FMUs, paper-a.ssp and the empty Affine FMU in ``folder``."""
+    """The FMUs (served, and forwarded in ``folder/forwarded``), paper-a.ssp and the empty
+    Affine FMU in ``folder``."""
+    import shutil
+
     from pythonfmu.builder import FmuBuilder
 
     from cosim import build, scenarios, ssp
+    from cosim.native_shim import install_shim
 
     build.build_all(folder)
+    (folder / "forwarded").mkdir()
+    for fmu in list(folder.glob("*.fmu")):
+        install_shim(shutil.copy(fmu, folder / "forwarded" / fmu.name), serve=False)
     ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder), folder / "paper-a.ssp")
     FmuBuilder.build_FMU(ROOT / "tests" / "tiny_fmus" / "affine.py", dest=folder)
     return folder
@@ -133,7 +156,7 @@ def main() -> None:
     args = parser.parse_args()
     reps = 3 if args.quick else args.reps
     cases = [(c, h, 2.0) for h in (1e-4, 1e-3) for c in ("fmi", "fmi+rec", "inproc", "libcosim")]
-    cases.append(("floor", 1e-4, 2.0))
+    cases += [("floor", 1e-4, 2.0), ("fmi-pyloop", 1e-4, 2.0), ("fmi-fwd", 1e-4, 2.0)]
     if not args.quick:
         cases += [("fmi", 1e-4, 20.0), ("fmi+rec", 1e-4, 20.0), ("inproc", 1e-4, 20.0)]
     with tempfile.TemporaryDirectory(prefix="bench_fmus_") as tmp:
@@ -172,6 +195,8 @@ def main() -> None:
                      ratio(("fmi", h, 2.0), ("libcosim", h, 2.0), "loop"), "<= 1.0"))
     rows.append(("peak RSS, FMI + recorder, 2 s [MB]", med[("fmi+rec", 1e-4, 2.0)]["rss_mb"],
                  "<= 300"))
+    for c, what in (("fmi-pyloop", "Python master loop"), ("fmi-fwd", "shim forwarding all")):
+        rows.append((f"{what} / fmi, h=1e-4 (loop)", ratio((c, 1e-4, 2.0), a4, "loop"), "-"))
     floor = med[("floor", 1e-4, 2.0)]["loop"] / 20000 * 1e6
     rows.append(("floor: one empty FMU per step [us]", floor, "-"))
     rows.append(("3 x floor / FMI step at h=1e-4", 3 * floor / (med[a4]["loop"] / 2e4 * 1e6),

@@ -24,6 +24,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
+import fmpy
 import numpy as np
 from fmpy import calloc, extract, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
@@ -240,6 +241,14 @@ def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
     addLoggerProxy(byref(callbacks))
     return callbacks
 
+def extract_for_here(fmu) -> str:
+    """Extract ``fmu`` into a new temporary folder, without other platforms' binaries
+    and the documentation (a third less to write for our FMUs)."""
+    mine = f"binaries/{fmpy.platform}/"
+    return extract(str(fmu), include=lambda name: name.startswith(mine) or not (
+        name.startswith("binaries/") or name.startswith("documentation/")))
+
+
 class ExtractedFmus:
     """FMU archives extracted once and kept, for runs that reuse them (``cosim.sweep``).
 
@@ -255,7 +264,7 @@ class ExtractedFmus:
         """The unzip folder of ``fmu`` (extracted on first use)."""
         key = str(Path(fmu).resolve())
         if key not in self.dirs:
-            self.dirs[key] = extract(key)
+            self.dirs[key] = extract_for_here(key)
         return self.dirs[key]
 
     def close(self) -> None:
@@ -651,7 +660,7 @@ class Simulation:
         unzipped: dict = {}
         for name, fmu in self.system.components.items():
             if fmu not in unzipped:
-                unzipped[fmu] = (extract(str(fmu)) if self.extracted is None
+                unzipped[fmu] = (extract_for_here(fmu) if self.extracted is None
                                  else self.extracted.folder(fmu))
             self._slaves.append(_Slave(name, self.model_descriptions[name], unzipped[fmu]))
         by_name = {s.name: s for s in self._slaves}
