@@ -1,9 +1,9 @@
 """Sweep speed-up: 64 runs of paper-b on a local Dask cluster, 1 worker against 2.
 
-Run: ``.venv/bin/python bench/sweep.py [--stop T] [--runs N]`` (default 64 runs of
-0.5 s simulated at h = 1e-4 s, a Monte Carlo over the controller's a2 and the scaling
-rate). Prints the wall time of each cluster size (cluster start included, median of
-``--reps``) and the speed-up, measured in this same run.
+Run: ``.venv/bin/python bench/sweep.py [--stop T] [--runs N]`` (default 64 runs of the
+whole scenario, 2 s simulated at h = 1e-4 s, a Monte Carlo over the controller's a2 and
+the scaling rate; about 2.5 min). Prints the wall time of each cluster size (cluster
+start included, median of ``--reps``) and the speed-up, measured in this same run.
 """
 from __future__ import annotations
 
@@ -15,13 +15,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim import build, sweep  # noqa: E402
+from cosim import build, scenarios, sweep  # noqa: E402
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=64)
-    parser.add_argument("--stop", type=float, default=0.5)
+    parser.add_argument("--stop", type=float, default=None, help="default: the scenario's")
     parser.add_argument("--reps", type=int, default=1)
     args = parser.parse_args()
     fmus = build.cached_fmus()
@@ -39,7 +39,8 @@ def main() -> None:
                   file=sys.stderr)
     one, two = statistics.median(walls[1]), statistics.median(walls[2])
     per_run = statistics.median(r["wall_time_s"] for r in rows)
-    print(f"{args.runs} runs of paper-b, {args.stop} s simulated each, h = 1e-4 s")
+    stop = args.stop if args.stop is not None else scenarios.scenario("paper-b").stop_time
+    print(f"{args.runs} runs of paper-b, {stop} s simulated each, h = 1e-4 s")
     print(f"1 worker : {one:7.1f} s wall")
     print(f"2 workers: {two:7.1f} s wall")
     print(f"speed-up : {one / two:7.2f}x   (target >= 1.8)")

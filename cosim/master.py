@@ -7,8 +7,10 @@ connected output at ``t_n``; under Gauss-Seidel it holds the newest value, i.e. 
 at ``t_{n+1}`` when its source steps earlier in the order, else at ``t_n``.
 
 Roles: the algorithm steps; observers ``f(sim, n, t)`` only read (called after
-initialization with n = 0 and after every step); manipulators ``f(sim, n, t)`` only write
-(called before the step from ``t_n``; they may set parameters and unconnected inputs).
+initialization with n = 0 and after every step, or every ``interval``-th); manipulators
+``f(sim, n, t)`` only write (called before the step from ``t_n``; they may set parameters
+and unconnected inputs). The FMI calls of a step are a plan (``cosim.exchange``) that
+compiled C repeats between hook calls.
 """
 from __future__ import annotations
 
@@ -240,6 +242,7 @@ def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
     from fmpy.logging import addLoggerProxy  # formats the variadic message in C
     addLoggerProxy(byref(callbacks))
     return callbacks
+
 
 def extract_for_here(fmu) -> str:
     """Extract ``fmu`` into a new temporary folder, without other platforms' binaries
