@@ -21,7 +21,8 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 and, for growth, ``fmi`` and ``fmi+rec`` at h = 1e-4 s with a 10x longer stop time (20 s).
 Printed: ``wall`` (the whole run), ``loop`` (stepping only), real-time factor
 (simulated / wall), peak RSS of the child, and the ratios against the targets of
-docs/performance.md, each from figures of this same run.
+docs/performance.md: each the median over the repetitions of the ratio of two figures
+of the same repetition.
 """
 from __future__ import annotations
 
@@ -178,7 +179,9 @@ def main() -> None:
               f"{stop / m['wall']:6.2f} {m['loop'] / steps * 1e6:8.1f} {m['rss_mb']:14.1f}")
 
     def ratio(a, b, key="wall"):
-        return med[a][key] / med[b][key]
+        """Median over the repetitions of a/b, both of the same repetition (run one
+        shortly after the other, so that a slow phase of the machine hits both)."""
+        return statistics.median(x[key] / y[key] for x, y in zip(results[a], results[b]))
 
     rows = []
     a4 = ("fmi", 1e-4, 2.0)

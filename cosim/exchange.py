@@ -74,8 +74,9 @@ class Plan:
         self.check = check
         self._native = None
 
-    def native_ops(self):
-        """The calls as the C structs of exchange.c (built once; keeps the buffers alive)."""
+    def native_args(self) -> tuple:
+        """The calls as the C structs of exchange.c with the other fixed arguments of
+        ``exchange_run`` (built once; they keep the buffers alive)."""
         if self._native is None:
             ops = (_Op * max(1, len(self.calls)))()
             for op, call in zip(ops, self.calls):
@@ -92,7 +93,9 @@ class Plan:
                     if call.factor is not None:
                         op.factor = call.factor.ctypes.data
                         op.offset = call.offset.ctypes.data
-            self._native = ops
+            check = self.check
+            self._native = (ops, len(self.calls), None if check is None else check.ctypes.data,
+                            0 if check is None else len(check), c_int64(), c_int64(), c_int32())
         return self._native
 
 
@@ -133,13 +136,9 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
     Other threads and signal handlers run between calls (the master makes one call per
     at most 256 steps).
     """
-    ops = plan.native_ops()
-    done, failed, status = c_int64(), c_int64(), c_int32()
-    check = plan.check
-    rc = _library().exchange_run(
-        ops, len(plan.calls), t0, h, n_from, n_to,
-        None if check is None else check.ctypes.data, 0 if check is None else len(check),
-        byref(done), byref(failed), byref(status))
+    ops, nops, check, ncheck, done, failed, status = plan.native_args()
+    rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck,
+                                 byref(done), byref(failed), byref(status))
     if rc == FAILED:
         return Outcome(done.value, plan.calls[failed.value], status.value)
     return Outcome(done.value, nonfinite=rc == NONFINITE)

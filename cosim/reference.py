@@ -228,8 +228,8 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
         else:
             tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
             x = integrators.integrate(f, t, x, h, (*v_held, 0.0, 0.0, 0.0), pp)
-        if not all(math.isfinite(v) for v in x):
-            break
+        if not math.isfinite(sum(x)) and not all(math.isfinite(v) for v in x):
+            break                     # (the sum first: the plant FMU's cheap test)
         po = plant_out(x)
         if algorithm != "jacobi":
             new_out = ctrl.step(h, *inputs(tr, po))
