@@ -249,17 +249,41 @@ def build_isolated_fmu(script: Path, helpers: Iterable[Path], model: str, dest: 
     return Path(fmu)
 
 
-def _rewrite_model_description(fmu: Path, model: str) -> None:
-    """Complete the model description and add the bytecode of every shipped module."""
+def _finish_fmu(fmu: Path, model: str) -> None:
+    """Complete the model description, ship pythonfmu without its eager builder import,
+    and add the bytecode of every shipped module."""
     with zipfile.ZipFile(fmu) as src:
         entries = [(info, src.read(info)) for info in src.infolist()]
+    for k, (info, data) in enumerate(entries):
+        if info.filename == "modelDescription.xml":
+            entries[k] = (info, complete_model_description(data, RANGES.get(model, {})))
+        elif info.filename == "resources/pythonfmu/__init__.py":
+            entries[k] = (info, runtime_pythonfmu_init(data))
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as dst:
         for info, data in entries:
-            if info.filename == "modelDescription.xml":
-                data = complete_model_description(data, RANGES.get(model, {}))
             dst.writestr(info, data)
         for name, pyc in bytecode(entries):
             dst.writestr(name, pyc)
+
+
+_EAGER_BUILDER = b"from .builder import FmuBuilder\n"
+_LAZY_BUILDER = b'''
+
+def __getattr__(name):  # puma-cosim: the FMU builder is imported when asked for, not here
+    if name == "FmuBuilder":
+        from .builder import FmuBuilder
+        return FmuBuilder
+    raise AttributeError(f"module 'pythonfmu' has no attribute {name!r}")
+'''
+
+
+def runtime_pythonfmu_init(source: bytes) -> bytes:
+    """pythonfmu's ``__init__.py`` as an FMU ships it: the same names, the builder loaded
+    on first use. The builder's imports (argparse, logging, xml.dom, ...) cost 20-35 ms
+    in a fresh process, and a slave never needs it. Unchanged if the line is not there."""
+    if _EAGER_BUILDER not in source:
+        return source
+    return source.replace(_EAGER_BUILDER, b"") + _LAZY_BUILDER
 
 
 def bytecode(entries) -> list[tuple[str, bytes]]:
@@ -295,7 +319,7 @@ def build_fmu(model: str, out_dir: Path) -> Path:
     fmu = build_isolated_fmu(
         FMU_SOURCES / FMUS[model], helper_sources(), model, out_dir / f"{model}.fmu",
         needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    _rewrite_model_description(Path(fmu), model)
+    _finish_fmu(Path(fmu), model)
     if shutil.which("cc"):
         install_shim(fmu)
     else:

@@ -251,3 +251,15 @@ def test_building_after_running_the_same_fmu_in_this_process(project_fmus, tmp_p
     rebuilt = build_fmu("FuzzyController", tmp_path)
     result = fmpy.simulate_fmu(str(rebuilt), stop_time=2e-3, step_size=1e-3, output_interval=1e-3)
     assert len(result) == 3 and result["time"][-1] == pytest.approx(2e-3)
+
+
+def test_shipped_pythonfmu_loads_its_builder_only_on_use(project_fmus, tmp_path):
+    """The FMUs' copy of pythonfmu offers the same names without importing the builder."""
+    with zipfile.ZipFile(project_fmus["PumaPlant"]) as z:
+        z.extractall(tmp_path, [n for n in z.namelist() if n.startswith("resources/pythonfmu/")])
+    out = run_python("import sys, pythonfmu\n"
+                     f"print(pythonfmu.__file__.startswith({str(tmp_path)!r}))\n"
+                     "print('pythonfmu.builder' in sys.modules, pythonfmu.Fmi2Slave.__name__)\n"
+                     "print(pythonfmu.FmuBuilder.__name__, 'pythonfmu.builder' in sys.modules)\n",
+                     cwd=tmp_path, path=[str(tmp_path / "resources")])
+    assert out.split() == ["True", "False", "Fmi2Slave", "FmuBuilder", "True"]
