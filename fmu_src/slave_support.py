@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import threading
+import weakref
 from typing import Callable, Sequence
 from xml.etree.ElementTree import Element
 
@@ -111,12 +112,13 @@ def _slots(slave: Fmi2Slave) -> dict:
         slots = slave._real_slots = {}
         slave._real_getters = {}
         slave._real_setters = {}
-        _constructed.slave = slave
+        _constructed.slave = weakref.ref(slave)
     return slots
 
 
 # --- the native shim's view of a slave ----------------------------------------------------
 _constructed = threading.local()   # the slave whose variables were declared last, per thread
+                                   # (a weak reference: an unclaimed slave is not kept alive)
 
 
 def shim_interface(instance_name: str):
@@ -130,8 +132,9 @@ def shim_interface(instance_name: str):
     ``[(status, category, message)]``, and one ``(vr, list, index, settable)``
     per Real, ``settable`` for inputs without an ``on_set`` hook.
     """
-    slave = getattr(_constructed, "slave", None)
+    ref = getattr(_constructed, "slave", None)
     _constructed.slave = None
+    slave = ref() if ref is not None else None
     if slave is None or slave.instance_name != instance_name:
         return None
     queue = slave.log_queue
