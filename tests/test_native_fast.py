@@ -9,7 +9,6 @@ served build answers most fmi2GetReal calls without entering the slave's ``get_r
 """
 from __future__ import annotations
 
-import ctypes
 import math
 from ctypes import byref, c_char_p, c_double, c_uint, c_void_p
 from pathlib import Path
