@@ -352,13 +352,12 @@ def source_digest() -> str:
 def cached_fmus(cache_dir: Path | None = None) -> Path:
     """The folder of FMUs built from the current sources, building them on first use.
 
-    The cache lives in ``$PUMA_COSIM_CACHE`` (default ``~/.cache/puma-cosim``),
-    one sub-folder per :func:`source_digest`, so an edited source never runs stale.
+    The cache lives in :func:`cosim.cache.root` (or ``cache_dir``), one sub-folder
+    per :func:`source_digest`, so an edited source never runs stale.
     """
-    import os
+    from . import cache
 
-    root = Path(cache_dir or os.environ.get("PUMA_COSIM_CACHE")
-                or Path.home() / ".cache" / "puma-cosim")
+    root = Path(cache_dir) if cache_dir else cache.root()
     folder = root / f"fmus-{source_digest()}"
     if not all((folder / f"{model}.fmu").is_file() for model in FMUS):
         root.mkdir(parents=True, exist_ok=True)

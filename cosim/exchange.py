@@ -8,7 +8,8 @@ the same in Python and is used where no C compiler is available. Both give the s
 samples bit for bit (tests/test_exchange.py).
 
 The library is compiled on first use with the machine's ``cc`` into the cache folder
-(``$PUMA_COSIM_CACHE``, default ``~/.cache/puma-cosim``), one file per source digest.
+(:func:`cosim.cache.root`), one file per source digest; a failure to compile or load it
+is remembered for the rest of the process.
 """
 from __future__ import annotations
 
@@ -25,6 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from cosim import cache
+from cosim.fmi_errors import FmiCallError
 
 SET, STEP, GET = 0, 1, 2
 DONE, FAILED, NONFINITE = 0, 1, 2
@@ -64,6 +68,11 @@ class Outcome:
     failed: Call | None = None
     status: int = 0
     nonfinite: bool = False
+
+    def raise_failure(self) -> None:
+        """FmiCallError for the failed call, if one failed."""
+        if self.failed is not None:
+            raise FmiCallError(self.failed.instance, self.failed.function, self.status)
 
 
 class Plan:
@@ -145,7 +154,7 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
 
 
 def runner():
-    """:func:`run_native` if the library compiles here (once per machine), else
+    """:func:`run_native` if the library compiles and loads here (once per machine), else
     :func:`run_python` (with a warning)."""
     try:
         _library()
@@ -155,19 +164,26 @@ def runner():
         return run_python
 
 
-_LIB = None
+_LIB = None   # the loaded library, or the RuntimeError that prevented it
 
 
 def _library():
     global _LIB
     if _LIB is None:
-        path = _compiled()
-        lib = ctypes.PyDLL(str(path))   # holds the GIL: see run_native
-        lib.exchange_run.restype = ctypes.c_int
-        lib.exchange_run.argtypes = [POINTER(_Op), c_size_t, c_double, c_double, c_int64, c_int64,
-                                     c_void_p, c_size_t, POINTER(c_int64), POINTER(c_int64),
-                                     POINTER(c_int32)]
-        _LIB = lib
+        try:
+            lib = ctypes.PyDLL(str(_compiled()))   # holds the GIL: see run_native
+        except OSError as exc:
+            _LIB = RuntimeError(f"cannot load the compiled stepping loop ({exc})")
+        except RuntimeError as exc:
+            _LIB = exc
+        else:
+            lib.exchange_run.restype = ctypes.c_int
+            lib.exchange_run.argtypes = [POINTER(_Op), c_size_t, c_double, c_double, c_int64,
+                                         c_int64, c_void_p, c_size_t, POINTER(c_int64),
+                                         POINTER(c_int64), POINTER(c_int32)]
+            _LIB = lib
+    if isinstance(_LIB, RuntimeError):
+        raise _LIB
     return _LIB
 
 
@@ -175,7 +191,7 @@ def _compiled() -> Path:
     """``exchange-<digest>.so`` in the cache, compiled if missing (atomically)."""
     source = SOURCE.read_bytes()
     digest = hashlib.sha256(source + " ".join(CFLAGS).encode()).hexdigest()[:16]
-    root = Path(os.environ.get("PUMA_COSIM_CACHE") or Path.home() / ".cache" / "puma-cosim")
+    root = cache.root()
     path = root / f"exchange-{digest}.so"
     if path.is_file():
         return path

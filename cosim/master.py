@@ -515,10 +515,9 @@ class Simulation:
                     if n % k == 0:
                         m(self, n, t0 + n * h)
                 upto = min([target, n + _STEPS_PER_CALL] + [n - n % k + k for k in every])
-                done = self._advance(n, upto)
+                done = self.runner(self._step_plan, t0, h, n, upto)
                 n = self.n = n + done.steps
-                if done.failed is not None:
-                    raise FmiCallError(done.failed.instance, done.failed.function, done.status)
+                done.raise_failure()
                 if done.nonfinite:
                     return self._end(RunStatus.NONFINITE, f"non-finite value at "
                                      f"t={t0 + (n + 1) * h!r}: {self._nonfinite()}")
@@ -631,15 +630,9 @@ class Simulation:
         if self.runner is None:
             self.runner = exchange.runner()
 
-    def _advance(self, n: int, upto: int) -> exchange.Outcome:
-        """Steps n .. upto - 1."""
-        return self.runner(self._step_plan, self.start, self.step, n, upto)
-
     def _propagate(self) -> None:
         """Every output read, then every input set from them."""
-        done = self.runner(self._propagation, self.start, self.step, 0, 1)
-        if done.failed is not None:
-            raise FmiCallError(done.failed.instance, done.failed.function, done.status)
+        self.runner(self._propagation, self.start, self.step, 0, 1).raise_failure()
 
     def _nonfinite(self) -> str:
         y = self._y.get("Real")

@@ -1,0 +1,15 @@
+"""Where puma-cosim keeps what it builds: ``$PUMA_COSIM_CACHE``, default ``~/.cache/puma-cosim``.
+
+Built FMUs (``fmus-<digest>/``, :func:`cosim.build.cached_fmus`) and the compiled stepping
+loop (``exchange-<digest>.so``, :mod:`cosim.exchange`) live there; it can be deleted at
+any time and is rebuilt on use.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def root() -> Path:
+    """The cache folder (not created here)."""
+    return Path(os.environ.get("PUMA_COSIM_CACHE") or Path.home() / ".cache" / "puma-cosim")
