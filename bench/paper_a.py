@@ -8,6 +8,8 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 
 * ``fmi``        our master, Jacobi, three FMUs, no observer;
 * ``fmi+rec``    the same with the CSV recorder at the CLI's default (every 1 ms);
+* ``fmi+cli``    the observers of ``puma-cosim run``: the recorder, the every-step metrics
+                 (cosim.metrics.TrackingMetrics) and the voltages' every-step envelope;
 * ``inproc``     the same closed loop stepped from ``components`` (cosim.reference.simulate);
                  its ``wall`` includes importing ``components`` and building the loop;
 * ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
@@ -57,13 +59,17 @@ def peak_rss_mb() -> float:
 
 def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
     t_start = time.perf_counter()
-    if case in ("fmi", "fmi+rec", "floor", "fmi-pyloop", "fmi-fwd"):
-        from cosim import exchange, master, scenarios, ssp
-        from cosim.recorder import Recorder
+    if case in ("fmi", "fmi+rec", "fmi+cli", "floor", "fmi-pyloop", "fmi-fwd"):
+        from cosim import exchange, master, metrics, scenarios, ssp
+        from cosim.recorder import Recorder, StepEnvelope
 
         observers = []
-        if case == "fmi+rec":
-            observers = [Recorder(Path(out) / "results.csv", interval=max(1, round(1e-3 / step)))]
+        interval = max(1, round(1e-3 / step))
+        if case in ("fmi+rec", "fmi+cli"):
+            observers = [Recorder(Path(out) / "results.csv", interval=interval)]
+        if case == "fmi+cli":
+            observers += [metrics.TrackingMetrics(),
+                          StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)]
         if case == "floor":
             system = ssp.System(components={"a": Path(fmu_dir) / "Affine.fmu"}, connections=(),
                                 parameters={},
@@ -156,7 +162,8 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="also write the medians here")
     args = parser.parse_args()
     reps = 3 if args.quick else args.reps
-    cases = [(c, h, 2.0) for h in (1e-4, 1e-3) for c in ("fmi", "fmi+rec", "inproc", "libcosim")]
+    cases = [(c, h, 2.0) for h in (1e-4, 1e-3)
+             for c in ("fmi", "fmi+rec", "fmi+cli", "inproc", "libcosim")]
     cases += [("floor", 1e-4, 2.0), ("fmi-pyloop", 1e-4, 2.0), ("fmi-fwd", 1e-4, 2.0)]
     if not args.quick:
         cases += [("fmi", 1e-4, 20.0), ("fmi+rec", 1e-4, 20.0), ("inproc", 1e-4, 20.0)]
@@ -198,6 +205,9 @@ def main() -> None:
                      ratio(("fmi", h, 2.0), ("libcosim", h, 2.0), "loop"), "<= 1.0"))
     rows.append(("peak RSS, FMI + recorder, 2 s [MB]", med[("fmi+rec", 1e-4, 2.0)]["rss_mb"],
                  "<= 300"))
+    for h in (1e-4, 1e-3):
+        rows.append((f"CLI observers / recorder only, h={h:g} (loop)",
+                     ratio(("fmi+cli", h, 2.0), ("fmi+rec", h, 2.0), "loop"), "-"))
     for c, what in (("fmi-pyloop", "Python master loop"), ("fmi-fwd", "shim forwarding all")):
         rows.append((f"{what} / fmi, h=1e-4 (loop)", ratio((c, 1e-4, 2.0), a4, "loop"), "-"))
     floor = med[("floor", 1e-4, 2.0)]["loop"] / 20000 * 1e6

@@ -33,9 +33,10 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from .fuzzy import RuleBase, TSFuzzySystem, default_rules
-from .params import DHParams, Vec3
+from .kinematics import jacobian
+from .params import DHParams, MotorParams, Vec3
 from .scaling import PAPER_THRESHOLD, ScalingParams, initial_scale, scale_next, scale_used
-from .task_space import SingularityParams, joint_errors
+from .task_space import SingularityParams, apply, inverse_map
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 INPUT_NAMES = ("pos_ref", "vel_ref", "pos", "vel", "q", "pos_dist")
@@ -130,6 +131,12 @@ class FuzzyControllerParams:
     adaptive: bool = True
     rules: RuleBase = field(default_factory=default_rules)
     singularity: SingularityParams = field(default_factory=SingularityParams)
+    A2_ratio: float = 1.0
+    v_max: float = 60.0
+    feedforward: bool = False
+    motor: MotorParams = field(default_factory=MotorParams)
+    integral: bool = False
+    Ki: Vec3 = (0.0, 0.0, 0.0)
 
     def scaling(self) -> ScalingParams:
         """The scaling-mechanism part of these parameters."""
@@ -193,7 +200,10 @@ class _Controller:
     def _zero_output(self) -> ControllerOutput:
         raise NotImplementedError
 
-    def _compute(self, dq: Vec3, ddq: Vec3, damped: bool) -> ControllerOutput:
+    def _compute(self, dq: Vec3, ddq: Vec3, damped: bool, m, vel_ref: Vec3
+                 ) -> ControllerOutput:
+        """Outputs from the joint errors dq [rad], ddq [rad/s]; ``m`` is the map
+        J^-1 [rad/m] they were computed with, ``vel_ref`` the reference velocity [m/s]."""
         raise NotImplementedError
 
     def _advance(self, out: ControllerOutput, h: float) -> None:
@@ -228,8 +238,8 @@ class _Controller:
             if bad is not None:
                 return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
         dx, dxdot = _errors(pos_ref, vel_ref, pos, vel, pos_dist)
-        dq, ddq, damped = joint_errors(q, dx, dxdot, self.params.dh, self.params.singularity)
-        out = self._compute(dq, ddq, damped)
+        m, damped, _ = inverse_map(jacobian(q, self.params.dh), self.params.singularity)
+        out = self._compute(apply(m, dx), apply(m, dxdot), damped, m, vel_ref)
         v, e = out.v, out.dq_err
         if (not math.isfinite(v[0] + v[1] + v[2] + e[0] + e[1] + e[2])
                 and not _finite(out.v, out.dq_err)):
@@ -297,35 +307,84 @@ class FuzzyController(_Controller):
     kind = "FuzzyController"
 
     def __init__(self, params: FuzzyControllerParams = None):
-        self.params = params if params is not None else FuzzyControllerParams()
-        self.scaling = self.params.scaling()
-        self.fuzzy = TSFuzzySystem(self.params.rules, self.params.mf_width)
+        self.params = p = params if params is not None else FuzzyControllerParams()
+        self.scaling = p.scaling()
+        self.fuzzy = TSFuzzySystem(p.rules, p.mf_width)
         self.scale_state: Vec3 = initial_scale(self.scaling)
+        self.integral_state: Vec3 = ZERO3
+        self._ff_gain = standing_voltage_gain(p.motor) if p.feedforward else None
         super().__init__()
 
     def _zero_output(self) -> ControllerOutput:
         return ControllerOutput(ZERO3, initial_scale(self.scaling), ZERO3, False)
 
-    def _compute(self, dq, ddq, damped):
+    def _compute(self, dq, ddq, damped, m, vel_ref):
+        p = self.params
         a = scale_used(self.scale_state, dq, self.scaling)
-        f = self.fuzzy.evaluate
-        ku = self.params.Ku
-        v = (ku * f(a[0] * dq[0], a[0] * ddq[0]),
-             ku * f(a[1] * dq[1], a[1] * ddq[1]),
-             ku * f(a[2] * dq[2], a[2] * ddq[2]))
+        rate = apply(m, vel_ref) if self._ff_gain is not None else None
+        v = fuzzy_voltage(p, self.fuzzy.evaluate, a, dq, ddq, self._ff_gain, rate,
+                          self.integral_state if p.integral else None)
         return ControllerOutput(v, a, dq, damped)
 
     def _advance(self, out, h):
+        p = self.params
         self.scale_state = scale_next(self.scale_state, out.dq_err, h, self.scaling)
+        if p.integral:
+            self.integral_state = integral_next(self.integral_state, out, h, p)
 
     def _state_extra(self):
-        return {"scale_state": list(self.scale_state)}
+        return {"scale_state": list(self.scale_state),
+                "integral_state": list(self.integral_state)}
 
     def _set_state_extra(self, state):
-        s = tuple(float(x) for x in state["scale_state"])
-        if len(s) != 3 or not all(math.isfinite(x) for x in s):
-            raise ValueError(f"bad scale_state {state['scale_state']!r}")
-        self.scale_state = s
+        for name in ("scale_state", "integral_state"):
+            s = tuple(float(x) for x in state[name])
+            if len(s) != 3 or not all(math.isfinite(x) for x in s):
+                raise ValueError(f"bad {name} {state[name]!r}")
+            setattr(self, name, s)
+
+
+def fuzzy_voltage(p: FuzzyControllerParams, f, a: Vec3, dq: Vec3, ddq: Vec3,
+                  ff_gain: Vec3 | None = None, rate_ref: Vec3 | None = None,
+                  integral: Vec3 | None = None) -> Vec3:
+    """The fuzzy controller's law [V], per joint i:
+
+        v_i = clip(Ku f(A_i dq_i, A2_ratio A_i ddq_i) + g_i rate_ref_i + s_i, +-v_max)
+
+    with ``f`` the rule surface, ``a`` the scaling factors in use [1/rad], the
+    feed-forward gains ``ff_gain`` g (:func:`standing_voltage_gain`, None: off) of the
+    reference joint rates ``rate_ref`` = J^-1 vel_ref [rad/s], and the integral parts
+    ``integral`` s [V] (None: off).
+    """
+    ku, r, top = p.Ku, p.A2_ratio, p.v_max
+    v = [ku * f(a[0] * dq[0], r * a[0] * ddq[0]), ku * f(a[1] * dq[1], r * a[1] * ddq[1]),
+         ku * f(a[2] * dq[2], r * a[2] * ddq[2])]
+    if ff_gain is not None:
+        v = [v[k] + ff_gain[k] * rate_ref[k] for k in range(3)]
+    if integral is not None:
+        v = [v[k] + integral[k] for k in range(3)]
+    return (min(top, max(-top, v[0])), min(top, max(-top, v[1])), min(top, max(-top, v[2])))
+
+
+def standing_voltage_gain(motor: MotorParams) -> Vec3:
+    """Voltage per joint rate that holds a joint at constant speed [V s/rad]:
+    back-EMF plus the armature drop of the viscous friction current,
+    Kb r + Ra Bm r / Km per joint."""
+    return tuple(motor.Kb[k] * motor.gear[k] + motor.Ra[k] * motor.Bm[k] * motor.gear[k]
+                 / motor.Km[k] for k in range(3))
+
+
+def integral_next(state: Vec3, out: ControllerOutput, h: float,
+                  p: FuzzyControllerParams) -> Vec3:
+    """Integral parts of the voltage after a step of ``h`` [s] from t_n [V].
+
+    Per joint: s + Ki h dq(t_n), except while the command is held at the voltage limit
+    in the direction the error pushes it (conditional integration: no wind-up at the
+    limit), then s.
+    """
+    top = p.v_max
+    return tuple(state[k] if abs(out.v[k]) >= top and out.dq_err[k] * out.v[k] > 0.0
+                 else state[k] + p.Ki[k] * h * out.dq_err[k] for k in range(3))
 
 
 class PDController(_Controller):
@@ -345,5 +404,5 @@ class PDController(_Controller):
     def _zero_output(self) -> ControllerOutput:
         return ControllerOutput(ZERO3, None, ZERO3, False)
 
-    def _compute(self, dq, ddq, damped):
+    def _compute(self, dq, ddq, damped, m, vel_ref):
         return ControllerOutput(pd_voltage(self.params, dq, ddq), None, dq, damped)

@@ -66,7 +66,8 @@ def _adjugate(m: Mat3) -> Mat3:
             (d * h - e * g, b * g - a * h, a * e - b * d))
 
 
-def _apply(m: Mat3, v: Vec3) -> Vec3:
+def apply(m: Mat3, v: Vec3) -> Vec3:
+    """The product m v of a 3x3 matrix (tuple rows) and a 3-vector."""
     return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
             m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
             m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
@@ -157,4 +158,4 @@ def joint_errors(q: Vec3, dx: Vec3, dxdot: Vec3, dh: DHParams,
         Damped least squares was active.
     """
     m, damped, _ = inverse_map(jacobian(q, dh), sing)
-    return _apply(m, dx), _apply(m, dxdot), damped
+    return apply(m, dx), apply(m, dxdot), damped

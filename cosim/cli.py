@@ -29,11 +29,13 @@ examples:
   puma-cosim run paper-b --controller pd      scenario B with the PD controller
   puma-cosim run paper-a --step 1e-3 --algorithm gauss-seidel --out results/a-gs
   puma-cosim run paper-a --set controller.rate=20 --set plant.substeps=2
+  puma-cosim run paper-a --variant extended  beyond the paper: feed-forward, integral
   puma-cosim run paper-a --variant paper-literal   the paper's own parameter values
   puma-cosim build --out fmus                 the FMUs and paper-a.ssp, paper-b.ssp
   puma-cosim run fmus/paper-a.ssp             any FMI 2.0 co-simulation system (SSP 1.0)
   puma-cosim validate fmus/paper-b.ssp        report every problem of a system file
   puma-cosim design-pd                        PD gains, margins, stable gain against h
+  puma-cosim design-fuzzy                     the calm and extended sets, derived
   puma-cosim compare --docs                   scenarios A and B, all controllers, report
   puma-cosim sweep paper-b --grid controller.rate=5,10,20 --workers 2
 
@@ -134,10 +136,10 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--stop", type=_number, help="stop time [s] (default: the system's)")
     run.add_argument("--controller", choices=tuple(CONTROLLERS),
                      help="controller of a built-in scenario (default: fuzzy)")
-    run.add_argument("--variant", choices=tuple(VARIANTS),
-                     help=f"fuzzy parameter set of a built-in scenario (default: "
-                     f"{DEFAULT_VARIANT}; paper-literal = the paper's values, "
-                     "docs/reproduction.md)")
+    variant_help = ("fuzzy parameter set of a built-in scenario: " + "; ".join(
+        f"{v.label}{' (default)' if v.name == DEFAULT_VARIANT else ''}"
+        for v in VARIANTS.values()) + " (docs/reproduction.md)")
+    run.add_argument("--variant", choices=tuple(VARIANTS), help=variant_help)
     run.add_argument("--set", action="append", default=[], metavar="INST.VAR=VALUE",
                      help="start value or parameter, repeatable")
     run.add_argument("--out", type=Path, help="output folder (default: results/NAME)")
@@ -159,6 +161,10 @@ def make_parser() -> argparse.ArgumentParser:
     design.add_argument("--out", type=Path, default=Path("results/pd-design"))
     design.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
+    fuzzy = sub.add_parser("design-fuzzy", help="derive the calm and extended fuzzy sets "
+                           "from the sampled joint loops' margins")
+    fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"))
+
     compare = sub.add_parser("compare", help="reproduce scenarios A and B: tables, figures, "
                              "convergence against the monolithic reference, study")
     compare.add_argument("--out", type=Path, default=Path("results/compare"))
@@ -166,7 +172,8 @@ def make_parser() -> argparse.ArgumentParser:
                          help="short version: 0.2 s, fuzzy and pd only, no convergence/study")
     compare.add_argument("--stop", type=_positive, help="stop time [s]")
     compare.add_argument("--step", type=_positive, help="communication step [s] (default 1e-4)")
-    compare.add_argument("--variants", help="comma-separated: fuzzy,fuzzy-paper,fuzzy-fixed,pd")
+    compare.add_argument("--variants", help="comma-separated: fuzzy, fuzzy-extended, "
+                         "fuzzy-paper, fuzzy-tuned, fuzzy-fixed, pd")
     compare.add_argument("--docs", action="store_true",
                          help="also rewrite docs/reproduction.md's tables and its figures")
 
@@ -180,6 +187,7 @@ def make_parser() -> argparse.ArgumentParser:
         "'Sweeps'); one CSV row per run, a figure of the error distribution.")
     sweep.add_argument("system", metavar="SCENARIO", help="built-in scenario name")
     sweep.add_argument("--controller", choices=tuple(CONTROLLERS), default="fuzzy")
+    sweep.add_argument("--variant", choices=tuple(VARIANTS), help=variant_help)
     sweep.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi")
     sweep.add_argument("--step", type=_positive, help="communication step h [s]")
     sweep.add_argument("--stop", type=_positive, help="stop time [s]")
@@ -207,8 +215,12 @@ def _load_system(args):
 
     if args.system in scenarios.SCENARIOS:
         controller = args.controller or "fuzzy"
-        spec = scenarios.scenario(args.system, controller,
-                                  args.variant or scenarios.DEFAULT_VARIANT)
+        variant = scenarios.VARIANTS[args.variant or scenarios.DEFAULT_VARIANT]
+        if variant.chatters and controller == "fuzzy":
+            print(f"puma-cosim: warning: the parameter set '{variant.name}' drives the "
+                  f"voltages into a limit cycle ({variant.chatters}); "
+                  "see docs/reproduction.md", file=sys.stderr)
+        spec = scenarios.scenario(args.system, controller, variant.name)
         return scenarios.system(spec, build.cached_fmus()), args.system, controller
     path = Path(args.system)
     if path.suffix.lower() not in (".ssp", ".ssd"):
@@ -369,12 +381,16 @@ class _StopRequest:
 
 def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     from . import metrics, plots, recorder
-    from .scenarios import DEFAULT_VARIANT
+    from .scenarios import DEFAULT_VARIANT, VARIANTS
 
     interval = args.output_interval or max(1, round(1e-3 / sim.step))
     stop_request = _StopRequest(interval)
+    tracking = metrics.TrackingMetrics()
+    envelope = recorder.StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
     sim.observers += (recorder.Recorder(out / "results.csv", interval=interval),
-                      Progress(sim.n_steps), stop_request)
+                      tracking, envelope, Progress(sim.n_steps), stop_request)
+    variant = ((args.variant or DEFAULT_VARIANT) if controller in ("fuzzy", "fuzzy-fixed")
+               else None)
     started = time.perf_counter()
     interrupted = False
     with stop_request:
@@ -389,9 +405,9 @@ def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
         wall = time.perf_counter() - started
         where = f"t = {sim.time!r} s after {sim.n} of {sim.n_steps} steps"
         summary = {
-            "system": name, "controller": controller,
-            "variant": (args.variant or DEFAULT_VARIANT) if controller in ("fuzzy", "fuzzy-fixed")
-            else None, "algorithm": sim.algorithm,
+            "system": name, "controller": controller, "variant": variant,
+            "variant_chatters": VARIANTS[variant].chatters if variant else None,
+            "algorithm": sim.algorithm,
             "order": sim.order if sim.algorithm == "gauss-seidel" else None,
             "step_s": sim.step, "start_s": sim.start, "stop_s": sim.stop,
             "steps": sim.n, "time_reached_s": sim.time, "wall_time_s": wall,
@@ -399,16 +415,17 @@ def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
             "status": "interrupted" if interrupted else str(result.status),
             "message": (f"interrupted by {stop_request.name} at {where}" if interrupted
                         else result.message),
-            "overrides": overrides, "results": "results.csv",
+            "overrides": overrides, "results": "results.csv", "output_interval": interval,
+            "metrics_from": "every communication step",
         }
+        summary.update(tracking.result())
         path = out / "results.csv"
         data = recorder.read_results(path) if path.is_file() else None
         if data is None:
             summary["results"] = None
-        elif len(data) > 1:
-            summary.update(metrics.tracking_metrics(data))
-            if not args.no_figures:
-                summary["figures"] = [p.name for p in plots.write_figures(data, out, name)]
+        elif len(data) > 1 and not args.no_figures:
+            summary["figures"] = [p.name for p in plots.write_figures(data, out, name,
+                                                                     envelope=envelope)]
         _write_json(out / "summary.json", summary)
 
     if interrupted:
@@ -423,6 +440,9 @@ def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     if "rms_error_m" in summary:
         line += (f"; task-space error rms {summary['rms_error_m'] * 1e3:.3f} mm, "
                  f"steady state max {summary['steady_state_max_error_m'] * 1e3:.3f} mm")
+    if summary.get("voltage_step_rms_V"):
+        steps = ", ".join(f"{x:.3g}" for x in summary["voltage_step_rms_V"])
+        line += f"\nvoltages: {summary['voltage_verdict']} (RMS change per step {steps} V)"
     print(f"{line}\nresults: {out / 'results.csv'}, {out / 'summary.json'}")
     return EXIT_OK
 
@@ -500,6 +520,25 @@ def cmd_design_pd(args) -> int:
     return EXIT_OK
 
 
+def cmd_design_fuzzy(args) -> int:
+    from . import fuzzy_design
+
+    design = fuzzy_design.design()
+    text = fuzzy_design.report(design)
+    print(text)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "report.md").write_text(text + "\n")
+        (args.out / "design.json").write_text(json.dumps(
+            {**design.rounded(), "exact": {"A2_ratio": design.ratio,
+                                           "scale_max": design.scale_max, "Ki": design.Ki,
+                                           "threshold": design.thresholds}}, indent=2) + "\n")
+    except OSError as error:
+        raise UsageError(f"--out {args.out}: {error.strerror or error}") from None
+    print(f"written: {args.out}")
+    return EXIT_OK
+
+
 def cmd_compare(args) -> int:
     from . import compare
 
@@ -512,15 +551,15 @@ def cmd_compare(args) -> int:
                                  log=lambda m: print(m, file=sys.stderr))
     except KeyError as error:
         raise UsageError(str(error.args[0])) from error
-    print(result["tables"]["scenario-a"])
-    print()
-    print(result["tables"]["scenario-b"])
+    for key in ("scenario-a", "scenario-b"):
+        print(f"Scenario {key[-1].upper()}\n\n{result['tables'][key]}\n")
     print(f"written: {args.out}/tables.md, {args.out}/compare.json")
     return EXIT_OK
 
 
 COMMANDS = {"run": cmd_run, "build": cmd_build, "validate": cmd_validate,
             "fuzzy-figures": cmd_fuzzy_figures, "design-pd": cmd_design_pd,
+            "design-fuzzy": cmd_design_fuzzy,
             "compare": cmd_compare, "sweep": cmd_sweep}
 
 

@@ -3,19 +3,24 @@
 What it runs:
 
 1. **Scenarios A and B** through the real FMUs (``cosim.master``), one co-simulation per
-   controller variant (:data:`VARIANTS`): the adaptive fuzzy controller with the project's
-   parameter set (``tuned``), the same with the paper-literal set, the fuzzy controller
-   with fixed scaling factors, and the designed PD. Per run: RMS, maximum and
-   steady-state (last 0.5 s) task-space error, peak voltage, electric energy, and in B the
-   recovery time after the pulse (last time after the pulse's end with an error above
-   1 mm); the run's figures (the paper's Figs. 7-11, 13-15) in a subfolder.
+   controller variant (:data:`VARIANTS`): the adaptive fuzzy controller with the calm
+   default set, the extended controller beyond the paper, the paper-literal and the
+   former tuned (chattering) sets, the fuzzy controller with fixed scaling factors, and
+   the designed PD. Per run, from every step (``cosim.metrics``): RMS, maximum and
+   steady-state task-space error, the RMS voltage change per step and its verdict
+   (calm, settling, limit cycle), peak voltage, electric energy, and in B the recovery
+   time after the pulse (last time after the pulse's end with an error above 1 mm);
+   the run's figures (the paper's Figs. 7-15) in a subfolder, and the voltages of every
+   step (the paper's voltage figures) for A and B.
 2. **Convergence** against the monolithic reference (``cosim.reference.monolithic``): the
    largest wrist-centre distance over the 1 ms samples, for h = 1e-3 ... 5e-5 s, Jacobi and
    Gauss-Seidel, FMU co-simulations of the fixed controllers, with the observed orders.
 3. **Study** (in process, ``cosim.reference.simulate``, identical samples to the FMU path):
-   one-at-a-time variations of the tuned set (universe, thresholds, rate, bound, step,
-   algorithm) in A and B: the data behind the defaults.
-4. **PD design** report (``cosim.pd_design``).
+   one-at-a-time variations of the calm and the extended sets in A and B.
+4. **Calm study** (``cosim.calm_study``): the scan behind the trade-off figure of error
+   against chattering, and the sensitivity to the time grid and the algorithm.
+5. **Designs**: the fuzzy sets' derivation (``cosim.fuzzy_design``) and the PD design
+   (``cosim.pd_design``).
 
 Writes ``OUT/compare.json``, ``OUT/tables.md``, comparison figures ``OUT/*.png`` and the
 runs under ``OUT/<scenario>-<variant>/``. With ``docs=True`` it also rewrites the tables
@@ -41,7 +46,8 @@ from . import metrics, scenarios
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "reproduction.md"
 DOC_FIGURES = ROOT / "docs" / "figures" / "reproduction"
-RECOVERY_LEVEL = 1e-3          # m, the goal's "back under 1 mm"
+RECOVERY_LEVEL = metrics.RECOVERY_LEVEL   # m, the goal's "back under 1 mm"
+PULSE_END = 1.3                # s, the end of scenario B's pulse
 CONVERGENCE_STEPS = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5)
 
 
@@ -56,12 +62,16 @@ class Variant:
 
 
 VARIANTS = (
-    Variant("fuzzy", "fuzzy", "tuned", "adaptive fuzzy (tuned set)"),
-    Variant("fuzzy-paper", "fuzzy", "paper-literal", "adaptive fuzzy (paper-literal set)"),
-    Variant("fuzzy-fixed", "fuzzy-fixed", "tuned", "fuzzy, fixed scaling (tuned w)"),
-    Variant("pd", "pd", "tuned", "PD (designed gains)"),
+    Variant("fuzzy", "fuzzy", "calm", "adaptive fuzzy, calm set (default)"),
+    Variant("fuzzy-extended", "fuzzy", "extended",
+            "extended: + feed-forward + integral (beyond the paper)"),
+    Variant("fuzzy-paper", "fuzzy", "paper-literal", "adaptive fuzzy, paper-literal set"),
+    Variant("fuzzy-tuned", "fuzzy", "tuned", "adaptive fuzzy, tuned set (chattering)"),
+    Variant("fuzzy-fixed", "fuzzy-fixed", "calm", "fuzzy, fixed scaling (calm set)"),
+    Variant("pd", "pd", "calm", "PD (designed gains)"),
 )
-QUICK_VARIANTS = ("fuzzy", "pd")
+QUICK_VARIANTS = ("fuzzy", "fuzzy-extended", "pd")
+VOLTAGE_FIGURE = ("fuzzy", "fuzzy-extended", "fuzzy-tuned")   # the paper's voltage figures
 
 
 # --------------------------------------------------------------------------- FMU runs
@@ -81,7 +91,9 @@ def fmu_dir() -> Path:
 def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: float,
              algorithm: str = "jacobi", out: Path | None = None,
              interval_s: float = 1e-3) -> tuple[np.ndarray, dict]:
-    """One co-simulation of a built-in scenario through the FMUs; (results, run facts).
+    """One co-simulation of a built-in scenario through the FMUs: (the samples every
+    ``interval_s``, run facts with the every-step ``metrics`` and ``envelope``, the
+    voltages' every-step range between samples).
 
     With ``out`` the samples are also written to ``out/results.csv``.
     """
@@ -91,8 +103,11 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
     system = scenarios.system(spec, fmu_dir())
     interval = max(1, round(interval_s / step))
     memory = recorder.MemoryRecorder(interval=interval)
-    sim = master.Simulation(system, step=step, stop=stop, algorithm=algorithm)
-    sim.observers += (memory,)
+    tracking = metrics.TrackingMetrics()
+    envelope = recorder.StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
+    sim = master.Simulation(system, step=step, stop=stop, algorithm=algorithm,
+                            log=_quiet)
+    sim.observers += (memory, tracking, envelope)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         sim.observers += (recorder.Recorder(out / "results.csv", interval=interval),)
@@ -102,9 +117,15 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
     finally:
         sim.close()
     facts = {"status": str(result.status), "message": result.message,
-             "time_reached_s": sim.time, "wall_time_s": time.perf_counter() - started}
-    data = memory.table()
-    return data, facts
+             "time_reached_s": sim.time, "wall_time_s": time.perf_counter() - started,
+             "metrics": tracking.result(), "envelope": envelope}
+    return memory.table(), facts
+
+
+def _quiet(instance, status, category, message) -> None:
+    """FMU messages of status ERROR and worse only (not the feedback-cycle notes)."""
+    if status not in ("OK", "WARNING"):
+        print(f"[{status}] {instance}: {message}")
 
 
 def recovery_time(data: np.ndarray, pulse_end: float, level: float = RECOVERY_LEVEL) -> float:
@@ -112,44 +133,33 @@ def recovery_time(data: np.ndarray, pulse_end: float, level: float = RECOVERY_LE
     (0 if it never exceeds it after the pulse, inf if it is still above at the end)."""
     err = metrics.task_space_error(data)
     t = data["time"]
-    after = t >= pulse_end - 1e-12
-    above = after & (err > level)
-    if not above.any():
+    above = (t >= pulse_end - 1e-12) & (err > level)
+    last = t[above].max() if above.any() else None
+    return _recovery(last, pulse_end, float(t[-1]))
+
+
+def _recovery(last_above: float | None, pulse_end: float, end: float) -> float | None:
+    """Recovery time from the last time the error was above the level (None: the run
+    ended before the pulse did)."""
+    if end < pulse_end:
+        return None
+    if last_above is None or last_above < pulse_end:
         return 0.0
-    last = t[above].max()
-    return math.inf if last >= t[-1] - 1e-12 else float(last - pulse_end)
+    return math.inf if last_above >= end - 1e-12 else float(last_above - pulse_end)
 
 
-def scaling_facts(data: np.ndarray, a0: float) -> dict:
-    """Per joint: largest scale reached, first time it grew, number of resets; for B the
-    scale just before and after the pulse start."""
-    out = {}
-    t = data["time"]
-    for k in (1, 2, 3):
-        name = f"controller.scale[{k}]"
-        if name not in data.dtype.names:
-            return {}
-        s = data[name]
-        grown = s > a0 * (1 + 1e-9)
-        resets = int(np.sum((s[1:] <= a0 * (1 + 1e-9)) & grown[:-1]))
-        out[f"joint{k}"] = {"max": float(s.max()),
-                            "first_growth_s": float(t[grown][0]) if grown.any() else None,
-                            "resets": resets,
-                            "final": float(s[-1])}
-    return out
-
-
-def _row(data: np.ndarray, facts: dict, scenario: str, variant: Variant) -> dict:
-    m = metrics.tracking_metrics(data)
+def _row(facts: dict, scenario: str, variant: Variant) -> dict:
+    m = facts["metrics"]
     row = {"scenario": scenario, "variant": variant.key, "label": variant.label,
            **{k: m.get(k) for k in ("rms_error_m", "max_error_m", "steady_state_max_error_m",
                                     "steady_state_rms_error_m", "peak_voltage_V",
-                                    "electric_energy_J")},
+                                    "electric_energy_J", "voltage_step_rms_V",
+                                    "voltage_verdict", "steady_state_window_s")},
            "status": facts["status"], "time_reached_s": facts["time_reached_s"]}
     if scenario == "paper-b":
-        row["recovery_s"] = recovery_time(data, 1.3)
-    a0 = 10.0
-    row["scaling"] = scaling_facts(data, a0) if variant.controller == "fuzzy" else {}
+        row["recovery_s"] = _recovery(m.get("last_error_above_1mm_s"), PULSE_END,
+                                      facts["time_reached_s"])
+    row["scaling"] = m.get("scaling", {}) if variant.controller == "fuzzy" else {}
     return row
 
 
@@ -184,50 +194,61 @@ def convergence(steps=CONVERGENCE_STEPS, controllers=("pd", "fuzzy-fixed"),
 
 
 # --------------------------------------------------------------------------- study
+def _paper_thresholds() -> dict:
+    return {f"controller.threshold[{k + 1}]": t for k, t in enumerate(PAPER_THRESHOLD)}
+
+
 STUDY = (
-    # (label, overrides relative to the tuned set, step, algorithm)
-    ("tuned (default)", {}, 1e-4, "jacobi"),
-    ("w = 1 (paper)", {"controller.mf_width": 1.0}, 1e-4, "jacobi"),
-    ("w = 0.1", {"controller.mf_width": 0.1}, 1e-4, "jacobi"),
-    ("paper thresholds", {f"controller.threshold[{k + 1}]": t for k, t in
-                          enumerate(PAPER_THRESHOLD)}, 1e-4, "jacobi"),
-    ("thresholds 10 x paper", {f"controller.threshold[{k + 1}]": 10 * t for k, t in
-                               enumerate(PAPER_THRESHOLD)}, 1e-4, "jacobi"),
-    ("rate 5 1/s", {"controller.rate": 5.0}, 1e-4, "jacobi"),
-    ("rate 20 1/s", {"controller.rate": 20.0}, 1e-4, "jacobi"),
-    ("bound 30", {"controller.scale_max": 30.0}, 1e-4, "jacobi"),
-    ("bound 300", {"controller.scale_max": 300.0}, 1e-4, "jacobi"),
-    ("Gauss-Seidel", {}, 1e-4, "gauss-seidel"),
-    ("h = 1 ms", {}, 1e-3, "jacobi"),
-    ("h = 1 ms, Gauss-Seidel", {}, 1e-3, "gauss-seidel"),
-    ("h = 0.5 ms", {}, 5e-4, "jacobi"),
-    ("h = 0.05 ms", {}, 5e-5, "jacobi"),
-    ("paper model back-EMF Kb/r^2 (w = 1, paper set)",
-     {"controller.mf_width": 1.0, "controller.rate": 5.0, "controller.scale_max": 30.0,
-      **{f"controller.threshold[{k + 1}]": t for k, t in enumerate(PAPER_THRESHOLD)},
-      **{f"plant.Kb[{k + 1}]": 0.19 / r ** 2 for k, r in enumerate((62.55, 107.81, 53.15))}},
+    # (label, parameter set, overrides, step, algorithm)
+    ("calm (default)", "calm", {}, 1e-4, "jacobi"),
+    ("calm, Gauss-Seidel", "calm", {}, 1e-4, "gauss-seidel"),
+    ("calm, h = 1 ms", "calm", {}, 1e-3, "jacobi"),
+    ("calm, h = 1 ms, Gauss-Seidel", "calm", {}, 1e-3, "gauss-seidel"),
+    ("calm, A2/A1 = 1 s (the paper's A1 = A2)", "calm", {"controller.A2_ratio": 1.0},
+     1e-4, "jacobi"),
+    ("calm, A2/A1 = 1 s, h = 1 ms", "calm", {"controller.A2_ratio": 1.0}, 1e-3, "jacobi"),
+    ("calm, bound x 2 (margins not kept at 1 ms)", "calm",
+     {"controller.scale_max": 2 * scenarios.DESIGN_SCALE_MAX}, 1e-3, "jacobi"),
+    ("calm, the paper's thresholds", "calm", _paper_thresholds(), 1e-4, "jacobi"),
+    ("extended (beyond the paper)", "extended", {}, 1e-4, "jacobi"),
+    ("extended, h = 1 ms", "extended", {}, 1e-3, "jacobi"),
+    ("extended, h = 1 ms, Gauss-Seidel", "extended", {}, 1e-3, "gauss-seidel"),
+    ("extended, feed-forward only", "extended", {"controller.integral": False}, 1e-4,
+     "jacobi"),
+    ("extended, integral only", "extended", {"controller.feedforward": False}, 1e-4,
+     "jacobi"),
+    ("extended, Ki x 3", "extended",
+     {f"controller.Ki[{k + 1}]": 3 * ki for k, ki in enumerate(scenarios.DESIGN_KI)},
+     1e-4, "jacobi"),
+    ("extended with A1 = A2 (A2/A1 = 1 s)", "extended", {"controller.A2_ratio": 1.0},
+     1e-4, "jacobi"),
+    ("tuned (the former default)", "tuned", {}, 1e-4, "jacobi"),
+    ("paper-literal", "paper-literal", {}, 1e-4, "jacobi"),
+    ("paper-literal, h = 1 ms", "paper-literal", {}, 1e-3, "jacobi"),
+    ("paper-literal, paper model back-EMF Kb/r^2", "paper-literal",
+     {f"plant.Kb[{k + 1}]": 0.19 / r ** 2 for k, r in enumerate((62.55, 107.81, 53.15))},
      1e-4, "jacobi"),
 )
 
 
 def study(stop: float | None = None) -> list[dict]:
-    """In-process variations of the tuned set in A and B (the data behind the defaults)."""
+    """In-process variations of the sets in A and B, every step measured."""
     from . import reference
 
     rows = []
-    for label, overrides, h, alg in STUDY:
-        row = {"label": label, "step_s": h, "algorithm": alg}
+    for label, variant, overrides, h, alg in STUDY:
+        row = {"label": label, "variant": variant, "step_s": h, "algorithm": alg}
         for scen in ("paper-a", "paper-b"):
-            data = reference.simulate(reference.loop(scen, "fuzzy", overrides), step=h,
-                                      algorithm=alg, stop=stop)
+            data = reference.simulate(reference.loop(scen, "fuzzy", overrides, variant),
+                                      step=h, algorithm=alg, stop=stop, interval=1)
             m = metrics.tracking_metrics(data)
             key = scen[-1]
             row[f"{key}_ss_mm"] = 1e3 * m["steady_state_max_error_m"]
-            row[f"{key}_energy_J"] = m["electric_energy_J"]
+            row[f"{key}_step_V"] = max(m["voltage_step_rms_V"])
+            row[f"{key}_verdict"] = m["voltage_verdict"]
             if scen == "paper-b":
-                row["b_recovery_s"] = recovery_time(data, 1.3)
-            row[f"{key}_final_scale"] = [float(data[f"controller.scale[{k}]"][-1])
-                                         for k in (1, 2, 3)]
+                row["b_recovery_s"] = _recovery(m["last_error_above_1mm_s"], PULSE_END,
+                                                float(data["time"][-1]))
         rows.append(row)
     return rows
 
@@ -237,19 +258,33 @@ def _mm(x):
     return "-" if x is None else f"{1e3 * x:.3f}"
 
 
+def _verdict(r: dict) -> str:
+    steps = r.get("voltage_step_rms_V")
+    if not steps:
+        return "-"
+    return f"{r['voltage_verdict']} ({max(steps):.2g} V)"
+
+
+def _seconds(x: float | None) -> str:
+    return "n/a (the run ends before the pulse)" if x is None else (
+        "not within the run" if math.isinf(x) else f"{x:.3f}")
+
+
 def results_table(rows: list[dict], scenario: str) -> str:
-    lines = ["| controller | RMS error [mm] | max error [mm] | steady-state max [mm] "
-             "| steady-state RMS [mm] | peak voltage [V] | electric energy [J] |"
-             + (" recovery after pulse [s] |" if scenario == "paper-b" else ""),
-             "|---|---|---|---|---|---|---|" + ("---|" if scenario == "paper-b" else "")]
+    b = scenario == "paper-b"
+    lines = ["| controller | voltages (largest RMS change per step) | steady-state max [mm] "
+             "| steady-state RMS [mm] | RMS error [mm] | max error [mm] | peak voltage [V] "
+             "| electric energy [J] |" + (" recovery after the pulse [s] |" if b else ""),
+             "|---|---|---|---|---|---|---|---|" + ("---|" if b else "")]
     for r in rows:
         if r["scenario"] != scenario:
             continue
-        cells = [r["label"], _mm(r["rms_error_m"]), _mm(r["max_error_m"]),
-                 _mm(r["steady_state_max_error_m"]), _mm(r["steady_state_rms_error_m"]),
-                 f"{r['peak_voltage_V']:.4g}", f"{r['electric_energy_J']:.4g}"]
-        if scenario == "paper-b":
-            cells.append(f"{r['recovery_s']:.3f}")
+        cells = [r["label"], _verdict(r), _mm(r["steady_state_max_error_m"]),
+                 _mm(r["steady_state_rms_error_m"]), _mm(r["rms_error_m"]),
+                 _mm(r["max_error_m"]), f"{r['peak_voltage_V']:.4g}",
+                 f"{r['electric_energy_J']:.4g}"]
+        if b:
+            cells.append(_seconds(r["recovery_s"]))
         if r["status"] != "ok":
             cells[0] += f" (stopped: {r['status']} at {r['time_reached_s']:.4f} s)"
         lines.append("| " + " | ".join(cells) + " |")
@@ -287,24 +322,28 @@ def convergence_table(conv: dict) -> str:
 
 
 def study_table(rows: list[dict]) -> str:
-    lines = ["| variation of the tuned set | h [s] | algorithm | A: steady-state max [mm] "
-             "| A: energy [J] | B: steady-state max [mm] | B: recovery [s] | B: energy [J] |",
+    lines = ["| run | h [s] | algorithm | A: voltages | A: steady-state max [mm] "
+             "| B: voltages | B: steady-state max [mm] | B: recovery [s] |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['label']} | {r['step_s']:g} | {r['algorithm']} | "
-                     f"{r['a_ss_mm']:.3f} | {r['a_energy_J']:.0f} | {r['b_ss_mm']:.3f} | "
-                     f"{r['b_recovery_s']:.3f} | {r['b_energy_J']:.0f} |")
+                     f"{r['a_verdict']} ({r['a_step_V']:.2g} V) | {r['a_ss_mm']:.3f} | "
+                     f"{r['b_verdict']} ({r['b_step_V']:.2g} V) | {r['b_ss_mm']:.3f} | "
+                     f"{_seconds(r['b_recovery_s'])} |")
     return "\n".join(lines)
 
 
 def variants_table() -> str:
-    lines = ["| set | parameters of the fuzzy controller |", "|---|---|"]
-    for name, values in scenarios.VARIANTS.items():
-        text = ", ".join(f"{k} = {v:.5g}" for k, v in values.items()) or (
-            "the FMU defaults: A0 = 10, Ku = 5, w = 1, thresholds 7.9858e-4, 3.7101e-4, "
-            "9.3099e-4 rad, rate 5 1/s, bound 30")
-        lines.append(f"| `{name}`{' (default)' if name == scenarios.DEFAULT_VARIANT else ''}"
-                     f" | {text} |")
+    lines = ["| set | what | parameters on top of the FMU's defaults (the paper's values) "
+             "|", "|---|---|---|"]
+    for name, ps in scenarios.VARIANTS.items():
+        text = ", ".join(f"{k} = {v:.5g}" if not isinstance(v, bool) else f"{k} = {v}"
+                         for k, v in ps.values.items()) or (
+            "none: A0 = 10, Ku = 5, w = 1, thresholds 7.9858e-4, 3.7101e-4, "
+            "9.3099e-4 rad, rate 5 1/s, bound 30, A1 = A2")
+        default = " (default)" if name == scenarios.DEFAULT_VARIANT else ""
+        lines.append(f"| `{name}`{default}{' **chattering ' + ps.chatters + '**' if ps.chatters else ''}"
+                     f" | {ps.description} | {text} |")
     return "\n".join(lines)
 
 
@@ -345,7 +384,7 @@ def comparison_figures(runs: dict, out: Path, dpi: int = 80) -> list[Path]:
         first = next(iter(keyed.values()))
         ax3.plot(*[first[f"trajectory.pos_ref[{k}]"] for k in (1, 2, 3)], "k--", lw=1,
                  label="reference")
-        for k in ("fuzzy", "fuzzy-paper"):
+        for k in ("fuzzy", "fuzzy-extended", "fuzzy-paper"):
             if k in keyed:
                 ax3.plot(*[keyed[k][f"plant.pos[{j}]"] for j in (1, 2, 3)], lw=1, label=k)
         ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
@@ -356,8 +395,9 @@ def comparison_figures(runs: dict, out: Path, dpi: int = 80) -> list[Path]:
         plt.close(fig)
         written.append(path)
 
-        if "fuzzy" in keyed:
-            d = keyed["fuzzy"]
+        scaled = "fuzzy-extended" if "fuzzy-extended" in keyed else "fuzzy"
+        if scaled in keyed:
+            d = keyed[scaled]
             fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
             for j, ax in zip((1, 2, 3), axes):
                 ax.plot(d["time"], np.abs(d[f"controller.dq_err[{j}]"]), "C0", lw=0.8)
@@ -365,8 +405,8 @@ def comparison_figures(runs: dict, out: Path, dpi: int = 80) -> list[Path]:
                 ax.set_ylabel(f"|dq{j}| [rad]", color="C0")
                 right = ax.twinx()
                 right.plot(d["time"], d[f"controller.scale[{j}]"], "C3", lw=1)
-                right.set_ylabel("A", color="C3")
-            axes[0].set_title(f"{scen}: scaling factors and joint errors, tuned set "
+                right.set_ylabel("A [1/rad]", color="C3")
+            axes[0].set_title(f"{scen}: scaling factors and joint errors, {scaled} "
                               f"(Figs. {'9-11' if scen == 'paper-a' else '15'})")
             axes[-1].set_xlabel("time [s]")
             fig.tight_layout()
@@ -374,6 +414,39 @@ def comparison_figures(runs: dict, out: Path, dpi: int = 80) -> list[Path]:
             fig.savefig(path, dpi=dpi)
             plt.close(fig)
             written.append(path)
+    return written
+
+
+def voltage_figures(envelopes: dict, runs: dict, out: Path, step: float,
+                    dpi: int = 80) -> list[Path]:
+    """The paper's voltage figures: per scenario, the voltages of the calm, extended and
+    chattering sets, each step's range shaded between the 1 ms samples."""
+    from .plots import voltage_axes
+
+    plt = _plt()
+    written = []
+    for scen in ("paper-a", "paper-b"):
+        keys = [k for k in VOLTAGE_FIGURE if (scen, k) in envelopes]
+        if not keys:
+            continue
+        fig, axes = plt.subplots(len(keys), 1, figsize=(7, 2.4 * len(keys) + 0.6),
+                                 sharex=True, squeeze=False)
+        for ax, key in zip(axes[:, 0], keys):
+            d = runs[(scen, key)]
+            voltage_axes(ax, d["time"], {k: d[f"controller.v[{k}]"] for k in (1, 2, 3)},
+                         envelopes[(scen, key)].table())
+            label = next(v.label for v in VARIANTS if v.key == key)
+            ax.set(ylabel="voltage [V]", title=label)
+            if scen == "paper-b":
+                ax.axvspan(1.2, 1.3, color="0.85", zorder=0)
+        axes[-1, 0].set_xlabel("time [s]")
+        fig.suptitle(f"{scen}: motor voltages, every step (h = {step:g} s, Jacobi)",
+                     fontsize=9)
+        fig.tight_layout()
+        path = out / f"{scen}_voltages.png"
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        written.append(path)
     return written
 
 
@@ -416,7 +489,7 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
             step: float | None = None, variants=None, docs: bool = False,
             log=print) -> dict:
     """Run everything (module docstring); returns the data written to compare.json."""
-    from . import pd_design
+    from . import calm_study, fuzzy_design, pd_design, plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -428,27 +501,33 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
         unknown = set(keys) - {v.key for v in VARIANTS}
         raise KeyError(f"unknown variant(s) {sorted(unknown)}; "
                        f"one of {', '.join(v.key for v in VARIANTS)}")
-    rows, runs = [], {}
-    from . import plots
+    rows, runs, envelopes = [], {}, {}
     for scen in ("paper-a", "paper-b"):
+        log(f"Scenario {scen[-1].upper()}:")
         for v in chosen:
             sub = out / f"{scen}-{v.key}"
-            log(f"co-simulating {scen} with {v.label} (h = {step:g} s, {stop:g} s)")
+            log(f"  co-simulating {scen} with {v.label} (h = {step:g} s, {stop:g} s)")
             data, facts = run_fmus(scen, v.controller, v.params, step, stop, out=sub)
-            plots.write_figures(data, sub, f"{scen} {v.key}")
-            runs[(scen, v.key)] = data
-            rows.append(_row(data, facts, scen, v))
+            plots.write_figures(data, sub, f"{scen}, {v.label}", envelope=facts["envelope"])
+            runs[(scen, v.key)], envelopes[(scen, v.key)] = data, facts["envelope"]
+            rows.append(_row(facts, scen, v))
     result = {"step_s": step, "stop_s": stop, "quick": quick, "runs": rows,
-              "variants": scenarios.VARIANTS}
+              "variants": {k: v.__dict__ for k, v in scenarios.VARIANTS.items()}}
     tables = {"variants": variants_table(), "scenario-a": results_table(rows, "paper-a"),
               "scenario-b": results_table(rows, "paper-b"), "scaling": scaling_table(rows)}
-    figures = comparison_figures(runs, out)
+    figures = comparison_figures(runs, out) + voltage_figures(envelopes, runs, out, step)
     text, designs = pd_design.run(out / "pd-design", figures=not quick)
     tables["pd-design"] = text.split("\n", 2)[2].strip()
     result["pd_design"] = [{"joint": d.joint, "Kp": d.Kp, "Kd": d.Kd,
                             "continuous": d.continuous, "sampled": d.sampled,
                             "kmax": d.kmax} for d in designs]
     if not quick:
+        log("fuzzy sets: the derivation from the linear joint models")
+        fd = fuzzy_design.design()
+        tables["fuzzy-design"] = fuzzy_design.report(fd)
+        result["fuzzy_design"] = {**fd.rounded(), "exact": {
+            "A2_ratio": fd.ratio, "scale_max": fd.scale_max, "Ki": fd.Ki,
+            "threshold": fd.thresholds}}
         figures += [out / "pd-design" / n for n in
                     ("pd_bode.png", "pd_step.png", "pd_gain_limit.png")]
         log("convergence against the monolithic reference")
@@ -460,6 +539,15 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
         st = study()
         result["study"] = st
         tables["study"] = study_table(st)
+        log("calm study: the scan of error against chattering (in process)")
+        scanned = calm_study.scan()
+        result["scan"] = scanned
+        tables["scan"] = calm_study.scan_summary(scanned)
+        figures.append(calm_study.tradeoff_figure(scanned, out / "tradeoff.png"))
+        log("calm study: sensitivity to the time grid and the algorithm (in process)")
+        sens = calm_study.sensitivity()
+        result["sensitivity"] = sens
+        tables["sensitivity"] = calm_study.sensitivity_table(sens)
     md = ["# puma-cosim compare", "", f"h = {step:g} s, stop {stop:g} s, Jacobi", ""]
     for key, body in tables.items():
         md += [f"## {key}", "", body, ""]

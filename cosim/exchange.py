@@ -76,11 +76,16 @@ class Outcome:
 
 
 class Plan:
-    """The calls of one step, and ``check``: the Real outputs tested for finiteness."""
+    """The calls of one step; ``check``: the Real outputs tested for finiteness;
+    ``tap``: indices into ``check`` copied after every completed step into row
+    n - n_from of :attr:`taps` (at most ``rows`` steps per run call)."""
 
-    def __init__(self, calls: list[Call], check: np.ndarray | None):
+    def __init__(self, calls: list[Call], check: np.ndarray | None,
+                 tap: np.ndarray | None = None, rows: int = 1):
         self.calls = calls
         self.check = check
+        self.tap = np.zeros(0, np.intp) if tap is None else np.asarray(tap, np.intp)
+        self.taps = np.zeros((rows, len(self.tap)))
         self._native = None
 
     def native_args(self) -> tuple:
@@ -104,7 +109,9 @@ class Plan:
                         op.offset = call.offset.ctypes.data
             check = self.check
             self._native = (ops, len(self.calls), None if check is None else check.ctypes.data,
-                            0 if check is None else len(check), c_int64(), c_int64(), c_int32())
+                            0 if check is None else len(check), self.tap.ctypes.data,
+                            len(self.tap), self.taps.ctypes.data, c_int64(), c_int64(),
+                            c_int32())
         return self._native
 
 
@@ -117,7 +124,7 @@ class _Op(Structure):
 
 def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
     """Steps ``n_from .. n_to - 1`` of ``plan``, each doStep at ``t0 + n*h``."""
-    check = plan.check
+    check, tap, taps = plan.check, plan.tap, plan.taps
     for n in range(n_from, n_to):
         t = t0 + n * h
         for call in plan.calls:
@@ -134,6 +141,8 @@ def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
                 return Outcome(n - n_from, call, status)
         if check is not None and not np.isfinite(check).all():
             return Outcome(n - n_from, nonfinite=True)
+        if len(tap):
+            taps[n - n_from] = check[tap]
     return Outcome(n_to - n_from)
 
 
@@ -145,9 +154,9 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
     Other threads and signal handlers run between calls (the master makes one call per
     at most 256 steps).
     """
-    ops, nops, check, ncheck, done, failed, status = plan.native_args()
-    rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck,
-                                 byref(done), byref(failed), byref(status))
+    ops, nops, check, ncheck, tap, ntap, taps, done, failed, status = plan.native_args()
+    rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, tap, ntap,
+                                 taps, byref(done), byref(failed), byref(status))
     if rc == FAILED:
         return Outcome(done.value, plan.calls[failed.value], status.value)
     return Outcome(done.value, nonfinite=rc == NONFINITE)
@@ -179,8 +188,9 @@ def _library():
         else:
             lib.exchange_run.restype = ctypes.c_int
             lib.exchange_run.argtypes = [POINTER(_Op), c_size_t, c_double, c_double, c_int64,
-                                         c_int64, c_void_p, c_size_t, POINTER(c_int64),
-                                         POINTER(c_int64), POINTER(c_int32)]
+                                         c_int64, c_void_p, c_size_t, c_void_p, c_size_t,
+                                         c_void_p, POINTER(c_int64), POINTER(c_int64),
+                                         POINTER(c_int32)]
             _LIB = lib
     if isinstance(_LIB, RuntimeError):
         raise _LIB

@@ -60,6 +60,13 @@ def _interval(hook) -> int:
     return int(k) if k else 1
 
 
+def _sees_every_step(observer) -> bool:
+    """An observer that declares ``step_variables(sim)`` and ``on_steps(sim, n, values)``:
+    it gets every communication step's values of those exchanged Real outputs, in blocks
+    (``values[k]`` is step ``n + k``), instead of being called as ``f(sim, n, t)``."""
+    return hasattr(observer, "step_variables") and hasattr(observer, "on_steps")
+
+
 class SimulationError(RuntimeError):
     """The system or the run settings are unusable (raised before any FMU is stepped)."""
 
@@ -433,6 +440,7 @@ class Simulation:
         self._callbacks = self._make_callbacks()
         self._closed = False
         self._failed_during = ""
+        self._step_observers: list = []
         self.extracted: ExtractedFmus | None = None
         """Set before :meth:`initialize` to take the FMUs from (and leave them in) a cache."""
 
@@ -488,8 +496,11 @@ class Simulation:
         bad = self._nonfinite()
         if bad:
             return self._end(RunStatus.NONFINITE, f"non-finite value at t={t0!r}: {bad}")
+        real = self._y.get("Real", np.zeros(0))
+        self._deliver_steps(0, real[self._step_plan.tap][None, :])
         for obs in self.observers:
-            obs(self, 0, t0)
+            if not _sees_every_step(obs):
+                obs(self, 0, t0)
         return RunResult(RunStatus.OK, t0, 0)
 
     def step_to(self, t_end: float) -> RunResult:
@@ -505,7 +516,8 @@ class Simulation:
         if target < self.n:
             raise SimulationError(f"t={t_end!r} lies before the current time {self.time!r}")
         t0, h = self.start, self.step
-        observers = [(obs, _interval(obs)) for obs in self.observers]
+        observers = [(obs, _interval(obs)) for obs in self.observers
+                     if not _sees_every_step(obs)]
         manipulators = [(m, _interval(m)) for m in self.manipulators]
         every = [k for _, k in observers + manipulators]
         n = self.n
@@ -516,6 +528,8 @@ class Simulation:
                         m(self, n, t0 + n * h)
                 upto = min([target, n + _STEPS_PER_CALL] + [n - n % k + k for k in every])
                 done = self.runner(self._step_plan, t0, h, n, upto)
+                if done.steps and self._step_observers:
+                    self._deliver_steps(n + 1, self._step_plan.taps[:done.steps])
                 n = self.n = n + done.steps
                 done.raise_failure()
                 if done.nonfinite:
@@ -625,10 +639,33 @@ class Simulation:
         else:                            # in order: newest outputs, step, read
             calls = [c for s in self._ordered for kind in (exchange.SET, exchange.STEP, exchange.GET)
                      for c in s.calls(kind)]
-        self._step_plan = Plan(calls, check)
+        self._step_plan = Plan(calls, check, self._tap_columns(), _STEPS_PER_CALL)
         self._propagation = Plan(gets + sets, None)
         if self.runner is None:
             self.runner = exchange.runner()
+
+    def _tap_columns(self) -> np.ndarray:
+        """Positions in the Real output array of every step observer's variables (their
+        union, in first-asked order); each observer's columns into it are kept."""
+        union: dict[str, int] = {}
+        self._step_observers = []
+        for obs in self.observers:
+            if not _sees_every_step(obs):
+                continue
+            names = list(obs.step_variables(self))
+            for name in names:
+                kind = self._out_index.get(name, (None,))[0]
+                if kind != "Real":
+                    raise SimulationError(f"{name} is not an exchanged Real output: "
+                                          "it cannot be observed every step")
+                union.setdefault(name, len(union))
+            self._step_observers.append((obs, np.array([union[m] for m in names], np.intp)))
+        return np.array([self._out_index[m][1] for m in union], np.intp)
+
+    def _deliver_steps(self, n_first: int, rows: np.ndarray | None) -> None:
+        """Hand the tapped rows of steps ``n_first ...`` to the step observers."""
+        for obs, columns in self._step_observers:
+            obs.on_steps(self, n_first, rows[:, columns])
 
     def _propagate(self) -> None:
         """Every output read, then every input set from them."""

@@ -43,8 +43,12 @@ def _stack(results: np.ndarray, pattern: str) -> np.ndarray:
 
 def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
                   plant: str = "plant", trajectory: str = "trajectory",
-                  controller: str = "controller") -> list[Path]:
-    """Write every figure the recorded columns allow; returns their paths."""
+                  controller: str = "controller", envelope=None) -> list[Path]:
+    """Write every figure the recorded columns allow; returns their paths.
+
+    ``envelope``: a :class:`cosim.recorder.StepEnvelope` of the voltages; the voltage
+    figure then shades, between recorded rows, the range every step covered.
+    """
     out_dir = Path(out_dir)
     written: list[Path] = []
     t = results["time"]
@@ -95,10 +99,24 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
     v_name = controller + ".v[{}]"
     if _has(results, v_name):
         fig, ax = plt.subplots(figsize=(7, 3.5))
-        for k in AXES:
-            ax.plot(t, results[v_name.format(k)], lw=1, label=f"v[{k}]")
+        voltage_axes(ax, t, {k: results[v_name.format(k)] for k in AXES},
+                     None if envelope is None else envelope.table(), v_name)
         ax.set(xlabel="time [s]", ylabel="voltage [V]",
                title=f"{title} motor voltages".strip())
-        ax.legend(fontsize=8)
         written.append(_save(fig, out_dir / "voltages.png"))
     return written
+
+
+def voltage_axes(ax, t: np.ndarray, voltages: dict, envelope=None,
+                 name: str = "controller.v[{}]") -> None:
+    """Draw joint voltages ``{k: v}`` over ``t``; with ``envelope`` (the table of a
+    :class:`cosim.recorder.StepEnvelope`) shade each joint's every-step range."""
+    for k, v in voltages.items():
+        line, = ax.plot(t, v, lw=1, label=f"v[{k}]")
+        if envelope is not None and name.format(k) in envelope[1]:
+            te, (low, high) = envelope[0], envelope[1][name.format(k)]
+            ax.fill_between(te, low, high, step="pre", color=line.get_color(), alpha=0.3,
+                            lw=0)
+    if envelope is not None:
+        ax.plot([], [], color="0.6", lw=6, alpha=0.5, label="range of every step")
+    ax.legend(fontsize=8, ncol=4)

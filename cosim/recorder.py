@@ -140,3 +140,46 @@ class MemoryRecorder:
 
     def table(self) -> np.ndarray:
         return structured(["time", *self.names], self.rows)
+
+
+class StepEnvelope:
+    """Step observer: the least and largest value of ``variables`` between recorded rows.
+
+    Row b (time ``start + b * interval * step``) gets the extremes over the steps
+    since row b - 1, row 0 the initial values, so a figure drawn from rows recorded
+    every ``interval`` steps can still show what every step did. Only exchanged Real
+    outputs are kept (others are skipped).
+    """
+
+    def __init__(self, variables: Sequence[str], interval: int):
+        if interval < 1:
+            raise ValueError(f"interval must be >= 1 step, got {interval}")
+        self.variables = list(variables)
+        self.interval = interval
+        self.names: list[str] = []
+        self.low = self.high = np.zeros((0, 0))
+        self._rows = 0
+        self._t0 = self._dt = 0.0
+
+    def step_variables(self, sim) -> list[str]:
+        exchanged = set(sim.output_names)
+        self.names = [v for v in self.variables if v in exchanged]
+        bins = sim.n_steps // self.interval + 2
+        self.low = np.full((bins, len(self.names)), np.inf)
+        self.high = np.full((bins, len(self.names)), -np.inf)
+        self._t0, self._dt = sim.start, self.interval * sim.step
+        return self.names
+
+    def on_steps(self, sim, n_first: int, values: np.ndarray) -> None:
+        if not self.names:
+            return
+        b = (np.arange(n_first, n_first + len(values)) + self.interval - 1) // self.interval
+        np.minimum.at(self.low, b, values)
+        np.maximum.at(self.high, b, values)
+        self._rows = max(self._rows, int(b[-1]) + 1)
+
+    def table(self) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """(row times [s], {name: (least, largest)}) of the rows seen so far."""
+        t = self._t0 + np.arange(self._rows) * self._dt
+        return t, {name: (self.low[:self._rows, k], self.high[:self._rows, k])
+                   for k, name in enumerate(self.names)}

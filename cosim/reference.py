@@ -25,7 +25,10 @@ straight from ``components`` (DESIGN.md: the in-process reference calls the comp
   limit of the discrete mechanism of ``components.scaling`` (reset at once, linear growth,
   clip). A run that would need more than ``max_events`` crossings (an error chattering
   about its threshold) raises :class:`ReferenceError` instead of crawling; the fixed
-  controllers (PD, fuzzy-fixed) need no events.
+  controllers (PD, fuzzy-fixed) need no events. The feed-forward of the extended
+  controller is a function of the state; its integral action is not modelled (its
+  freeze at the voltage limit is a discontinuity of the right-hand side that keeps the
+  stiff solver from stepping at these tolerances): :func:`monolithic` refuses it.
 """
 
 from __future__ import annotations
@@ -38,13 +41,16 @@ import numpy as np
 
 from components import controllers, integrators, kinematics, plant, trajectory
 from components.params import DHParams, MotorParams, PlantParams
-from components.task_space import joint_errors
+from components.kinematics import jacobian
+from components.task_space import apply, inverse_map
 
 from . import scenarios
 from .recorder import structured
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
-CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max")
+CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max", "A2_ratio")
+CONTROLLER_SWITCHES = ("feedforward", "integral")
+CONTROLLER_VECTORS = ("threshold", "Kp", "Kd", "Ki")
 MOTOR_FIELDS = tuple(f.name for f in fields(MotorParams) if f.name not in ("Tc", "Tc_width"))
 TRAJECTORY_FIELDS = ("radius", "rate", "dist_amplitude", "dist_start", "dist_duration")
 
@@ -124,8 +130,14 @@ def loop(name: str = "paper-a", controller: str = "fuzzy",
         if inst == "controller":
             if var in ("a2", "a3", "d3", "d4"):
                 dh = replace(dh, **{var: float(value)})
-            elif var in ("threshold", "Kp", "Kd") and k is not None:
+            elif var in CONTROLLER_VECTORS and k is not None:
                 cparams = replace(cparams, **{var: _set_vec(getattr(cparams, var), k, value)})
+            elif var in CONTROLLER_SWITCHES and hasattr(cparams, var):
+                cparams = replace(cparams, **{var: bool(value)})
+            elif var.startswith("ff_") and var[3:] in MOTOR_FIELDS and k is not None:
+                ff = cparams.motor
+                cparams = replace(cparams, motor=replace(
+                    ff, **{var[3:]: _set_vec(getattr(ff, var[3:]), k, value)}))
             elif var in CONTROLLER_FIELDS and hasattr(cparams, var):
                 cparams = replace(cparams, **{var: float(value)})
             else:
@@ -162,7 +174,8 @@ def _columns(with_scale: bool) -> list[str]:
 
 
 def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
-             stop: float | None = None, interval: int | None = None) -> np.ndarray:
+             stop: float | None = None, interval: int | None = None,
+             time_grid: str = "computed") -> np.ndarray:
     """Run the sampled closed loop in process with the master's exchange semantics.
 
     Parameters
@@ -176,6 +189,10 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
         Stop time [s] (default ``lp.stop``).
     interval : int
         Record every ``interval``-th step (default: every 1 ms of simulated time).
+    time_grid : {"computed", "accumulated"}
+        Communication points t_n = n h (this project's master, docs/master.md) or
+        t_n+1 = t_n + h summed in floating point (as some masters do): the points
+        differ in the last bits, which a sensitive loop amplifies.
 
     Returns
     -------
@@ -186,6 +203,9 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     """
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
+    if time_grid not in ("computed", "accumulated"):
+        raise ValueError(f"time_grid must be 'computed' or 'accumulated', got {time_grid!r}")
+    accumulate = time_grid == "accumulated"
     h = float(step if step is not None else lp.step)
     t_stop = float(stop if stop is not None else lp.stop)
     n_steps = int(round(t_stop / h))
@@ -219,8 +239,9 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     out = ctrl.initialize(*inputs(tr, po))
     v_held = out.v                      # the controller's published output
     record(0.0, tr, x, po, out)
+    t = 0.0
     for n in range(n_steps):
-        t = n * h
+        t = t if accumulate else n * h
         if algorithm == "jacobi":
             new_out = ctrl.step(h, *inputs(tr, po))
             x = integrators.integrate(f, t, x, h, (*v_held, 0.0, 0.0, 0.0), pp)
@@ -234,8 +255,10 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
         if algorithm != "jacobi":
             new_out = ctrl.step(h, *inputs(tr, po))
         out, v_held = new_out, new_out.v
+        if accumulate:
+            t += h
         if (n + 1) % interval == 0 or n + 1 == n_steps:
-            record((n + 1) * h, tr, x, po, out)
+            record(t if accumulate else (n + 1) * h, tr, x, po, out)
     return structured(_columns(with_scale), rows)
 
 
@@ -282,11 +305,6 @@ class ReferenceSolution:
                          for k in range(xs.shape[1])])
 
 
-def _fuzzy_voltage(ctrl_params, fuzzy, scale, dq, ddq):
-    ku = ctrl_params.Ku
-    return tuple(ku * fuzzy(scale[i] * dq[i], scale[i] * ddq[i]) for i in range(3))
-
-
 def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
                atol: float = 1e-12, method: str = "Radau",
                max_events: int = 2000) -> ReferenceSolution:
@@ -314,8 +332,13 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
     cp = lp.controller
     fuzzy_mode = isinstance(cp, controllers.FuzzyControllerParams)
     adaptive = fuzzy_mode and cp.adaptive and cp.rate > 0.0
+    if fuzzy_mode and cp.integral:
+        raise ReferenceError("the monolithic reference does not model integral action "
+                             "(controller.integral)")
     ctrl = lp.make_controller()
     fz = ctrl.fuzzy.evaluate if fuzzy_mode else None
+    ff_gain = (controllers.standing_voltage_gain(cp.motor)
+               if fuzzy_mode and cp.feedforward else None)
     sing, cdh = cp.singularity, cp.dh
 
     def errors(t, x):
@@ -325,30 +348,29 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
         pos, vel = plant.outputs(x, pp)
         dx = tuple(pos_ref[k] - (pos[k] + dist[k]) for k in range(3))
         dxdot = tuple(vel_ref[k] - vel[k] for k in range(3))
-        e, de, _ = joint_errors(q, dx, dxdot, cdh, sing)
-        return e, de
+        m, _, _ = inverse_map(jacobian(q, cdh), sing)
+        return apply(m, dx), apply(m, dxdot), (apply(m, vel_ref) if ff_gain else None)
 
     armed = [False, False, False]
 
     def rhs(t, y):
         x = y[0:9]
-        e, de = errors(t, x)
+        e, de, rate = errors(t, x)
         if fuzzy_mode:
             scale = (tuple(min(a, cp.scale_max) for a in y[9:12]) if adaptive
                      else (cp.A0,) * 3)
-            v = _fuzzy_voltage(cp, fz, scale, e, de)
+            v = controllers.fuzzy_voltage(cp, fz, scale, e, de, ff_gain, rate)
         else:
             v = controllers.pd_voltage(cp, e, de)
-        dx = plant.derivatives(t, x, (*v, 0.0, 0.0, 0.0), pp)
+        dx = list(plant.derivatives(t, x, (*v, 0.0, 0.0, 0.0), pp))
         if adaptive:
             grow = cp.rate * cp.A0
-            dx = list(dx) + [grow if armed[i] and y[9 + i] < cp.scale_max else 0.0
-                             for i in range(3)]
+            dx += [grow if armed[i] and y[9 + i] < cp.scale_max else 0.0 for i in range(3)]
         return dx
 
     def make_event(i):
         def ev(t, y):
-            e, _ = errors(t, y[0:9])
+            e, _, _ = errors(t, y[0:9])
             return abs(e[i]) - cp.threshold[i]
         ev.terminal = True
         return ev
@@ -356,7 +378,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
     events = [make_event(i) for i in range(3)] if adaptive else None
     y = list(lp.q_start) + [0.0] * 6
     if adaptive:
-        e0, _ = errors(0.0, y)
+        e0, _, _ = errors(0.0, y)
         armed[:] = [abs(e0[i]) < cp.threshold[i] for i in range(3)]
         y += [cp.A0] * 3
     # split at the pulse edges (discontinuities in time)

@@ -26,17 +26,62 @@ DEFAULT_STEP = 1e-4                        # s, communication step
 CONTROLLERS = {"fuzzy": "FuzzyController", "fuzzy-fixed": "FuzzyController",
                "pd": "PDController"}
 
-# Named parameter sets of the fuzzy controllers (docs/reproduction.md). The FMU's own
-# defaults (components.controllers.FuzzyControllerParams) are the paper's values
-# (``paper-literal``: universe w = 1, the paper's thresholds, rate 5 1/s, bound 30);
-# the scenarios run ``tuned`` unless told otherwise: the set chosen by the study in
-# docs/reproduction.md (w = 0.2, thresholds 30 x the paper's, rate 10 1/s, bound 150).
-VARIANTS: dict[str, dict[str, float]] = {
-    "paper-literal": {},
-    "tuned": {"mf_width": 0.2, "rate": 10.0, "scale_max": 150.0,
-              **{f"threshold[{k + 1}]": 30 * t for k, t in enumerate(PAPER_THRESHOLD)}},
-}
-DEFAULT_VARIANT = "tuned"
+def _per_joint(name: str, values) -> dict[str, float]:
+    return {f"{name}[{k + 1}]": float(v) for k, v in enumerate(values)}
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """A named parameter set of the fuzzy controller (``--variant``).
+
+    ``values`` are FMU start values on top of the FMU's defaults (the paper's values,
+    ``components.controllers.FuzzyControllerParams``); ``chatters`` says where the set
+    drives the voltages into a limit cycle (None: calm at h = 0.1 ms and 1 ms under both
+    algorithms, in A and B; docs/reproduction.md measures every set).
+    """
+
+    name: str
+    description: str
+    values: dict[str, float | bool] = field(default_factory=dict)
+    chatters: str | None = None
+
+    @property
+    def label(self) -> str:
+        """The name, marked when the set chatters."""
+        return self.name + (f" (chattering {self.chatters})" if self.chatters else "")
+
+
+# The derived values of cosim.fuzzy_design (tests/test_fuzzy_design.py keeps them equal):
+# A2/A1 = 33 ms (E12) maximises the scaling range that keeps 6 dB and 30 deg of margin at
+# h = 1 ms under Jacobi; the bound is that range's end; Ki puts the integral corner at
+# a quarter of each joint's crossover at A0; the calm set's thresholds are twice the
+# joint errors that hold the circle's standing voltages at A0.
+DESIGN_RATIO = 0.033             # s, A2/A1
+DESIGN_SCALE_MAX = 29.2          # 1/rad
+DESIGN_KI = (12000.0, 9600.0, 19300.0)         # V/(rad s)
+DESIGN_THRESHOLD = (0.128, 0.00259, 0.00226)   # rad
+
+VARIANTS: dict[str, ParameterSet] = {s.name: s for s in (
+    ParameterSet(
+        "calm", "the paper's control law with A2/A1, bound and thresholds derived from "
+        "the sampled loops' margins (cosim.fuzzy_design)",
+        {"A2_ratio": DESIGN_RATIO, "scale_max": DESIGN_SCALE_MAX,
+         **_per_joint("threshold", DESIGN_THRESHOLD)}),
+    ParameterSet(
+        "extended", "beyond the paper: the calm set's scaling with feed-forward of the "
+        "standing voltage and integral action, the paper's thresholds",
+        {"A2_ratio": DESIGN_RATIO, "scale_max": DESIGN_SCALE_MAX, "feedforward": True,
+         "integral": True, **_per_joint("Ki", DESIGN_KI)}),
+    ParameterSet("paper-literal", "the FMU defaults: the paper's values (A1 = A2)",
+                 chatters="at h = 1 ms under Jacobi"),
+    ParameterSet(
+        "tuned", "the former default: w = 0.2, thresholds 30 x the paper's, rate 10 1/s, "
+        "bound 150 (A1 = A2)",
+        {"mf_width": 0.2, "rate": 10.0, "scale_max": 150.0,
+         **_per_joint("threshold", (30 * t for t in PAPER_THRESHOLD))},
+        chatters="at every step and algorithm"),
+)}
+DEFAULT_VARIANT = "calm"
 
 
 @dataclass(frozen=True)
@@ -88,7 +133,7 @@ def scenario(name: str, controller: str = "fuzzy", variant: str = DEFAULT_VARIAN
                             **_vector("tau_ext", (0.0, 0.0, 0.0))}, "controller": {},
                   "trajectory": {}}
     if controller in ("fuzzy", "fuzzy-fixed"):
-        parameters["controller"].update(VARIANTS[variant])
+        parameters["controller"].update(VARIANTS[variant].values)
     if controller == "fuzzy-fixed":
         parameters["controller"]["rate"] = 0.0
     description = SCENARIOS[name]

@@ -33,12 +33,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from .scenarios import DEFAULT_VARIANT
+
 PSEUDO = ("step", "stop")           # run settings that --grid/--uniform may vary
 METRICS = ("rms_error_m", "max_error_m", "steady_state_max_error_m",
-           "steady_state_rms_error_m", "final_error_m", "peak_voltage_V", "electric_energy_J")
-RECORDED = [f"{inst}.{var}[{k}]" for inst, var in
-            (("plant", "pos"), ("trajectory", "pos_ref"), ("controller", "v"), ("plant", "i"))
-            for k in (1, 2, 3)]
+           "steady_state_rms_error_m", "final_error_m", "peak_voltage_V", "electric_energy_J",
+           "voltage_step_rms_V[1]", "voltage_step_rms_V[2]", "voltage_step_rms_V[3]",
+           "voltage_verdict")
 
 
 class SweepError(ValueError):
@@ -52,12 +53,12 @@ class Run:
     index: int
     scenario: str
     controller: str
+    variant: str
     algorithm: str
     step: float | None
     stop: float | None
     overrides: dict = field(default_factory=dict)
     varied: dict = field(default_factory=dict)      # the swept values (for the CSV)
-    output_interval: int = 0                         # 0: every 1 ms of simulated time
 
 
 # --------------------------------------------------------------------------- spec
@@ -103,13 +104,13 @@ def _typed(name: str, value: float):
     return int(value) if name.endswith("substeps") and value == int(value) else value
 
 
-def make_runs(scenario: str, controller: str = "fuzzy", algorithm: str = "jacobi",
+def make_runs(scenario: str, controller: str = "fuzzy", variant: str | None = None,
+              algorithm: str = "jacobi",
               step: float | None = None, stop: float | None = None,
               grid: dict[str, list[float]] | None = None,
               uniform: dict[str, list[float]] | None = None,
               normal: dict[str, list[float]] | None = None, samples: int = 0,
-              seed: int = 0, fixed: dict | None = None, output_interval: int = 0
-              ) -> list[Run]:
+              seed: int = 0, fixed: dict | None = None) -> list[Run]:
     """The runs of a sweep: the grid's product, crossed with ``samples`` random draws.
 
     Parameters
@@ -145,9 +146,9 @@ def make_runs(scenario: str, controller: str = "fuzzy", algorithm: str = "jacobi
             varied = {**point, **draw}
             overrides = {**(fixed or {}),
                          **{n: _typed(n, v) for n, v in varied.items() if n not in PSEUDO}}
-            runs.append(Run(len(runs), scenario, controller, algorithm,
-                            varied.get("step", step), varied.get("stop", stop),
-                            overrides, varied, output_interval))
+            runs.append(Run(len(runs), scenario, controller, variant or DEFAULT_VARIANT,
+                            algorithm, varied.get("step", step), varied.get("stop", stop),
+                            overrides, varied))
     return runs
 
 
@@ -167,24 +168,22 @@ def _extracted():
 def run_one(run: Run, fmu_dir: str) -> dict:
     """Execute one run; a row for the CSV. Never raises for a failed run."""
     from . import master, metrics, scenarios
-    from .recorder import MemoryRecorder
 
     row = {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()},
            "status": "", "message": "", "steps": 0, "wall_time_s": math.nan,
            "worker_pid": os.getpid()}
     started = time.perf_counter()
     try:
-        system = scenarios.system(scenarios.scenario(run.scenario, run.controller),
-                                  Path(fmu_dir))
-        recorder = MemoryRecorder(RECORDED, run.output_interval)
+        system = scenarios.system(scenarios.scenario(run.scenario, run.controller,
+                                                     run.variant), Path(fmu_dir))
+        tracking = metrics.TrackingMetrics()
         sim = master.Simulation(system, step=run.step, stop=run.stop, algorithm=run.algorithm,
-                                overrides=run.overrides, observers=[recorder],
+                                overrides=run.overrides, observers=[tracking],
                                 log=lambda *args: None)
         sim.extracted = _extracted()
         result = sim.run()
         row.update(status=str(result.status), message=result.message, steps=result.steps)
-        if len(recorder.rows) > 1:
-            row.update(metrics.tracking_metrics(recorder.table()))
+        row.update(metrics.flat(tracking.result()))
     except Exception as error:        # a failed run is recorded, never fatal to the sweep
         row.update(status="exception", message=f"{type(error).__name__}: {error}")
     row["wall_time_s"] = time.perf_counter() - started
@@ -287,7 +286,8 @@ def run_sweep(args, fmu_dir: Path, fixed: dict) -> int:
     """``puma-cosim sweep``: parse the spec of ``args``, run it, write the outputs."""
     import json
 
-    runs = make_runs(args.system, args.controller, args.algorithm, args.step, args.stop,
+    runs = make_runs(args.system, args.controller, args.variant, args.algorithm, args.step,
+                     args.stop,
                      grid=parse_pairs(args.grid, "--grid"),
                      uniform=parse_pairs(args.uniform, "--uniform", 2),
                      normal=parse_pairs(args.normal, "--normal", 2),
@@ -305,6 +305,7 @@ def run_sweep(args, fmu_dir: Path, fixed: dict) -> int:
     ok = [r for r in rows if r.get("status") == "ok"]
     errors = [r["steady_state_max_error_m"] for r in ok if "steady_state_max_error_m" in r]
     summary = {"scenario": args.system, "controller": args.controller,
+               "variant": args.variant or DEFAULT_VARIANT,
                "algorithm": args.algorithm, "step_s": args.step, "stop_s": args.stop,
                "grid": args.grid, "monte_carlo": args.monte_carlo, "uniform": args.uniform,
                "normal": args.normal, "seed": args.seed, "set": fixed, "runs": len(rows),

@@ -31,7 +31,7 @@ import weakref
 from typing import Callable, Sequence
 from xml.etree.ElementTree import Element
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 CAUSALITY = {
@@ -229,6 +229,17 @@ def declare_integer(slave: Fmi2Slave, name: str, holder: list, description: str,
     slave.register_variable(Integer(
         name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
         initial=Fmi2Initial.exact, description=f"{description} (min {minimum})",
+        getter=lambda: holder[0], setter=put))
+
+
+def declare_boolean(slave: Fmi2Slave, name: str, holder: list, description: str) -> None:
+    """Register a Boolean parameter bound to ``holder[0]``."""
+    def put(value):
+        holder[0] = bool(value)
+
+    slave.register_variable(Boolean(
+        name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+        initial=Fmi2Initial.exact, description=description,
         getter=lambda: holder[0], setter=put))
 
 

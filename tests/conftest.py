@@ -54,6 +54,9 @@ class Instance:
     def set(self, values: dict[str, float]) -> None:
         reals = {k: v for k, v in values.items() if self.type[k] == "Real"}
         integers = {k: v for k, v in values.items() if self.type[k] == "Integer"}
+        booleans = {k: v for k, v in values.items() if self.type[k] == "Boolean"}
+        if booleans:
+            self.slave.setBoolean([self.vr[k] for k in booleans], list(booleans.values()))
         if reals:
             self.slave.setReal([self.vr[k] for k in reals], list(reals.values()))
         if integers:

@@ -118,3 +118,34 @@ def test_help_names_every_command_and_the_exit_codes():
     text = cli.make_parser().format_help()
     for word in ("build", "run", "validate", "fuzzy-figures", "exit codes", "130"):
         assert word in text
+
+
+def test_metrics_come_from_every_step_whatever_is_recorded(tmp_path, capsys):
+    summaries = []
+    for interval in ("1", "7", "30000"):
+        out = tmp_path / f"every-{interval}"
+        assert cli.main(["run", "paper-a", "--stop", "0.05", "--output-interval", interval,
+                         "--no-figures", "--out", str(out)]) == 0
+        summaries.append(json.loads((out / "summary.json").read_text()))
+    keys = ("rms_error_m", "max_error_m", "steady_state_max_error_m", "voltage_step_rms_V",
+            "voltage_verdict", "electric_energy_J", "steady_state_window_s", "steps_seen")
+    for s in summaries[1:]:     # the same steps; sums split into other blocks round alike
+        for k in keys:
+            assert s[k] == (pytest.approx(summaries[0][k], rel=1e-12)
+                            if isinstance(s[k], (float, list)) else summaries[0][k]), k
+    assert summaries[0]["steps_seen"] == 501
+    assert summaries[0]["steady_state_window_s"] == [0.025, 0.05]   # a short run's half
+    assert summaries[0]["metrics_from"] == "every communication step"
+    assert "voltages: " in capsys.readouterr().out
+
+
+def test_a_chattering_set_is_labelled_where_it_is_chosen(tmp_path, capsys):
+    out = tmp_path / "tuned"
+    assert cli.main(["run", "paper-a", "--variant", "tuned", "--stop", "0.01",
+                     "--no-figures", "--out", str(out)]) == 0
+    assert "'tuned' drives the voltages into a limit cycle" in capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["variant"] == "tuned" and summary["variant_chatters"]
+    help_text = " ".join(subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--help"],
+                                        capture_output=True, text=True).stdout.split())
+    assert "tuned (chattering at every step" in help_text and "calm (default)" in help_text

@@ -13,11 +13,18 @@ def test_compare_quick_writes_tables(tmp_path, capsys):
     assert code == 0
     data = json.loads((out / "compare.json").read_text())
     rows = {(r["scenario"], r["variant"]): r for r in data["runs"]}
-    assert set(rows) == {(s, v) for s in ("paper-a", "paper-b") for v in ("fuzzy", "pd")}
+    assert set(rows) == {(s, v) for s in ("paper-a", "paper-b")
+                         for v in ("fuzzy", "fuzzy-extended", "pd")}
     assert all(r["status"] == "ok" and r["rms_error_m"] > 0 for r in rows.values())
+    # every row is judged by its voltages, from every step (0.05 s: 500 steps)
+    assert all(r["voltage_verdict"] in ("calm", "settling", "limit cycle")
+               and len(r["voltage_step_rms_V"]) == 3 for r in rows.values())
+    assert all(r["recovery_s"] is None for r in rows.values() if r["scenario"] == "paper-b")
     text = (out / "tables.md").read_text()
     assert "## scenario-a" in text and "PD (designed gains)" in text
+    assert "n/a (the run ends before the pulse)" in text
     assert (out / "paper-a_task_error.png").is_file()
+    assert (out / "paper-a_voltages.png").is_file() and (out / "paper-b_voltages.png").is_file()
     assert (out / "paper-a-fuzzy" / "results.csv").is_file()
 
 

@@ -189,3 +189,54 @@ def test_start_pose_finite():
     out = FuzzyController().initialize((0.0, 0.203, 0.4013), (0.203 * math.pi, 0, 0),
                                        wrist_position(q0, DH), (0, 0, 0), q0)
     assert all(math.isfinite(x) and abs(x) <= 60.0 for x in out.v)
+
+
+# ----------------------------------------------------------------------------- beyond the paper
+def test_rate_input_scaled_by_A2_ratio():
+    """z2 = A2_ratio A ddq: the law of the paper with A2 = A2_ratio A1."""
+    out = FuzzyController(FuzzyControllerParams(A2_ratio=0.05)).output(*inputs())
+    assert out.v[0] == pytest.approx(5 * f_hand(10 * DQ[0], 0.05 * 10 * DDQ[0]), abs=1e-9)
+    assert out.v[2] == pytest.approx(5 * f_hand(10 * DQ[2], 0.05 * 10 * DDQ[2]), abs=1e-9)
+
+
+def test_feed_forward_adds_the_standing_voltage_of_the_reference_rate():
+    from components.params import MotorParams
+
+    motor = MotorParams()
+    base = FuzzyController().output(*inputs())
+    ff = FuzzyController(FuzzyControllerParams(feedforward=True, v_max=1e3))
+    out = ff.output(*inputs())
+    rate = np.linalg.solve(J, np.array(inputs()[1]))       # J^-1 vel_ref [rad/s]
+    for k in range(3):
+        gain = motor.Kb[k] * motor.gear[k] + motor.Ra[k] * motor.Bm[k] * motor.gear[k] / motor.Km[k]
+        assert out.v[k] == pytest.approx(base.v[k] + gain * rate[k], abs=1e-9)
+
+
+def test_integral_accumulates_ki_h_e_and_holds_at_the_voltage_limit():
+    ki = (1000.0, 2000.0, 3000.0)
+    c = FuzzyController(FuzzyControllerParams(integral=True, Ki=ki, adaptive=False))
+    plain = FuzzyController(FuzzyControllerParams(adaptive=False))
+    h = 1e-3
+    for n in range(3):                        # the same inputs: the integral grows linearly
+        out = c.step(h, *inputs())
+        base = plain.step(h, *inputs())
+        for k in range(3):
+            expected = base.v[k] + n * ki[k] * h * DQ[k]
+            assert out.v[k] == pytest.approx(expected, abs=1e-9), (n, k)
+    assert c.integral_state[0] == pytest.approx(3 * ki[0] * h * DQ[0])
+    # a state round trip carries the integral
+    again = FuzzyController(c.params)
+    again.set_state(json.loads(json.dumps(c.get_state())))
+    assert again.step(h, *inputs()) == c.step(h, *inputs())
+
+
+def test_voltage_limit_clips_and_freezes_the_integral_in_the_pushing_direction():
+    p = FuzzyControllerParams(integral=True, Ki=(1e6, 1e6, 1e6), adaptive=False, v_max=20.0)
+    c = FuzzyController(p)
+    outs = [c.step(1e-3, *inputs()) for _ in range(5)]
+    assert all(abs(v) <= 20.0 for o in outs for v in o.v)
+    # joint 1 (error > 0) reaches +20 V after the first steps; from then on it stays put
+    assert outs[-1].v[0] == 20.0
+    held = c.integral_state[0]
+    c.step(1e-3, *inputs())
+    assert c.integral_state[0] == held

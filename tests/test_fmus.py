@@ -6,6 +6,7 @@ Every FMU is compared with the component it wraps, stepped the same way, to 1e-1
 to the last bit, since the same Python code runs on both sides.
 """
 
+import dataclasses
 import math
 
 import fmpy
@@ -86,10 +87,25 @@ def _controller_inputs(k: int, h: float, dh: DHParams) -> list[float]:
     return [*pos_ref, *vel_ref, *pos, *vel, *q, *dist]
 
 
-@pytest.mark.parametrize("model", ["FuzzyController", "PDController"])
+@pytest.mark.parametrize("model", ["FuzzyController", "FuzzyExtended", "PDController"])
 def test_controller_equals_the_in_process_component(instance, model):
     h, n = 1e-3, 300
-    if model == "FuzzyController":
+    if model == "FuzzyExtended":
+        # the switches beyond the paper, set through FMI like any other start value
+        start = {"feedforward": True, "integral": True, "Ki[1]": 500.0, "Ki[3]": 2000.0,
+                 "A2_ratio": 0.05, "ff_Kb[2]": 0.15, "ff_gear[1]": 60.0, "v_max": 40.0,
+                 "threshold[1]": 0.2, "threshold[2]": 0.2, "threshold[3]": 0.2}
+        from components.params import MotorParams
+        motor = MotorParams()
+        params = controllers.FuzzyControllerParams(
+            feedforward=True, integral=True, Ki=(500.0, 0.0, 2000.0), A2_ratio=0.05,
+            v_max=40.0, threshold=(0.2, 0.2, 0.2),
+            motor=dataclasses.replace(motor, Kb=(motor.Kb[0], 0.15, motor.Kb[2]),
+                                      gear=(60.0, *motor.gear[1:])))
+        reference = controllers.FuzzyController(params)
+        names = V3("v") + V3("scale") + V3("dq_err")
+        model = "FuzzyController"
+    elif model == "FuzzyController":
         # thresholds that engage the mechanism, so growth, bound and reset are all exercised
         start = {"rate": 40.0, "scale_max": 25.0, "threshold[1]": 0.2,
                  "threshold[2]": 0.2, "threshold[3]": 0.2, "d3": 0.2}
@@ -103,6 +119,7 @@ def test_controller_equals_the_in_process_component(instance, model):
         reference = controllers.PDController(controllers.PDControllerParams(
             Kp=(300.0, *default.Kp[1:]), Kd=(*default.Kd[:2], 15.0), dh=DHParams(a2=0.3)))
         names = V3("v") + V3("dq_err")
+        params = None
     fmu = instance(model, initialize=False)
     fmu.slave.setupExperiment(startTime=0.0)
     fmu.slave.enterInitializationMode()
@@ -119,8 +136,10 @@ def test_controller_equals_the_in_process_component(instance, model):
         out = reference.step(h, *np.reshape(u, (6, 3)))
         assert close(fmu.get(names), pick(out)), k
         scales.update(out.scale or ())
-    if model == "FuzzyController":
+    if model == "FuzzyController" and not params.integral:
         assert {10.0, 25.0} <= scales and len(scales) > 10  # reset, bound and growth seen
+    if params is not None and params.integral:
+        assert any(abs(x) > 1e-3 for x in reference.integral_state)   # it did integrate
 
 
 def test_trajectory_outputs_the_reference_at_the_end_of_each_step(instance):

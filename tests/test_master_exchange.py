@@ -269,3 +269,54 @@ def test_recorder_flushes_while_running_and_after_a_crash(tiny_fmus, tmp_path):
         Simulation(chain(tiny_fmus), 0.01, 1.0, observers=[rec, peek], manipulators=[crash], **QUIET).run()
     assert seen == [11]  # rows n = 0..10 on disk while running
     assert list(read_results(path)["src.y"]) == [float(n * n) for n in range(51)]
+
+
+# ----------------------------------------------------------------------------- step observers
+class EveryStep:
+    """A step observer keeping the blocks it is handed."""
+
+    def __init__(self, names):
+        self.names, self.blocks = names, []
+
+    def step_variables(self, sim):
+        return self.names
+
+    def on_steps(self, sim, n_first, values):
+        self.blocks.append((n_first, values.copy()))
+
+
+@pytest.mark.parametrize("runner", ["native", "python"])
+def test_step_observers_see_every_step_whatever_the_hook_intervals(tiny_fmus, runner):
+    from cosim import exchange
+
+    class Sparse:
+        interval = 7                     # the master runs the steps in between natively
+        rows = []
+
+        def __call__(self, sim, n, t):
+            self.rows.append([sim.get(name) for name in names])
+
+    names = ["a2.y", "src.y"]
+    every, sparse = EveryStep(names), Sparse()
+    run = {"native": exchange.run_native, "python": exchange.run_python}[runner]
+    result = Simulation(chain(tiny_fmus), 0.1, 60.0, observers=[sparse, every], runner=run,
+                        **QUIET).run()
+    assert result.ok and result.steps == 600
+    firsts = [n for n, _ in every.blocks]
+    sizes = [len(v) for _, v in every.blocks]
+    assert firsts[0] == 0 and sizes[0] == 1        # the initial values
+    assert firsts == list(np.cumsum([0] + sizes[:-1]))   # contiguous, no step twice
+    assert sum(sizes) == 601 and max(sizes) <= 256
+    rows = np.vstack([v for _, v in every.blocks])
+    n = np.arange(601)
+    assert np.array_equal(rows[:, 1], n ** 2)                          # src.y = n^2
+    assert np.array_equal(rows[:, 0], np.where(n >= 2, (n - 2) ** 2 + 2, n))   # Jacobi
+    assert np.array_equal(rows[::7], np.array(sparse.rows))   # the sparse hook's rows
+
+
+def test_a_step_observer_of_a_non_output_is_refused(tiny_fmus):
+    sim = Simulation(chain(tiny_fmus), 0.1, 1.0, observers=[EveryStep(["src.nope"])],
+                     **QUIET)
+    with pytest.raises(SimulationError, match="src.nope is not an exchanged Real output"):
+        sim.initialize()
+    sim.close()

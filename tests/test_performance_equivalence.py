@@ -26,25 +26,26 @@ COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in
            for var in names for k in (1, 2, 3)]
 
 
-def fmi_samples(fmu_dir, name, algorithm, step, stop):
+def fmi_samples(fmu_dir, name, algorithm, step, stop, variant):
     memory = MemoryRecorder(COLUMNS, interval=1)
-    spec = scenarios.scenario(name)
+    spec = scenarios.scenario(name, variant=variant)
     sim = master.Simulation(scenarios.system(spec, fmu_dir), step=step, stop=stop,
                             algorithm=algorithm, observers=[memory], log=lambda *a: None)
     assert sim.run().ok
     return np.column_stack([memory.table()[c] for c in COLUMNS])
 
 
-@pytest.mark.parametrize("name, algorithm, step, stop", [
-    ("paper-a", "jacobi", 1e-4, 0.1),
-    ("paper-b", "gauss-seidel", 1e-3, 1.4),
+@pytest.mark.parametrize("name, algorithm, step, stop, variant", [
+    ("paper-a", "jacobi", 1e-4, 0.1, "calm"),
+    ("paper-b", "gauss-seidel", 1e-3, 1.4, "calm"),
+    ("paper-b", "jacobi", 1e-3, 1.4, "extended"),
 ])
 def test_fmi_run_equals_the_unoptimized_in_process_loop(project_fmus, name, algorithm,
-                                                        step, stop):
+                                                        step, stop, variant):
     fmu_dir = Path(project_fmus["PumaPlant"]).parent
-    got = fmi_samples(fmu_dir, name, algorithm, step, stop)
-    loop = reference.simulate(reference.loop(name, "fuzzy"), step=step, algorithm=algorithm,
-                              stop=stop, interval=1)
+    got = fmi_samples(fmu_dir, name, algorithm, step, stop, variant)
+    loop = reference.simulate(reference.loop(name, "fuzzy", variant=variant), step=step,
+                              algorithm=algorithm, stop=stop, interval=1)
     want = np.column_stack([loop[c] for c in COLUMNS])
     assert got.shape == want.shape == (round(stop / step) + 1, len(COLUMNS))
     assert np.max(np.abs(got - want)) <= TOL

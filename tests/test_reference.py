@@ -7,11 +7,12 @@ import pytest
 from cosim import compare, reference
 
 
-@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_in_process_loop_equals_the_fmu_cosimulation(algorithm):
-    lp = reference.loop("paper-b", "fuzzy")
+@pytest.mark.parametrize("algorithm,variant", [("jacobi", "calm"),
+                                               ("gauss-seidel", "extended")])
+def test_in_process_loop_equals_the_fmu_cosimulation(algorithm, variant):
+    lp = reference.loop("paper-b", "fuzzy", variant=variant)
     mine = reference.simulate(lp, step=1e-4, algorithm=algorithm, stop=0.03)
-    fmus, facts = compare.run_fmus("paper-b", "fuzzy", "tuned", 1e-4, 0.03, algorithm)
+    fmus, facts = compare.run_fmus("paper-b", "fuzzy", variant, 1e-4, 0.03, algorithm)
     assert facts["status"] == "ok" and len(mine) == len(fmus)
     for name in ("plant.pos[1]", "plant.q[3]", "controller.v[2]", "controller.scale[3]"):
         np.testing.assert_allclose(mine[name], fmus[name], rtol=1e-10, atol=1e-12)
@@ -37,4 +38,9 @@ def test_adaptive_reference_handles_the_scaling_events():
     ref = reference.monolithic(lp, stop=0.05, rtol=1e-8, atol=1e-10)
     # Always armed: A grows linearly at rho A0 from A0.
     a = ref.state(np.array([0.05]))[9:12, 0]
-    np.testing.assert_allclose(a, 10.0 + 10.0 * 10.0 * 0.05, rtol=1e-9)
+    np.testing.assert_allclose(a, 10.0 + lp.controller.rate * 10.0 * 0.05, rtol=1e-9)
+
+
+def test_the_monolithic_reference_refuses_integral_action():
+    with pytest.raises(reference.ReferenceError, match="integral"):
+        reference.monolithic(reference.loop("paper-a", "fuzzy", variant="extended"), stop=0.01)

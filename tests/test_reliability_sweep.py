@@ -17,7 +17,7 @@ def test_failed_runs_do_not_stop_the_others_and_are_listed_with_their_errors(
     runs = sweep.make_runs("paper-a", stop=0.005, step=1e-4,
                            grid={"plant.La[1]": [4.8e-3, 1e-300, 4.8e-3],
                                  "plant.substeps": [1, 0]})
-    runs.append(sweep.Run(len(runs), "paper-a", "fuzzy", "jacobi", 1e-4, 0.005,
+    runs.append(sweep.Run(len(runs), "paper-a", "fuzzy", "calm", "jacobi", 1e-4, 0.005,
                           {"plant.no_such_parameter": 1.0}, {"case": 7}))
     rows = [sweep.run_one(run, str(fmu_dir)) for run in runs]
     by_status = {}

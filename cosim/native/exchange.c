@@ -10,7 +10,10 @@
  *   EXCHANGE_GET   fmi2GetReal/Integer/Boolean straight into the output array.
  * exchange_run repeats the plan for steps n_from .. n_to-1 and stops at the first
  * call answering worse than fmi2Warning, or after the first step that leaves a
- * non-finite value among the `ncheck` doubles at `check`.  Its results are those of
+ * non-finite value among the `ncheck` doubles at `check`.  After every completed
+ * step it copies the `ntap` doubles check[tap_index[i]] into row n - n_from of
+ * `tap_out` (the every-step observers' block: metrics see each step, whatever is
+ * recorded).  Its results are those of
  * cosim.exchange.run_python bit for bit (same operations in the same order; built
  * with -ffp-contract=off, so factor * y + offset is rounded twice, as numpy does).
  *
@@ -62,7 +65,9 @@ static void gather(const exchange_op *op)
  * value is not); on EXCHANGE_FAILED *failed = the op and *status its answer. */
 __attribute__((visibility("default"))) int exchange_run(const exchange_op *ops, size_t nops, double t0,
                                                         double h, int64_t n_from, int64_t n_to,
-                                                        const double *check, size_t ncheck, int64_t *done,
+                                                        const double *check, size_t ncheck,
+                                                        const intptr_t *tap_index, size_t ntap,
+                                                        double *tap_out, int64_t *done,
                                                         int64_t *failed, int32_t *status)
 {
     for (int64_t n = n_from; n < n_to; n++) {
@@ -85,6 +90,8 @@ __attribute__((visibility("default"))) int exchange_run(const exchange_op *ops, 
         }
         for (size_t i = 0; i < ncheck; i++)
             if (!isfinite(check[i])) return EXCHANGE_NONFINITE; /* step n not counted */
+        double *row = tap_out + (size_t)(n - n_from) * ntap;
+        for (size_t i = 0; i < ntap; i++) row[i] = check[tap_index[i]];
     }
     *done = n_to - n_from;
     return EXCHANGE_DONE;

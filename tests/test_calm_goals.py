@@ -1,0 +1,53 @@
+"""The built-in sets are calm and the extended controller meets its goals.
+
+Whole 2 s runs of scenarios A and B in process (``cosim.reference.simulate``: the
+samples of the FMU co-simulation bit for bit, tests/test_performance_equivalence.py),
+every step measured by ``cosim.metrics``, at h = 0.1 ms and 1 ms under both algorithms.
+"""
+import pytest
+
+from cosim import metrics, reference
+
+CORNERS = [(1e-4, "jacobi"), (1e-4, "gauss-seidel"), (1e-3, "jacobi"), (1e-3, "gauss-seidel")]
+PULSE_END = 1.3
+
+
+def run(scenario, variant, step, algorithm):
+    data = reference.simulate(reference.loop(scenario, "fuzzy", variant=variant), step=step,
+                              algorithm=algorithm, interval=1)
+    return metrics.tracking_metrics(data)
+
+
+@pytest.mark.parametrize("step,algorithm", CORNERS)
+@pytest.mark.parametrize("scenario", ["paper-a", "paper-b"])
+def test_default_set_is_calm(scenario, step, algorithm):
+    m = run(scenario, "calm", step, algorithm)
+    assert m["voltage_verdict"] == "calm"
+    assert max(m["voltage_step_rms_V"]) <= 0.05
+    assert m["peak_voltage_V"] <= 60.0
+
+
+@pytest.mark.parametrize("step,algorithm", CORNERS)
+def test_extended_meets_its_goals_in_a(step, algorithm):
+    m = run("paper-a", "extended", step, algorithm)
+    assert m["steady_state_max_error_m"] <= 0.02e-3           # the stretch goal
+    assert max(m["voltage_step_rms_V"]) <= 0.05 and m["voltage_verdict"] == "calm"
+    assert m["peak_voltage_V"] <= 60.0
+
+
+@pytest.mark.parametrize("step,algorithm", CORNERS)
+def test_extended_meets_its_goals_in_b(step, algorithm):
+    m = run("paper-b", "extended", step, algorithm)
+    assert m["steady_state_max_error_m"] <= 1.0e-3
+    assert m["last_error_above_1mm_s"] - PULSE_END <= 0.3     # back under 1 mm in 0.3 s
+    assert max(m["voltage_step_rms_V"]) <= 0.05 and m["voltage_verdict"] == "calm"
+    assert m["peak_voltage_V"] <= 60.0
+
+
+def test_the_former_default_is_a_limit_cycle():
+    """The check can fail: the tuned set chatters (and is labelled so)."""
+    from cosim.scenarios import VARIANTS
+
+    m = run("paper-a", "tuned", 1e-4, "jacobi")
+    assert m["voltage_verdict"] == "limit cycle" and min(m["voltage_step_rms_V"]) > 1.0
+    assert VARIANTS["tuned"].chatters and "chattering" in VARIANTS["tuned"].label
