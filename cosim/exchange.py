@@ -69,6 +69,11 @@ class Outcome:
     status: int = 0
     nonfinite: bool = False
 
+    @property
+    def ok(self) -> bool:
+        """Every step asked for was completed."""
+        return self.failed is None and not self.nonfinite
+
     def raise_failure(self) -> None:
         """FmiCallError for the failed call, if one failed."""
         if self.failed is not None:
@@ -77,8 +82,9 @@ class Outcome:
 
 class Plan:
     """The calls of one step; ``check``: the Real outputs tested for finiteness;
-    ``tap``: indices into ``check`` copied after every completed step into row
-    n - n_from of :attr:`taps` (at most ``rows`` steps per run call)."""
+    ``tap``: indices into ``check`` copied after every completed step into the next
+    free row of :attr:`taps` (``rows`` rows; :attr:`filled` of them hold steps not yet
+    handed on: the caller empties them, a run never writes more steps than are free)."""
 
     def __init__(self, calls: list[Call], check: np.ndarray | None,
                  tap: np.ndarray | None = None, rows: int = 1):
@@ -86,7 +92,14 @@ class Plan:
         self.check = check
         self.tap = np.zeros(0, np.intp) if tap is None else np.asarray(tap, np.intp)
         self.taps = np.zeros((rows, len(self.tap)))
+        self.filled = 0
         self._native = None
+
+    @property
+    def free(self) -> int:
+        """Steps a run may still tap before :attr:`taps` must be emptied (any number
+        without a tap)."""
+        return len(self.taps) - self.filled if len(self.tap) else 1 << 62
 
     def native_args(self) -> tuple:
         """The calls as the C structs of exchange.c with the other fixed arguments of
@@ -124,7 +137,7 @@ class _Op(Structure):
 
 def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
     """Steps ``n_from .. n_to - 1`` of ``plan``, each doStep at ``t0 + n*h``."""
-    check, tap, taps = plan.check, plan.tap, plan.taps
+    check, tap, taps, row = plan.check, plan.tap, plan.taps, plan.filled - n_from
     for n in range(n_from, n_to):
         t = t0 + n * h
         for call in plan.calls:
@@ -138,12 +151,18 @@ def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
                         call.values += call.offset
                 status = call.fn(call.component, call.vr, call.n, call.buffer)
             if status > 1:
-                return Outcome(n - n_from, call, status)
+                return _tapped(plan, Outcome(n - n_from, call, status))
         if check is not None and not np.isfinite(check).all():
-            return Outcome(n - n_from, nonfinite=True)
+            return _tapped(plan, Outcome(n - n_from, nonfinite=True))
         if len(tap):
-            taps[n - n_from] = check[tap]
-    return Outcome(n_to - n_from)
+            taps[row + n] = check[tap]
+    return _tapped(plan, Outcome(n_to - n_from))
+
+
+def _tapped(plan: Plan, outcome: Outcome) -> Outcome:
+    if len(plan.tap):
+        plan.filled += outcome.steps
+    return outcome
 
 
 def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
@@ -156,10 +175,11 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
     """
     ops, nops, check, ncheck, tap, ntap, taps, done, failed, status = plan.native_args()
     rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, tap, ntap,
-                                 taps, byref(done), byref(failed), byref(status))
+                                 taps + plan.filled * ntap * 8, byref(done), byref(failed),
+                                 byref(status))
     if rc == FAILED:
-        return Outcome(done.value, plan.calls[failed.value], status.value)
-    return Outcome(done.value, nonfinite=rc == NONFINITE)
+        return _tapped(plan, Outcome(done.value, plan.calls[failed.value], status.value))
+    return _tapped(plan, Outcome(done.value, nonfinite=rc == NONFINITE))
 
 
 def runner():

@@ -52,6 +52,7 @@ _KINDS = {
 _KIND_OF = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 _MESSAGES_KEPT = 50
 _STEPS_PER_CALL = 256   # steps per native call at most: signals are seen between calls
+_TAP_ROWS = 2048        # steps the step observers get at once (at most)
 
 
 def _interval(hook) -> int:
@@ -441,6 +442,7 @@ class Simulation:
         self._closed = False
         self._failed_during = ""
         self._step_observers: list = []
+        self._step_plan: Plan | None = None
         self.extracted: ExtractedFmus | None = None
         """Set before :meth:`initialize` to take the FMUs from (and leave them in) a cache."""
 
@@ -496,8 +498,11 @@ class Simulation:
         bad = self._nonfinite()
         if bad:
             return self._end(RunStatus.NONFINITE, f"non-finite value at t={t0!r}: {bad}")
-        real = self._y.get("Real", np.zeros(0))
-        self._deliver_steps(0, real[self._step_plan.tap][None, :])
+        plan = self._step_plan
+        if plan.tap.size:
+            plan.taps[0] = self._y["Real"][plan.tap]
+            plan.filled = 1
+        self._deliver_steps()
         for obs in self.observers:
             if not _sees_every_step(obs):
                 obs(self, 0, t0)
@@ -526,11 +531,15 @@ class Simulation:
                 for m, k in manipulators:
                     if n % k == 0:
                         m(self, n, t0 + n * h)
-                upto = min([target, n + _STEPS_PER_CALL] + [n - n % k + k for k in every])
-                done = self.runner(self._step_plan, t0, h, n, upto)
-                if done.steps and self._step_observers:
-                    self._deliver_steps(n + 1, self._step_plan.taps[:done.steps])
+                plan = self._step_plan
+                if not plan.free:
+                    self._deliver_steps()
+                upto = min([target, n + _STEPS_PER_CALL, n + plan.free]
+                           + [n - n % k + k for k in every])
+                done = self.runner(plan, t0, h, n, upto)
                 n = self.n = n + done.steps
+                if not done.ok:
+                    self._deliver_steps()
                 done.raise_failure()
                 if done.nonfinite:
                     return self._end(RunStatus.NONFINITE, f"non-finite value at "
@@ -540,6 +549,8 @@ class Simulation:
                         obs(self, n, t0 + n * h)
         except FmiCallError as exc:
             return self._fail(exc)
+        finally:
+            self._deliver_steps()
         return RunResult(RunStatus.OK, self.time, self.n)
 
     def run(self) -> RunResult:
@@ -639,7 +650,7 @@ class Simulation:
         else:                            # in order: newest outputs, step, read
             calls = [c for s in self._ordered for kind in (exchange.SET, exchange.STEP, exchange.GET)
                      for c in s.calls(kind)]
-        self._step_plan = Plan(calls, check, self._tap_columns(), _STEPS_PER_CALL)
+        self._step_plan = Plan(calls, check, self._tap_columns(), _TAP_ROWS)
         self._propagation = Plan(gets + sets, None)
         if self.runner is None:
             self.runner = exchange.runner()
@@ -662,10 +673,14 @@ class Simulation:
             self._step_observers.append((obs, np.array([union[m] for m in names], np.intp)))
         return np.array([self._out_index[m][1] for m in union], np.intp)
 
-    def _deliver_steps(self, n_first: int, rows: np.ndarray | None) -> None:
-        """Hand the tapped rows of steps ``n_first ...`` to the step observers."""
+    def _deliver_steps(self) -> None:
+        """Hand the tapped rows (the steps up to ``n``) to the step observers."""
+        plan = self._step_plan
+        if plan is None or not plan.filled:
+            return
+        rows, plan.filled = plan.taps[:plan.filled], 0
         for obs, columns in self._step_observers:
-            obs.on_steps(self, n_first, rows[:, columns])
+            obs.on_steps(self, self.n - len(rows) + 1, rows[:, columns])
 
     def _propagate(self) -> None:
         """Every output read, then every input set from them."""

@@ -306,7 +306,7 @@ def test_step_observers_see_every_step_whatever_the_hook_intervals(tiny_fmus, ru
     sizes = [len(v) for _, v in every.blocks]
     assert firsts[0] == 0 and sizes[0] == 1        # the initial values
     assert firsts == list(np.cumsum([0] + sizes[:-1]))   # contiguous, no step twice
-    assert sum(sizes) == 601 and max(sizes) <= 256
+    assert sum(sizes) == 601 and max(sizes) <= 2048
     rows = np.vstack([v for _, v in every.blocks])
     n = np.arange(601)
     assert np.array_equal(rows[:, 1], n ** 2)                          # src.y = n^2
@@ -320,3 +320,13 @@ def test_a_step_observer_of_a_non_output_is_refused(tiny_fmus):
     with pytest.raises(SimulationError, match="src.nope is not an exchanged Real output"):
         sim.initialize()
     sim.close()
+
+
+@pytest.mark.parametrize("fault", [{"discard_at": 0.5}, {"nan_at": 0.5}])
+def test_step_observers_get_every_step_up_to_a_failure(tiny_fmus, tmp_path, fault):
+    system, _ = faulty_system(tiny_fmus, tmp_path, **fault)
+    every = EveryStep(["src.y", "f.y"])
+    result = Simulation(system, 0.1, 1.0, observers=[every], **QUIET).run()
+    assert not result.ok and result.steps == 5
+    rows = np.vstack([v for _, v in every.blocks])
+    assert np.array_equal(rows[:, 0], np.arange(6) ** 2)        # t_0 .. t_5, none after
