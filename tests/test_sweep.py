@@ -56,6 +56,9 @@ def test_sweep_on_a_local_cluster_records_a_failed_run_and_goes_on(project_fmus,
         table = list(csv.DictReader(f))
     assert [t["status"] for t in table] == ["ok", "discard", "ok"]
     assert float(table[2]["param:plant.substeps"]) == 2
+    # the chattering columns, from every step (0.02 s: the window is its second half)
+    assert table[0]["voltage_verdict"] in ("calm", "settling", "limit cycle")
+    assert all(float(table[0][f"voltage_step_rms_V[{k}]"]) >= 0 for k in (1, 2, 3))
     assert sweep.error_figure(rows, tmp_path / "e.png").is_file()
 
 
