@@ -9,8 +9,8 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 * ``fmi``        our master, Jacobi, three FMUs, no observer;
 * ``fmi+rec``    the same with the CSV recorder at the CLI's default (every 1 ms);
 * ``fmi+cli``    the observers of ``puma-cosim run``: the recorder, the every-step metrics
-                 (cosim.metrics.TrackingMetrics) and the voltages' every-step envelope;
-* ``inproc``     the same closed loop stepped from ``components`` (cosim.reference.simulate);
+                 (cosim.study.metrics.TrackingMetrics) and the voltages' every-step envelope;
+* ``inproc``     the same closed loop stepped from ``components`` (cosim.study.reference.simulate);
                  its ``wall`` includes importing ``components`` and building the loop;
 * ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
 * ``floor``      one empty pythonfmu FMU (tests/tiny_fmus/affine.py) under our master:
@@ -60,8 +60,10 @@ def peak_rss_mb() -> float:
 def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
     t_start = time.perf_counter()
     if case in ("fmi", "fmi+rec", "fmi+cli", "floor", "fmi-pyloop", "fmi-fwd"):
-        from cosim import exchange, master, metrics, scenarios, ssp
-        from cosim.recorder import Recorder, StepEnvelope
+        from cosim.master import stepping as exchange, ssp
+        from cosim import master
+        from cosim.study import metrics, scenarios
+        from cosim.master.recorders import Recorder, StepEnvelope
 
         observers = []
         interval = max(1, round(1e-3 / step))
@@ -96,7 +98,7 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         import components.plant  # noqa: F401
         import components.trajectory  # noqa: F401
         loading = time.perf_counter() - t0
-        from cosim import reference
+        from cosim.study import reference
 
         t0 = time.perf_counter()
         lp = reference.loop("paper-a", "fuzzy")
@@ -129,8 +131,10 @@ def prepare(folder: Path) -> Path:
 
     from pythonfmu.builder import FmuBuilder
 
-    from cosim import build, scenarios, ssp
-    from cosim.native_shim import install_shim
+    from cosim.building import builder as build
+    from cosim.study import scenarios
+    from cosim.master import ssp
+    from cosim.building.shim import install_shim
 
     build.build_all(folder)
     (folder / "forwarded").mkdir()

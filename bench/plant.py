@@ -69,7 +69,7 @@ def fmu_step_us(h: float, steps: int = 2000, repeat: int = 7) -> float:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from cosim.build import build_fmu
+    from cosim.building.builder import build_fmu
 
     with tempfile.TemporaryDirectory() as tmp:
         fmu = build_fmu("PumaPlant", Path(tmp))

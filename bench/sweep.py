@@ -15,7 +15,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim import build, scenarios, sweep  # noqa: E402
+from cosim.building import builder as build  # noqa: E402
+from cosim.study import scenarios, sweep  # noqa: E402
 
 
 def main() -> None:

@@ -18,8 +18,8 @@ def tiny_fmus(tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def project_fmus(tmp_path_factory) -> dict[str, Path]:
-    """The project's four FMUs, built once per session by ``cosim.build.build_all``."""
-    from cosim.build import build_all
+    """The project's four FMUs, built once per session by ``cosim.building.builder.build_all``."""
+    from cosim.building.builder import build_all
 
     return build_all(tmp_path_factory.mktemp("project_fmus"))
 

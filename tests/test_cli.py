@@ -8,7 +8,7 @@ import zipfile
 import pytest
 
 from cosim import cli
-from cosim.recorder import read_results
+from cosim.master.recorders import read_results
 
 FIGURES = {"path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
            "scaling_joint3.png", "voltages.png"}

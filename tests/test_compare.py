@@ -1,10 +1,11 @@
-"""cosim.compare and ``puma-cosim compare``: the short version writes the tables."""
+"""cosim.study.compare and ``puma-cosim compare``: the short version writes the tables."""
 
 import json
 
 import numpy as np
 
-from cosim import cli, compare
+from cosim import cli
+from cosim.study import compare
 
 
 def test_compare_quick_writes_tables(tmp_path, capsys):

@@ -8,10 +8,11 @@ Hooks with an ``interval`` are called exactly on its multiples.
 import numpy as np
 import pytest
 
-from cosim import exchange, scenarios
+from cosim.master import stepping as exchange
+from cosim.study import scenarios
 from cosim.master import RunStatus, Simulation
-from cosim.recorder import MemoryRecorder
-from cosim.ssp import Connection, System
+from cosim.master.recorders import MemoryRecorder
+from cosim.master.ssp import Connection, System
 
 QUIET = dict(log=lambda *args: None)
 RUNNERS = (exchange.run_native, exchange.run_python)

@@ -1,7 +1,7 @@
 """The project's four FMUs in a plain C host, and the native shim's FMI call discipline.
 
 * ``tests/c_host/fmi2_host.c`` (compiled here) loads each FMU built by
-  ``cosim.build.build_all``, with an environment stripped of every Python hint,
+  ``cosim.building.builder.build_all``, with an environment stripped of every Python hint,
   sets a few inputs and parameters given on its command line, steps it and prints
   the outputs with ``%.17g``; fmpy, running the same FMU the same way in this
   process, must print the identical text.
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.scenarios import start_angles
+from cosim.study.scenarios import start_angles
 
 HERE = Path(__file__).parent
 HOST_SRC = HERE / "c_host" / "fmi2_host.c"
@@ -289,7 +289,7 @@ def shimmed_faulty(tmp_path_factory) -> Path:
     """tests/tiny_fmus/faulty.py (raises in doStep on request) with the native shim."""
     from pythonfmu.builder import FmuBuilder
 
-    from cosim.native_shim import install_shim
+    from cosim.building.shim import install_shim
 
     fmu = FmuBuilder.build_FMU(HERE / "tiny_fmus" / "faulty.py",
                                dest=tmp_path_factory.mktemp("faulty"))
@@ -353,11 +353,11 @@ def test_fmpy_teardown_after_a_fatal_error_does_not_crash(shimmed_faulty, tmp_pa
 
 @pytest.mark.parametrize("model", list(SETTINGS))
 def test_model_description_ranges(project_fmus, model):
-    """Every Integer has a real ``min``; the ranges of cosim.build.RANGES are declared and
+    """Every Integer has a real ``min``; the ranges of cosim.building.builder.RANGES are declared and
     every start value lies in its range (fmpy validate, checked in test_fmus.py, is silent)."""
     import fmpy
 
-    from cosim.build import RANGES
+    from cosim.building.builder import RANGES
 
     md = fmpy.read_model_description(str(project_fmus[model]))
     for v in md.modelVariables:

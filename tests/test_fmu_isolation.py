@@ -1,7 +1,7 @@
 """Several FMUs in one interpreter: what one FMU ships never shadows another's, nor the host's.
 
 pythonfmu puts every FMU's ``resources/`` first on the host's ``sys.path`` and the
-module cache is shared, so ``cosim.build`` vendors each FMU's helpers under a unique
+module cache is shared, so ``cosim.building.builder`` vendors each FMU's helpers under a unique
 package (``pumacosim_<model>_<digest>``) and the native shim drops modules of another
 extraction of the same FMU before each fmi2Instantiate (docs/native-hosts.md).
 """
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import build_isolated_fmu, rewrite_imports
-from cosim.scenarios import start_angles
+from cosim.building.builder import build_isolated_fmu, rewrite_imports
+from cosim.study.scenarios import start_angles
 
 HERE = Path(__file__).parent
 
@@ -245,7 +245,7 @@ def test_building_after_running_the_same_fmu_in_this_process(project_fmus, tmp_p
     modules (the builder instantiates the slave, which reads its rule table from disk)."""
     import fmpy
 
-    from cosim.build import build_fmu
+    from cosim.building.builder import build_fmu
 
     fmpy.simulate_fmu(str(project_fmus["FuzzyController"]), stop_time=2e-3, step_size=1e-3)
     rebuilt = build_fmu("FuzzyController", tmp_path)

@@ -17,7 +17,7 @@ from fmpy.validation import validate_fmu
 
 from components import controllers, integrators, kinematics, plant, trajectory
 from components.params import DHParams, PlantParams
-from cosim.scenarios import start_angles
+from cosim.study.scenarios import start_angles
 
 MODELS = ("PumaPlant", "FuzzyController", "PDController", "CircleTrajectory")
 V3 = lambda name: [f"{name}[{k}]" for k in (1, 2, 3)]  # noqa: E731

@@ -1,4 +1,4 @@
-"""cosim.fuzzy_design: the sampled loops against independent derivations, and the
+"""cosim.study.fuzzy_design: the sampled loops against independent derivations, and the
 scenario sets' values against the derivation."""
 import math
 
@@ -6,8 +6,8 @@ import control
 import numpy as np
 import pytest
 
-from cosim import fuzzy_design as fd
-from cosim import linearize, pd_design, scenarios
+from cosim.study import fuzzy_design as fd
+from cosim.study import linearize, pd_design, scenarios
 from components.fuzzy import TSFuzzySystem, default_rules
 
 CONSTANTS = linearize.joint_constants(linearize.circle_point(0.5))

@@ -1,4 +1,4 @@
-"""cosim.linearize: the linear plant about the circle against finite differences and by hand."""
+"""cosim.study.linearize: the linear plant about the circle against finite differences and by hand."""
 
 import control
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 
 from components import dynamics, kinematics, plant, trajectory
 from components.params import PlantParams
-from cosim import linearize
-from cosim.scenarios import start_angles
+from cosim.study import linearize
+from cosim.study.scenarios import start_angles
 
 P = PlantParams()
 

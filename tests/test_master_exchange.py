@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from cosim.master import RunStatus, Simulation, SimulationError, default_order
-from cosim.recorder import Recorder, read_results
-from cosim.ssp import Connection, System, write_ssp
+from cosim.master.recorders import Recorder, read_results
+from cosim.master.ssp import Connection, System, write_ssp
 
 QUIET = dict(log=lambda *args: None)
 
@@ -287,7 +287,7 @@ class EveryStep:
 
 @pytest.mark.parametrize("runner", ["native", "python"])
 def test_step_observers_see_every_step_whatever_the_hook_intervals(tiny_fmus, runner):
-    from cosim import exchange
+    from cosim.master import stepping as exchange
 
     class Sparse:
         interval = 7                     # the master runs the steps in between natively

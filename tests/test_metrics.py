@@ -1,11 +1,11 @@
-"""cosim.metrics: every-step tracking and chattering metrics against hand-made signals."""
+"""cosim.study.metrics: every-step tracking and chattering metrics against hand-made signals."""
 import math
 
 import numpy as np
 import pytest
 
-from cosim import metrics
-from cosim.recorder import structured
+from cosim.study import metrics
+from cosim.master.recorders import structured
 
 H = 1e-4
 

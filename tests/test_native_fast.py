@@ -17,9 +17,9 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.build import FMU_SOURCES, build_isolated_fmu
+from cosim.building.builder import FMU_SOURCES, build_isolated_fmu
 from cosim.master import fmi_callbacks
-from cosim.native_shim import install_shim
+from cosim.building.shim import install_shim
 
 HERE = Path(__file__).parent
 H = 0.01

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.native_shim import REAL_SUFFIX, build_facts, compile_shim, install_shim
+from cosim.building.shim import REAL_SUFFIX, build_facts, compile_shim, install_shim
 
 HERE = Path(__file__).parent
 SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"

@@ -1,4 +1,4 @@
-"""cosim.pd_design: the per-joint PD design, its margins by hand, the sampled-loop limits."""
+"""cosim.study.pd_design: the per-joint PD design, its margins by hand, the sampled-loop limits."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import brentq
 
 from components.controllers import PDControllerParams
-from cosim import pd_design
+from cosim.study import pd_design
 
 
 @pytest.fixture(scope="module")

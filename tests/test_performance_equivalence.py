@@ -2,7 +2,7 @@
 
 * an FMI run of paper-a (Jacobi, h = 1e-4 s) and of paper-b (Gauss-Seidel, h = 1e-3 s,
   through the disturbance pulse) under our master equals the closed loop stepped
-  in-process from ``components`` (``cosim.reference.simulate``), every exchanged sample,
+  in-process from ``components`` (``cosim.study.reference.simulate``), every exchanged sample,
   to 1e-12 (it is in fact bit-equal);
 * the slaves' batched ``get_real``/``set_real`` (``slave_support``) give what pythonfmu's
   per-variable loop gives, and fall back to it for anything outside their tables.
@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master, reference, scenarios
-from cosim.recorder import MemoryRecorder
+from cosim import master
+from cosim.study import reference, scenarios
+from cosim.master.recorders import MemoryRecorder
 
 ROOT = Path(__file__).resolve().parents[1]
 

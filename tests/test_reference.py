@@ -1,10 +1,10 @@
-"""cosim.reference: the in-process sampled loop equals the FMUs; the co-simulation converges
+"""cosim.study.reference: the in-process sampled loop equals the FMUs; the co-simulation converges
 to the monolithic reference at order about 1."""
 
 import numpy as np
 import pytest
 
-from cosim import compare, reference
+from cosim.study import compare, reference
 
 
 @pytest.mark.parametrize("algorithm,variant", [("jacobi", "calm"),

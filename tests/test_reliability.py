@@ -23,11 +23,14 @@ from hypothesis import strategies as st
 from components.kinematics import WorkspaceError, inverse_kinematics, shoulder_radius
 from components.params import DHParams
 from components.trajectory import CircleTrajectoryParams, reference
-from cosim import cli, workspace
-from cosim.locking import LockError, OutLock
+from cosim import cli
+import importlib
+main_module = importlib.import_module("cosim.cli.main")
+from cosim.study import workspace
+from cosim.cli.locking import LockError, OutLock
 from cosim.master import RunStatus, Simulation
-from cosim.recorder import Recorder, read_results
-from cosim.ssp import Connection, System, write_ssp
+from cosim.master.recorders import Recorder, read_results
+from cosim.master.ssp import Connection, System, write_ssp
 
 CLI = [sys.executable, "-m", "cosim.cli"]
 LONG = ["--step", "1e-3", "--stop", "1e5", "--output-interval", "1", "--no-figures"]
@@ -342,7 +345,7 @@ def test_unwritable_out_is_one_line(chain_ssp, tmp_path, capsys):
 
 def test_failed_json_write_leaves_the_previous_file_and_no_part(tmp_path, monkeypatch):
     target = tmp_path / "summary.json"
-    cli._write_json(target, {"version": 1})
+    main_module._write_json(target, {"version": 1})
 
     def half_then_fail(self, text, *args, **kwargs):
         with open(self, "w") as f:
@@ -351,7 +354,7 @@ def test_failed_json_write_leaves_the_previous_file_and_no_part(tmp_path, monkey
 
     monkeypatch.setattr(Path, "write_text", half_then_fail)
     with pytest.raises(OSError):
-        cli._write_json(target, {"version": 2, "pad": "x" * 1000})
+        main_module._write_json(target, {"version": 2, "pad": "x" * 1000})
     monkeypatch.undo()
     assert json.loads(target.read_text()) == {"version": 1}
     assert list(tmp_path.iterdir()) == [target]
@@ -362,7 +365,7 @@ import sys
 from pathlib import Path
 kind, target = sys.argv[1], Path(sys.argv[2])
 if kind == "json":
-    from cosim.cli import _write_json
+    from cosim.cli.main import _write_json
     n = 0
     while True:
         n += 1
@@ -370,7 +373,7 @@ if kind == "json":
         print(n, flush=True)
 else:
     import matplotlib.pyplot as plt
-    from cosim.plots import _save
+    from cosim.study.plots import _save
     n = 0
     while True:
         n += 1

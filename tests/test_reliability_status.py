@@ -26,8 +26,8 @@ from pathlib import Path
 import pytest
 
 from cosim.master import RunStatus, Simulation
-from cosim.recorder import Recorder, read_results
-from cosim.ssp import Connection, System, write_ssp
+from cosim.master.recorders import Recorder, read_results
+from cosim.master.ssp import Connection, System, write_ssp
 
 FAULT = Path(__file__).parent / "fault_fmus"
 STATUS = {"discard": 2, "error": 3, "fatal": 4}

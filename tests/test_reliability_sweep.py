@@ -1,14 +1,14 @@
 """A sweep where some runs fail (issue 8, case 8): the others finish; the failed runs
 are listed in sweep.csv with their status and error message.
 
-Uses the public functions of ``cosim.sweep`` run by run (``run_one``, as each Dask worker
+Uses the public functions of ``cosim.study.sweep`` run by run (``run_one``, as each Dask worker
 does), so no cluster is started here; tests/test_sweep.py runs ``execute`` on a local
 cluster with one failing run.
 """
 import csv
 from pathlib import Path
 
-from cosim import sweep
+from cosim.study import sweep
 
 
 def test_failed_runs_do_not_stop_the_others_and_are_listed_with_their_errors(
@@ -47,7 +47,7 @@ def test_a_sweep_refuses_an_out_folder_in_use(tmp_path, capsys):
     import os
 
     from cosim import cli
-    from cosim.locking import OutLock
+    from cosim.cli.locking import OutLock
 
     with OutLock(tmp_path / "busy"):
         code = cli.main(["sweep", "paper-a", "--grid", "controller.rate=0,5",

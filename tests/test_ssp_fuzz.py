@@ -30,10 +30,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-import cosim.master as master
+import cosim.master.execution as master
 from cosim.master import Simulation, SimulationError, default_order, order_notes
-from cosim.ssp import NS_SSC, NS_SSD, NS_SSV, SSD_NAME, SspError, read_ssp
-from cosim.validate import read_model_descriptions, validate
+from cosim.master.ssp import NS_SSC, NS_SSD, NS_SSV, SSD_NAME, SspError, read_ssp
+from cosim.master.validate import read_model_descriptions, validate
 
 MODELS = ("Counter", "Affine", "Faulty")
 NAMES = ("src", "A", "B", "C", "a.b", "", "src ", "A\nB")

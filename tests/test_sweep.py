@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import sweep
+from cosim.study import sweep
 
 
 def test_grid_and_monte_carlo_cross_and_are_reproducible():

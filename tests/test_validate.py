@@ -2,8 +2,8 @@
 import pytest
 
 from cosim.master import Simulation, SimulationError
-from cosim.ssp import Connection, System
-from cosim.validate import ERROR, WARNING, validate
+from cosim.master.ssp import Connection, System
+from cosim.master.validate import ERROR, WARNING, validate
 
 
 def test_a_valid_chain_has_no_errors_and_no_warnings(tiny_fmus):

@@ -1,4 +1,4 @@
-"""Check a :class:`~cosim.ssp.System` against its FMUs' model descriptions, reporting every problem."""
+"""Check a :class:`~cosim.master.ssp.System` against its FMUs' model descriptions, reporting every problem."""
 from __future__ import annotations
 
 import difflib
@@ -6,7 +6,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-from cosim.ssp import SspError, System, Value
+from cosim.master.ssp import SspError, System, Value
 
 ERROR = "error"
 WARNING = "warning"

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import cache
-from cosim.fmi_errors import FmiCallError
+from cosim.master.fmi import FmiCallError
 
 SET, STEP, GET = 0, 1, 2
 DONE, FAILED, NONFINITE = 0, 1, 2

@@ -9,7 +9,7 @@ at ``t_{n+1}`` when its source steps earlier in the order, else at ``t_n``.
 Roles: the algorithm steps; observers ``f(sim, n, t)`` only read (called after
 initialization with n = 0 and after every step, or every ``interval``-th); manipulators
 ``f(sim, n, t)`` only write (called before the step from ``t_n``; they may set parameters
-and unconnected inputs). The FMI calls of a step are a plan (``cosim.exchange``) that
+and unconnected inputs). The FMI calls of a step are a plan (``cosim.master.stepping``) that
 compiled C repeats between hook calls.
 """
 from __future__ import annotations
@@ -32,11 +32,11 @@ from fmpy import calloc, extract, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from cosim import exchange
-from cosim.exchange import Call, Plan
-from cosim.fmi_errors import FmiCallError, FmiStatus
-from cosim.ssp import System, Value
-from cosim.validate import ERROR, read_model_descriptions, validate
+from cosim.master import stepping as exchange
+from cosim.master.stepping import Call, Plan
+from cosim.master.fmi import FmiCallError, FmiStatus
+from cosim.master.ssp import System, Value
+from cosim.master.validate import ERROR, read_model_descriptions, validate
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 Hook = Callable[["Simulation", int, float], None]
@@ -261,7 +261,7 @@ def extract_for_here(fmu) -> str:
 
 
 class ExtractedFmus:
-    """FMU archives extracted once and kept, for runs that reuse them (``cosim.sweep``).
+    """FMU archives extracted once and kept, for runs that reuse them (``cosim.study.sweep``).
 
     A :class:`Simulation` whose ``extracted`` is set takes its unzip folders from here
     and does not delete them on close; the FMUs' Python modules, imported by the first

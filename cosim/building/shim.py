@@ -128,7 +128,7 @@ def _model_identity(zf: zipfile.ZipFile) -> tuple[str, str]:
 
 def fast_module_of(names: list[str]) -> str | None:
     """``<package>.slave_support`` if the FMU (file ``names``) ships exactly one vendored
-    ``resources/<package>/slave_support.py`` (cosim.build), else None."""
+    ``resources/<package>/slave_support.py`` (cosim.building.builder), else None."""
     found = [n.split("/")[1] for n in names
              if re.fullmatch(r"resources/pumacosim_\w+/slave_support\.py", n)]
     return f"{found[0]}.slave_support" if len(found) == 1 else None

@@ -34,9 +34,9 @@ from xml.etree import ElementTree as ET
 
 from pythonfmu.builder import FmuBuilder
 
-from .native_shim import install_shim
+from cosim.building.shim import install_shim
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 FMU_SOURCES = ROOT / "fmu_src"
 COMPONENTS = ROOT / "components"
 
@@ -207,7 +207,7 @@ def stage_isolated(script: Path, helpers: Iterable[Path], model: str, tmp: Path
     root = Path(tmp) / package
     root.mkdir(parents=True)
     (root / "__init__.py").write_text(
-        f'"""Helpers of the {model} FMU, vendored by cosim.build under a unique name."""\n')
+        f'"""Helpers of the {model} FMU, vendored by cosim.building.builder under a unique name."""\n')
     for helper in helpers:
         if helper.is_dir():
             shutil.copytree(helper, root / helper.name,
@@ -343,8 +343,8 @@ def source_digest() -> str:
 
     digest = hashlib.sha256(pythonfmu.__version__.encode())
     for path in sorted([*COMPONENTS.rglob("*.py"), *COMPONENTS.rglob("*.json"),
-                        *FMU_SOURCES.glob("*.py"), *(ROOT / "cosim" / "native").glob("*.c"),
-                        Path(__file__), ROOT / "cosim" / "native_shim.py"]):
+                        *FMU_SOURCES.glob("*.py"), *(Path(__file__).parent / "native").glob("*.c"),
+                        Path(__file__), Path(__file__).with_name("shim.py")]):
         digest.update(str(path.relative_to(ROOT)).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
@@ -356,7 +356,7 @@ def cached_fmus(cache_dir: Path | None = None) -> Path:
     The cache lives in :func:`cosim.cache.root` (or ``cache_dir``), one sub-folder
     per :func:`source_digest`, so an edited source never runs stale.
     """
-    from . import cache
+    from cosim import cache
 
     root = Path(cache_dir) if cache_dir else cache.root()
     folder = root / f"fmus-{source_digest()}"

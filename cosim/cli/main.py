@@ -108,7 +108,7 @@ def parse_set(items: list[str]) -> dict[str, float | int | bool | str]:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from .scenarios import CONTROLLERS, DEFAULT_VARIANT, SCENARIOS, VARIANTS
+    from cosim.study.scenarios import CONTROLLERS, DEFAULT_VARIANT, SCENARIOS, VARIANTS
 
     parser = _Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -211,7 +211,9 @@ def make_parser() -> argparse.ArgumentParser:
 # --------------------------------------------------------------------------- commands
 def _load_system(args):
     """The system to run, its display name and the controller (None for a file)."""
-    from . import build, scenarios, ssp
+    from cosim.building import builder as build
+    from cosim.study import scenarios
+    from cosim.master import ssp
 
     if args.system in scenarios.SCENARIOS:
         controller = args.controller or "fuzzy"
@@ -282,8 +284,10 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def cmd_run(args) -> int:
-    from . import master, ssp, workspace
-    from .locking import LockError, OutLock
+    from cosim import master
+    from cosim.master import ssp
+    from cosim.study import workspace
+    from cosim.cli.locking import LockError, OutLock
 
     system, name, controller = _load_system(args)
     overrides = parse_set(args.set)
@@ -317,7 +321,7 @@ def cmd_run(args) -> int:
 
 
 _FIGURE_NAMES = ("path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
-                 "scaling_joint3.png", "voltages.png")  # cosim.plots.write_figures
+                 "scaling_joint3.png", "voltages.png")  # cosim.study.plots.write_figures
 
 
 def _clear_previous_results(out: Path) -> None:
@@ -380,8 +384,9 @@ class _StopRequest:
 
 
 def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
-    from . import metrics, plots, recorder
-    from .scenarios import DEFAULT_VARIANT, VARIANTS
+    from cosim.study import metrics, plots
+    from cosim.master import recorders as recorder
+    from cosim.study.scenarios import DEFAULT_VARIANT, VARIANTS
 
     interval = args.output_interval or max(1, round(1e-3 / sim.step))
     stop_request = _StopRequest(interval)
@@ -448,7 +453,9 @@ def _run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
 
 
 def cmd_build(args) -> int:
-    from . import build, scenarios, ssp
+    from cosim.building import builder as build
+    from cosim.study import scenarios
+    from cosim.master import ssp
 
     fmus = build.build_all(args.out)
     for path in fmus.values():
@@ -460,7 +467,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from . import ssp, validate
+    from cosim.master import ssp, validate
 
     if not args.file.is_file():
         raise UsageError(f"{args.file}: no such file")
@@ -480,13 +487,14 @@ def cmd_validate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from . import build, scenarios
-    from .sweep import SweepError, run_sweep
+    from cosim.building import builder as build
+    from cosim.study import scenarios
+    from cosim.study.sweep import SweepError, run_sweep
 
     if args.system not in scenarios.SCENARIOS:
         raise UsageError(f"unknown scenario '{args.system}' (built-in: "
                          f"{', '.join(scenarios.SCENARIOS)})")
-    from .locking import LockError, OutLock
+    from cosim.cli.locking import LockError, OutLock
 
     out = args.out or Path("results") / f"sweep-{args.system}"  # as run_sweep's default
     try:
@@ -503,7 +511,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_fuzzy_figures(args) -> int:
-    from .fuzzy_figures import write_fuzzy_figures
+    from cosim.study.fuzzy_figures import write_fuzzy_figures
 
     for path in write_fuzzy_figures(args.out):
         print(path)
@@ -511,7 +519,7 @@ def cmd_fuzzy_figures(args) -> int:
 
 
 def cmd_design_pd(args) -> int:
-    from . import pd_design
+    from cosim.study import pd_design
 
     text, _ = pd_design.run(args.out, zeta=args.zeta, h=args.step,
                             figures=not args.no_figures)
@@ -521,7 +529,7 @@ def cmd_design_pd(args) -> int:
 
 
 def cmd_design_fuzzy(args) -> int:
-    from . import fuzzy_design
+    from cosim.study import fuzzy_design
 
     design = fuzzy_design.design()
     text = fuzzy_design.report(design)
@@ -540,7 +548,7 @@ def cmd_design_fuzzy(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from . import compare
+    from cosim.study import compare
 
     variants = tuple(v.strip() for v in args.variants.split(",")) if args.variants else None
     if args.docs and args.quick:

@@ -17,7 +17,7 @@ A run that fails (an FMU error, a non-finite value, an invalid parameter) is rec
 with its status and message; the sweep goes on.
 
 Outputs in ``--out``: ``sweep.csv`` (one row per run: index, parameters, status,
-message, wall time and the tracking metrics of :mod:`cosim.metrics`),
+message, wall time and the tracking metrics of :mod:`cosim.study.metrics`),
 ``sweep.json`` (the spec and a summary) and ``error_distribution.png``.
 """
 from __future__ import annotations
@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from .scenarios import DEFAULT_VARIANT
+from cosim.study.scenarios import DEFAULT_VARIANT
 
 PSEUDO = ("step", "stop")           # run settings that --grid/--uniform may vary
 METRICS = ("rms_error_m", "max_error_m", "steady_state_max_error_m",
@@ -157,7 +157,7 @@ _WORKER: dict = {}      # per worker process: the extracted FMUs, built once
 
 
 def _extracted():
-    from .master import ExtractedFmus
+    from cosim.master import ExtractedFmus
 
     cache = _WORKER.get("extracted")
     if cache is None:
@@ -167,7 +167,8 @@ def _extracted():
 
 def run_one(run: Run, fmu_dir: str) -> dict:
     """Execute one run; a row for the CSV. Never raises for a failed run."""
-    from . import master, metrics, scenarios
+    from cosim import master
+    from cosim.study import metrics, scenarios
 
     row = {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()},
            "status": "", "message": "", "steps": 0, "wall_time_s": math.nan,
