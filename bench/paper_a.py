@@ -63,10 +63,10 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         from cosim.master import stepping as exchange, ssp
         from cosim import master
         from cosim.study import metrics, scenarios
-        from cosim.master.recorders import Recorder, StepEnvelope
+        from cosim.master.recorders import Recorder, StepEnvelope, interval_for
 
         observers = []
-        interval = max(1, round(1e-3 / step))
+        interval = interval_for(step)
         if case in ("fmi+rec", "fmi+cli"):
             observers = [Recorder(Path(out) / "results.csv", interval=interval)]
         if case == "fmi+cli":

@@ -3,6 +3,8 @@ from pathlib import Path
 
 import pytest
 
+from fmu_driver import Instance
+
 TINY = Path(__file__).parent / "tiny_fmus"
 
 
@@ -22,52 +24,6 @@ def project_fmus(tmp_path_factory) -> dict[str, Path]:
     from cosim.building.builder import build_all
 
     return build_all(tmp_path_factory.mktemp("project_fmus"))
-
-
-class Instance:
-    """One FMU instance driven directly through fmpy, its log messages collected."""
-
-    def __init__(self, fmu: Path, name: str = "inst"):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-
-        from cosim.master import fmi_callbacks
-
-        self.md = read_model_description(str(fmu))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.type = {v.name: v.type for v in self.md.modelVariables}
-        self.log: list[tuple[str, str]] = []
-        self.callbacks = fmi_callbacks(lambda inst, status, cat, text:
-                                       self.log.append((status, text)))
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu)),
-                               modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName=name)
-        self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
-
-    def start(self, start_values: dict[str, float] | None = None, t0: float = 0.0):
-        self.slave.setupExperiment(startTime=t0)
-        self.slave.enterInitializationMode()
-        self.set(start_values or {})
-        self.slave.exitInitializationMode()
-        return self
-
-    def set(self, values: dict[str, float]) -> None:
-        reals = {k: v for k, v in values.items() if self.type[k] == "Real"}
-        integers = {k: v for k, v in values.items() if self.type[k] == "Integer"}
-        booleans = {k: v for k, v in values.items() if self.type[k] == "Boolean"}
-        if booleans:
-            self.slave.setBoolean([self.vr[k] for k in booleans], list(booleans.values()))
-        if reals:
-            self.slave.setReal([self.vr[k] for k in reals], list(reals.values()))
-        if integers:
-            self.slave.setInteger([self.vr[k] for k in integers], list(integers.values()))
-
-    def get(self, names: list[str]) -> list[float]:
-        return self.slave.getReal([self.vr[k] for k in names])
-
-    def close(self) -> None:
-        self.slave.terminate()
-        self.slave.freeInstance()
 
 
 @pytest.fixture

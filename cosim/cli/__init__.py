@@ -1,4 +1,5 @@
-"""``puma-cosim``, the command line: one module per command group (docs/user-guide.md)."""
-from cosim.cli.main import EXIT_USAGE, main, make_parser
+"""``puma-cosim``, the command line (docs/user-guide.md)."""
+from cosim.cli.common import EXIT_USAGE
+from cosim.cli.main import main, make_parser
 
 __all__ = ["EXIT_USAGE", "main", "make_parser"]

@@ -16,10 +16,12 @@ import fcntl
 import os
 from pathlib import Path
 
+from cosim.errors import CosimError
+
 LOCK_NAME = ".lock"
 
 
-class LockError(RuntimeError):
+class LockError(CosimError):
     """The folder is in use by another live run; the message names it and the owner's PID."""
 
 
@@ -95,3 +97,15 @@ class OutLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def lock_out(folder: Path) -> OutLock:
+    """``folder`` locked for one command (acquired), or a one-line UsageError saying why not."""
+    from cosim.cli.common import UsageError
+
+    try:
+        return OutLock(folder).acquire()
+    except LockError as error:
+        raise UsageError(str(error)) from None
+    except OSError as error:
+        raise UsageError(f"--out {folder}: {error.strerror or error}") from None

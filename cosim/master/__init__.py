@@ -6,17 +6,24 @@ Roles, one module each (docs/architecture.md):
   its SSP 1.0 files;
 * ``validate``: every problem of a system against its FMUs' model descriptions;
 * ``ordering``: the Gauss-Seidel order and what it means for feedback cycles;
-* ``fmi``: the FMI layer (statuses, errors, callbacks, one FMU instance);
-* ``wiring``: the typed exchange tables (output arrays, input links);
+* ``fmi_rules``: the FMI 2.0 calling rules, shared with the project's FMUs;
+* ``fmi``: the FMI layer (statuses, errors, callbacks, one FMU instance, backends);
+* ``wiring``: the typed exchange tables (output arrays, input reads and writes);
 * ``algorithms``: Jacobi and Gauss-Seidel, each the plan of one step's FMI calls;
 * ``stepping``: that plan repeated, in compiled C or in Python;
-* ``hooks``: the observer, step-observer and manipulator protocols;
+* ``hooks``: the observer, step-observer and manipulator roles;
 * ``recorders``: observers that write or keep results;
-* ``execution``: :class:`Simulation`, the lifecycle, hooks and failure policy.
+* ``execution``: :class:`Simulation`, the lifecycle, hooks, failure policy, stop requests.
 """
-from cosim.master.execution import (ExtractedFmus, RunResult, RunStatus, Simulation,
-                                    SimulationError, default_order, fmi_callbacks,
-                                    order_notes, print_log, steps_between)
+from cosim.master.execution import (RunResult, RunStatus, Simulation, SimulationError,
+                                    steps_between)
+from cosim.master.fmi import (FmiCallError, FmiStatus, FmuFileError, FmuFiles, fmi_callbacks,
+                              print_log)
+from cosim.master.hooks import Manipulator, Observer, StepObserver
+from cosim.master.ordering import default_order, order_notes
+from cosim.master.system import Connection, DefaultExperiment, System
 
-__all__ = ["ExtractedFmus", "RunResult", "RunStatus", "Simulation", "SimulationError",
-           "default_order", "fmi_callbacks", "order_notes", "print_log", "steps_between"]
+__all__ = ["Connection", "DefaultExperiment", "FmiCallError", "FmiStatus", "FmuFileError",
+           "FmuFiles", "Manipulator", "Observer", "RunResult", "RunStatus", "Simulation",
+           "SimulationError", "StepObserver", "System", "default_order", "fmi_callbacks",
+           "order_notes", "print_log", "steps_between"]

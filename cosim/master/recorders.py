@@ -9,15 +9,25 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import time as _time
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from cosim.files import write_atomic
+from cosim.master.hooks import Observer, StepObserver
 
-class Recorder:
+RECORD_PERIOD = 1e-3
+"""s: the default spacing of recorded rows (every 1 ms of simulated time)."""
+
+
+def interval_for(step: float, period: float = RECORD_PERIOD) -> int:
+    """Steps of ``step`` [s] between rows ``period`` [s] apart (at least 1)."""
+    return max(1, round(period / step))
+
+
+class Recorder(Observer):
     """Observer writing every ``interval``-th communication point (n = 0 included) to CSV.
 
     Parameters
@@ -48,7 +58,7 @@ class Recorder:
         """The units sidecar, ``<stem>.units.json`` beside the CSV."""
         return self.path.with_name(self.path.stem + ".units.json")
 
-    def __call__(self, sim, n: int, t: float) -> None:
+    def observe(self, sim, n: int, t: float) -> None:
         if self._file is None:
             self._open(sim)
         if n % self.interval:
@@ -65,9 +75,7 @@ class Recorder:
         self._read = sim.reader(names)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         units = {"time": "s", **{name: sim.unit(name) for name in names}}
-        part = self.units_path.with_name(self.units_path.name + ".part")
-        part.write_text(json.dumps(units, indent=1) + "\n")
-        os.replace(part, self.units_path)  # whole file or none, like summary.json
+        write_atomic(self.units_path, json.dumps(units, indent=1) + "\n")
         self._file = open(self.path, "w", newline="\n")
         self._file.write(",".join(["time", *names]) + "\n")
         self.flush()
@@ -114,8 +122,9 @@ def structured(names: Sequence[str], rows) -> np.ndarray:
     return out
 
 
-class MemoryRecorder:
-    """Observer keeping every ``interval``-th communication point in memory.
+class MemoryRecorder(Observer):
+    """Observer keeping every ``interval``-th communication point in memory (default:
+    every :data:`RECORD_PERIOD` of simulated time).
 
     ``variables`` not exchanged by the system are skipped; :meth:`table` gives the
     samples as :func:`read_results` would (``time`` first).
@@ -128,13 +137,13 @@ class MemoryRecorder:
         self.rows: list[tuple] = []
         self._read = None
 
-    def __call__(self, sim, n: int, t: float) -> None:
+    def observe(self, sim, n: int, t: float) -> None:
         if self._read is None:
             exchanged = sim.output_names
             self.names = (exchanged if self.variables is None
                           else [v for v in self.variables if v in set(exchanged)])
             self._read = sim.reader(self.names)
-            self.interval = self.interval or max(1, round(1e-3 / sim.step))
+            self.interval = self.interval or interval_for(sim.step)
         if n % self.interval == 0:
             self.rows.append((t, *self._read().tolist()))
 
@@ -142,7 +151,7 @@ class MemoryRecorder:
         return structured(["time", *self.names], self.rows)
 
 
-class StepEnvelope:
+class StepEnvelope(StepObserver):
     """Step observer: the least and largest value of ``variables`` between recorded rows.
 
     Row b (time ``start + b * interval * step``) gets the extremes over the steps

@@ -1,6 +1,6 @@
 """SSP 1.0 system descriptions: read and write ``.ssp`` archives (``SystemStructure.ssd``).
 
-The in-memory model is :class:`System`: named FMU instances, connections between their
+The in-memory model is :class:`cosim.master.system.System`: named FMU instances, connections between their
 variables, start values per instance and the default experiment. Supported subset of
 SSP 1.0: one flat ``ssd:System`` of FMU components, connections between component
 connectors (optionally with ``ssc:LinearTransformation``), inline or ``source``-referenced
@@ -9,16 +9,16 @@ systems, system-level connectors, parameter mappings) is rejected with :class:`S
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import tempfile
 import zipfile
 import zlib
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Union
 
 from lxml import etree
+
+from cosim.errors import CosimError, one_line
+from cosim.master.system import Connection, DefaultExperiment, System, Value
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -28,86 +28,18 @@ OSP_ANNOTATION = "com.opensimulationplatform"
 SSD_NAME = "SystemStructure.ssd"
 FMU_MIME = "application/x-fmu-sharedlibrary"
 
-Value = Union[float, int, bool, str]
 _SSD, _SSC, _SSV, _OSP = (f"{{{ns}}}" for ns in (NS_SSD, NS_SSC, NS_SSV, NS_OSP))
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 
 
-class SspError(ValueError):
+class SspError(CosimError, ValueError):
     """A system description that cannot be read or written; the message names file and element.
 
     The message is always one line: line breaks taken from the file are shown as ``\\n``.
     """
 
     def __init__(self, message: str):
-        super().__init__(str(message).replace("\r", "\\r").replace("\n", "\\n"))
-
-
-@dataclass(frozen=True)
-class Connection:
-    """``start_element.start_connector`` (an output) drives ``end_element.end_connector``.
-
-    The input receives ``factor * output + offset`` (SSP linear transformation; Real only).
-    """
-
-    start_element: str
-    start_connector: str
-    end_element: str
-    end_connector: str
-    factor: float = 1.0
-    offset: float = 0.0
-
-    @property
-    def source(self) -> str:
-        """``instance.variable`` of the driving output."""
-        return f"{self.start_element}.{self.start_connector}"
-
-    @property
-    def target(self) -> str:
-        """``instance.variable`` of the driven input."""
-        return f"{self.end_element}.{self.end_connector}"
-
-    def __str__(self) -> str:
-        return f"{self.source} -> {self.target}"
-
-
-@dataclass(frozen=True)
-class DefaultExperiment:
-    """Start and stop time [s]; ``step`` [s] is the OSP fixed-step annotation, if any."""
-
-    start: float = 0.0
-    stop: float | None = None
-    step: float | None = None
-
-
-@dataclass(frozen=True)
-class System:
-    """A co-simulation system.
-
-    Parameters
-    ----------
-    components : mapping of instance name to FMU file path, in description order
-    connections : output-to-input connections
-    parameters : start values per instance, ``{instance: {variable: value}}``
-    default_experiment : start/stop time and optional step
-    name : system name written to the SSD
-    """
-
-    components: Mapping[str, Path]
-    connections: tuple[Connection, ...] = ()
-    parameters: Mapping[str, Mapping[str, Value]] = field(default_factory=dict)
-    default_experiment: DefaultExperiment = DefaultExperiment()
-    name: str = "system"
-
-    def __post_init__(self):
-        setter = object.__setattr__  # frozen: normalise once, then never mutate
-        setter(self, "components", {k: Path(v) for k, v in self.components.items()})
-        setter(self, "connections", tuple(self.connections))
-        setter(self, "parameters", {k: dict(v) for k, v in self.parameters.items()})
-
-    def replace(self, **changes) -> "System":
-        """A copy with the given fields replaced."""
-        return dataclasses.replace(self, **changes)
+        super().__init__(one_line(message))
 
 
 # ----------------------------------------------------------------------------- reading

@@ -6,7 +6,9 @@ from collections import defaultdict
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-from cosim.master.ssp import SspError, System, Value
+from cosim.errors import one_line
+from cosim.master.fmi import Backend, FmuFiles, FmuFileError
+from cosim.master.system import System, Value
 
 ERROR = "error"
 WARNING = "warning"
@@ -22,32 +24,26 @@ class Problem:
     message: str
 
     def __str__(self) -> str:  # one line, even for names with line breaks
-        text = self.message.replace("\r", "\\r").replace("\n", "\\n")
-        return f"{self.severity}: {text}"
+        return f"{self.severity}: {one_line(self.message)}"
 
 
-def read_model_descriptions(system: System) -> dict:
-    """``{instance: fmpy ModelDescription}``; each FMU file is read once.
+def read_model_descriptions(system: System, backend: Backend | None = None) -> dict:
+    """``{instance: fmpy ModelDescription}`` from ``backend`` (default: the FMU files);
+    each FMU file is read once.
 
     Raises
     ------
-    SspError
+    FmuFileError
         an FMU file is missing, not a zip, or has no readable modelDescription.xml
         (the message names the instance and the file).
     """
-    from fmpy import read_model_description
-
-    cache: dict = {}
+    backend = backend or FmuFiles()
     out = {}
     for name, fmu in system.components.items():
-        if fmu not in cache:
-            try:
-                cache[fmu] = read_model_description(str(fmu))
-            except Exception as exc:  # fmpy raises bare Exception, zipfile, lxml errors
-                reason = " ".join(str(exc).split()) or type(exc).__name__
-                raise SspError(f"instance '{name}': {fmu} is not a readable FMU "
-                               f"({reason})") from None
-        out[name] = cache[fmu]
+        try:
+            out[name] = backend.model_description(fmu)
+        except FmuFileError as error:
+            raise FmuFileError(f"instance '{name}': {error}") from None
     return out
 
 

@@ -81,10 +81,10 @@ _FMU_DIR: list[Path] = []
 def fmu_dir() -> Path:
     """The built FMUs, resolved once per process (a concurrent edit of the sources must
     not rebuild them in the middle of a comparison)."""
-    from cosim.building import builder as build
+    from cosim.building.builder import cached_fmus
 
     if not _FMU_DIR:
-        _FMU_DIR.append(build.cached_fmus())
+        _FMU_DIR.append(cached_fmus())
     return _FMU_DIR[0]
 
 
@@ -97,21 +97,20 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
 
     With ``out`` the samples are also written to ``out/results.csv``.
     """
-    from cosim import master
-    from cosim.master import recorders as recorder
+    from cosim.master import Simulation
+    from cosim.master.recorders import MemoryRecorder, Recorder, StepEnvelope, interval_for
 
     spec = scenarios.scenario(scenario, controller, variant)
     system = scenarios.system(spec, fmu_dir())
-    interval = max(1, round(interval_s / step))
-    memory = recorder.MemoryRecorder(interval=interval)
+    interval = interval_for(step, interval_s)
+    memory = MemoryRecorder(interval=interval)
     tracking = metrics.TrackingMetrics()
-    envelope = recorder.StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
-    sim = master.Simulation(system, step=step, stop=stop, algorithm=algorithm,
-                            log=_quiet)
+    envelope = StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
+    sim = Simulation(system, step=step, stop=stop, algorithm=algorithm, log=_quiet)
     sim.observers += (memory, tracking, envelope)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        sim.observers += (recorder.Recorder(out / "results.csv", interval=interval),)
+        sim.observers += (Recorder(out / "results.csv", interval=interval),)
     started = time.perf_counter()
     try:
         result = sim.run()

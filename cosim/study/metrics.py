@@ -35,6 +35,8 @@ from typing import Sequence
 
 import numpy as np
 
+from cosim.master import StepObserver
+
 AXES = (1, 2, 3)
 STEADY_STATE_WINDOW = 0.5   # s, the last part of the run that counts as steady state
 CALM_STEP_V = 0.05          # V, RMS step-to-step voltage change of a calm loop
@@ -53,7 +55,7 @@ def _names(pattern: str) -> list[str]:
     return [pattern.format(k) for k in AXES]
 
 
-class TrackingMetrics:
+class TrackingMetrics(StepObserver):
     """Step observer accumulating the metrics of the module docstring.
 
     Parameters

@@ -13,7 +13,6 @@ half-written PNG.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -22,14 +21,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from cosim.files import replacing  # noqa: E402
 from cosim.study.metrics import AXES, task_space_error  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(path.name + ".part")
-    fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with replacing(path) as part:
+            fig.savefig(part, dpi=120, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -45,7 +45,7 @@ from components.kinematics import jacobian
 from components.task_space import apply, inverse_map
 
 from cosim.study import scenarios
-from cosim.master.recorders import structured
+from cosim.master.recorders import interval_for, structured
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max", "A2_ratio")
@@ -209,7 +209,7 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     h = float(step if step is not None else lp.step)
     t_stop = float(stop if stop is not None else lp.stop)
     n_steps = int(round(t_stop / h))
-    interval = interval or max(1, round(1e-3 / h))
+    interval = interval or interval_for(h)
     pp, tp = lp.plant, lp.trajectory
     ctrl = lp.make_controller()
     with_scale = isinstance(lp.controller, controllers.FuzzyControllerParams)

@@ -11,7 +11,7 @@ step or stop time (the pseudo-parameters ``step`` and ``stop``). The spec:
 
 Runs are executed on a Dask cluster: by default a local cluster of ``--workers``
 worker processes (one thread each); ``--scheduler ADDRESS`` uses an existing cluster.
-Every worker process extracts each FMU once (:class:`cosim.master.ExtractedFmus`) and
+Every worker process extracts each FMU once (:class:`cosim.master.FmuFiles` kept) and
 re-instantiates it per run, so the FMUs' Python modules are imported once per worker.
 A run that fails (an FMU error, a non-finite value, an invalid parameter) is recorded
 with its status and message; the sweep goes on.
@@ -156,13 +156,14 @@ def make_runs(scenario: str, controller: str = "fuzzy", variant: str | None = No
 _WORKER: dict = {}      # per worker process: the extracted FMUs, built once
 
 
-def _extracted():
-    from cosim.master import ExtractedFmus
+def _backend():
+    """This worker's FMU files, extracted once and kept for its later runs."""
+    from cosim.master import FmuFiles
 
-    cache = _WORKER.get("extracted")
-    if cache is None:
-        cache = _WORKER["extracted"] = ExtractedFmus()
-    return cache
+    files = _WORKER.get("files")
+    if files is None:
+        files = _WORKER["files"] = FmuFiles(keep=True)
+    return files
 
 
 def run_one(run: Run, fmu_dir: str) -> dict:
@@ -180,8 +181,7 @@ def run_one(run: Run, fmu_dir: str) -> dict:
         tracking = metrics.TrackingMetrics()
         sim = master.Simulation(system, step=run.step, stop=run.stop, algorithm=run.algorithm,
                                 overrides=run.overrides, observers=[tracking],
-                                log=lambda *args: None)
-        sim.extracted = _extracted()
+                                log=lambda *args: None, backend=_backend())
         result = sim.run()
         row.update(status=str(result.status), message=result.message, steps=result.steps)
         row.update(metrics.flat(tracking.result()))

@@ -18,7 +18,7 @@ from cosim import master
 from cosim.study import reference, scenarios
 from cosim.master.recorders import MemoryRecorder
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 TOL = 1e-12
 COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in

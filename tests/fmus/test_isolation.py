@@ -19,7 +19,7 @@ import pytest
 from cosim.building.builder import build_isolated_fmu, rewrite_imports
 from cosim.study.scenarios import start_angles
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).parents[1]
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="linux64 shim")
 
@@ -227,7 +227,7 @@ def test_in_this_process_fmus_use_their_own_components(project_fmus, tmp_path):
     """Here the repository's ``components`` is imported; the FMU must not use it."""
     import components
 
-    from conftest import Instance
+    from fmu_driver import Instance
 
     fmu = Instance(project_fmus["PumaPlant"]).start({"v[2]": 5.0})
     try:

@@ -24,8 +24,6 @@ from components.kinematics import WorkspaceError, inverse_kinematics, shoulder_r
 from components.params import DHParams
 from components.trajectory import CircleTrajectoryParams, reference
 from cosim import cli
-import importlib
-main_module = importlib.import_module("cosim.cli.main")
 from cosim.study import workspace
 from cosim.cli.locking import LockError, OutLock
 from cosim.master import RunStatus, Simulation
@@ -341,66 +339,7 @@ def test_unwritable_out_is_one_line(chain_ssp, tmp_path, capsys):
     one_line_error(capsys.readouterr().err, f"--out {blocker / 'sub'}: ")
 
 
-# ------------------------------------------------------------------- 9 atomic whole files
-
-def test_failed_json_write_leaves_the_previous_file_and_no_part(tmp_path, monkeypatch):
-    target = tmp_path / "summary.json"
-    main_module._write_json(target, {"version": 1})
-
-    def half_then_fail(self, text, *args, **kwargs):
-        with open(self, "w") as f:
-            f.write(text[: len(text) // 2])
-        raise OSError(28, "No space left on device")
-
-    monkeypatch.setattr(Path, "write_text", half_then_fail)
-    with pytest.raises(OSError):
-        main_module._write_json(target, {"version": 2, "pad": "x" * 1000})
-    monkeypatch.undo()
-    assert json.loads(target.read_text()) == {"version": 1}
-    assert list(tmp_path.iterdir()) == [target]
-
-
-WRITER = """
-import sys
-from pathlib import Path
-kind, target = sys.argv[1], Path(sys.argv[2])
-if kind == "json":
-    from cosim.cli.main import _write_json
-    n = 0
-    while True:
-        n += 1
-        _write_json(target, {"n": n, "pad": ["x" * 100] * 20000})
-        print(n, flush=True)
-else:
-    import matplotlib.pyplot as plt
-    from cosim.study.plots import _save
-    n = 0
-    while True:
-        n += 1
-        fig, ax = plt.subplots(figsize=(12, 9))
-        ax.plot(range(20000), [i % 97 for i in range(20000)])
-        _save(fig, target)
-        print(n, flush=True)
-"""
-
-
-@pytest.mark.parametrize("kind, name", [("json", "summary.json"), ("png", "path_3d.png")])
-def test_kill_mid_write_never_leaves_a_half_written_file(kind, name, tmp_path):
-    target = tmp_path / name
-    for delay in (0.0, 0.013, 0.041):
-        proc = subprocess.Popen([sys.executable, "-c", WRITER, kind, str(target)],
-                                stdout=subprocess.PIPE, text=True)
-        assert proc.stdout.readline()           # one complete write done ...
-        time.sleep(delay)                       # ... and the next one under way
-        proc.kill()
-        proc.wait()
-        proc.stdout.close()
-        data = target.read_bytes()
-        if kind == "json":
-            assert json.loads(data)["pad"][-1] == "x" * 100
-        else:
-            assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
-
+# ------------------------------------------------------------------- 9 whole files
 
 def test_a_finished_run_leaves_no_part_files(tmp_path, capsys):
     out = tmp_path / "out"

@@ -19,7 +19,7 @@ import pytest
 
 from cosim.building.shim import REAL_SUFFIX, build_facts, compile_shim, install_shim
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).parents[1]
 SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"
 HOST_SRC = HERE / "c_host" / "fmi2_host.c"
 MID = "NumpyIntegrator"

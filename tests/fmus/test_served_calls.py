@@ -21,7 +21,7 @@ from cosim.building.builder import FMU_SOURCES, build_isolated_fmu
 from cosim.master import fmi_callbacks
 from cosim.building.shim import install_shim
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).parents[1]
 H = 0.01
 VALUES = ["x", "y[1]", "y[2]", "u[1]", "u[2]", "gain"]
 
@@ -190,12 +190,12 @@ def test_fatal_exception_frees_cleanly_in_a_child_process(twins, tmp_path):
     code = (
         "import sys; sys.path[:0] = [{root!r}, {tests!r}]\n"
         "from pathlib import Path\n"
-        "from test_native_fast import Raw\n"
+        "from test_served_calls import Raw\n"
         "s = Raw(Path({fmu!r}), Path({dest!r}))\n"
         "s.start({{'raise_at': 0.0}})\n"
         "assert s.step(0.0) == 4\n"
         "s.fmu.freeInstance()\n"
-        "print('freed')\n").format(root=str(HERE.parent), tests=str(HERE),
+        "print('freed')\n").format(root=str(HERE.parent), tests=str(HERE / "fmus"),
                                    fmu=str(twins["served"]), dest=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

@@ -30,8 +30,8 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-import cosim.master.execution as master
-from cosim.master import Simulation, SimulationError, default_order, order_notes
+from cosim.master import (FmuFileError, FmuFiles, Simulation, SimulationError, default_order,
+                          order_notes)
 from cosim.master.ssp import NS_SSC, NS_SSD, NS_SSV, SSD_NAME, SspError, read_ssp
 from cosim.master.validate import read_model_descriptions, validate
 
@@ -237,16 +237,17 @@ def test_malformed_system_files_give_a_clear_error(workdir, monkeypatch, data):
         event("read_ssp: SspError")
         return
 
-    def descriptions(sys_):
-        if all(p.name in cache for p in sys_.components.values()):
-            return {n: cache[p.name] for n, p in sys_.components.items()}
-        return read_model_descriptions(sys_)  # a non-FMU source: SspError, named
+    class Known(FmuFiles):
+        """The FMU files, their model descriptions read once per test session."""
+
+        def model_description(self, fmu):
+            return cache[fmu.name] if fmu.name in cache else super().model_description(fmu)
 
     try:
-        mds = descriptions(system)
-    except SspError as error:
+        mds = read_model_descriptions(system, Known())  # a non-FMU source: FmuFileError
+    except FmuFileError as error:
         assert one_line(str(error)) and "is not a readable FMU" in str(error)
-        event("model descriptions: SspError")
+        event("model descriptions: FmuFileError")
         return
     problems = validate(system, mds)
     for problem in problems:
@@ -262,11 +263,10 @@ def test_malformed_system_files_give_a_clear_error(workdir, monkeypatch, data):
                     and c.end_element in position:
                 assert position[c.start_element] < position[c.end_element]
 
-    monkeypatch.setattr(master, "read_model_descriptions", descriptions)
     logged = []
     try:
         sim = Simulation(system, step=0.1, stop=1.0, algorithm="gauss-seidel",
-                         log=lambda *m: logged.append(m))
+                         log=lambda *m: logged.append(m), backend=Known())
     except SimulationError as error:
         lines = str(error).splitlines()
         assert lines and all(one_line(line) for line in lines), str(error)

@@ -29,7 +29,7 @@ from cosim.master import RunStatus, Simulation
 from cosim.master.recorders import Recorder, read_results
 from cosim.master.ssp import Connection, System, write_ssp
 
-FAULT = Path(__file__).parent / "fault_fmus"
+FAULT = Path(__file__).parents[1] / "fault_fmus"
 STATUS = {"discard": 2, "error": 3, "fatal": 4}
 FMI_NAME = {"discard": "fmi2Discard", "error": "fmi2Error", "fatal": "fmi2Fatal"}
 # calls the failing instance may receive after its failed call, per FMI 2.0

@@ -19,8 +19,7 @@ from components import dynamics as dyn
 from components.params import ArmParams, DHParams, LinkInertia
 
 ARM = ArmParams()
-_REFERENCE_FILES = [Path(__file__).parent / "data" / "puma560_arm_terms.json",
-                    Path("/work/shared/reference/puma560_arm_terms.json")]
+_REFERENCE_FILES = [Path(__file__).parents[1] / "data" / "puma560_arm_terms.json"]
 REFERENCE = json.loads(next(f for f in _REFERENCE_FILES if f.exists()).read_text())["poses"]
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
 joints = st.tuples(angle, angle, angle)

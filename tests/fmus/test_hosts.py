@@ -26,7 +26,7 @@ import pytest
 
 from cosim.study.scenarios import start_angles
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).parents[1]
 HOST_SRC = HERE / "c_host" / "fmi2_host.c"
 CALLS_SRC = HERE / "c_host" / "fmi2_calls.c"
 H, N_STEPS = 1e-3, 40

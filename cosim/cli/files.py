@@ -1,0 +1,46 @@
+"""``puma-cosim build`` and ``puma-cosim validate``: FMUs and SSP files for other tools."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError
+
+
+def add_parsers(sub) -> None:
+    build = sub.add_parser("build", help="build the FMUs and the scenario SSP files")
+    build.add_argument("--out", type=Path, default=Path("fmus"), help="folder (default: fmus)")
+    build.set_defaults(command=build_main)
+    validate = sub.add_parser("validate", help="check an SSP file and report every problem")
+    validate.add_argument("file", type=Path, metavar="FILE.ssp")
+    validate.set_defaults(command=validate_main)
+
+
+def build_main(args) -> int:
+    from cosim.building.builder import build_all
+    from cosim.master.ssp import write_ssp
+    from cosim.study import scenarios
+
+    for path in build_all(args.out).values():
+        print(path)
+    for name in scenarios.SCENARIOS:
+        system = scenarios.system(scenarios.scenario(name), args.out)
+        print(write_ssp(system, args.out / f"{name}.ssp"))
+    return EXIT_OK
+
+
+def validate_main(args) -> int:
+    from cosim.errors import CosimError
+    from cosim.master.ssp import read_ssp
+    from cosim.master.validate import ERROR, validate
+
+    if not args.file.is_file():
+        raise UsageError(f"{args.file}: no such file")
+    try:
+        problems = validate(read_ssp(args.file))
+    except CosimError as error:
+        raise UsageError(str(error)) from error
+    for problem in problems:
+        print(problem)
+    errors = sum(p.severity == ERROR for p in problems)
+    print(f"{args.file}: {errors} error(s), {len(problems) - errors} warning(s)")
+    return EXIT_USAGE if errors else EXIT_OK

@@ -1,0 +1,145 @@
+"""The study's commands: ``design-pd``, ``design-fuzzy``, ``compare``, ``fuzzy-figures``,
+``sweep``."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from cosim.cli.common import EXIT_OK, UsageError, count, parse_set, positive, variant_help
+from cosim.cli.locking import lock_out
+from cosim.files import write_atomic
+
+
+def add_parsers(sub) -> None:
+    from cosim.study.scenarios import CONTROLLERS, VARIANTS
+
+    design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
+                            "largest stable gain against h, Bode and step figures")
+    design.add_argument("--zeta", type=positive, default=0.7,
+                        help="damping of the dominant closed-loop pair (default 0.7)")
+    design.add_argument("--step", type=positive, default=1e-4,
+                        help="communication step of the sampled-loop margins [s]")
+    design.add_argument("--out", type=Path, default=Path("results/pd-design"))
+    design.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    design.set_defaults(command=design_pd)
+
+    fuzzy = sub.add_parser("design-fuzzy", help="derive the calm and extended fuzzy sets "
+                           "from the sampled joint loops' margins")
+    fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"))
+    fuzzy.set_defaults(command=design_fuzzy)
+
+    compare = sub.add_parser("compare", help="reproduce scenarios A and B: tables, figures, "
+                             "convergence against the monolithic reference, study")
+    compare.add_argument("--out", type=Path, default=Path("results/compare"))
+    compare.add_argument("--quick", action="store_true",
+                         help="short version: 0.2 s, fuzzy and pd only, no convergence/study")
+    compare.add_argument("--stop", type=positive, help="stop time [s]")
+    compare.add_argument("--step", type=positive, help="communication step [s] (default 1e-4)")
+    compare.add_argument("--variants", help="comma-separated: fuzzy, fuzzy-extended, "
+                         "fuzzy-paper, fuzzy-tuned, fuzzy-fixed, pd")
+    compare.add_argument("--docs", action="store_true",
+                         help="also rewrite docs/reproduction.md's tables and its figures")
+    compare.set_defaults(command=compare_main)
+
+    figures = sub.add_parser("fuzzy-figures",
+                             help="membership functions and rule surface (paper Figs. 4, 5)")
+    figures.add_argument("--out", type=Path, default=Path("results/fuzzy"))
+    figures.set_defaults(command=fuzzy_figures)
+
+    sweep = sub.add_parser(
+        "sweep", help="grid or Monte Carlo sweep of a scenario on Dask",
+        description="Run a scenario many times with parameters varied (docs/user-guide.md, "
+        "'Sweeps'); one CSV row per run, a figure of the error distribution.")
+    sweep.add_argument("system", metavar="SCENARIO", help="built-in scenario name")
+    sweep.add_argument("--controller", choices=tuple(CONTROLLERS), default="fuzzy")
+    sweep.add_argument("--variant", choices=tuple(VARIANTS), help=variant_help())
+    sweep.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi")
+    sweep.add_argument("--step", type=positive, help="communication step h [s]")
+    sweep.add_argument("--stop", type=positive, help="stop time [s]")
+    sweep.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...",
+                       help="values of inst.var (or step, stop); grids multiply; repeatable")
+    sweep.add_argument("--monte-carlo", type=count, default=0, metavar="N",
+                       help="N random draws of the --uniform/--normal parameters")
+    sweep.add_argument("--uniform", action="append", default=[], metavar="NAME=LO,HI")
+    sweep.add_argument("--normal", action="append", default=[], metavar="NAME=MEAN,SD")
+    sweep.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    sweep.add_argument("--set", action="append", default=[], metavar="INST.VAR=VALUE",
+                       help="start value for every run, repeatable")
+    sweep.add_argument("--workers", type=count, default=min(4, os.cpu_count() or 1),
+                       help="worker processes of the local Dask cluster")
+    sweep.add_argument("--scheduler", metavar="ADDRESS",
+                       help="use this Dask scheduler (e.g. tcp://host:8786), no local cluster")
+    sweep.add_argument("--out", type=Path, help="output folder (default: results/sweep-NAME)")
+    sweep.set_defaults(command=sweep_main)
+
+
+def design_pd(args) -> int:
+    from cosim.study import pd_design
+
+    text, _ = pd_design.run(args.out, zeta=args.zeta, h=args.step, figures=not args.no_figures)
+    print(text)
+    print(f"written: {args.out}")
+    return EXIT_OK
+
+
+def design_fuzzy(args) -> int:
+    from cosim.study import fuzzy_design
+
+    design = fuzzy_design.design()
+    text = fuzzy_design.report(design)
+    print(text)
+    exact = {"A2_ratio": design.ratio, "scale_max": design.scale_max, "Ki": design.Ki,
+             "threshold": design.thresholds}
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_atomic(args.out / "report.md", text + "\n")
+        write_atomic(args.out / "design.json",
+                     json.dumps({**design.rounded(), "exact": exact}, indent=2) + "\n")
+    except OSError as error:
+        raise UsageError(f"--out {args.out}: {error.strerror or error}") from None
+    print(f"written: {args.out}")
+    return EXIT_OK
+
+
+def compare_main(args) -> int:
+    from cosim.study import compare
+
+    variants = tuple(v.strip() for v in args.variants.split(",")) if args.variants else None
+    if args.docs and args.quick:
+        raise UsageError("--docs needs the full comparison, not --quick")
+    try:
+        result = compare.compare(args.out, quick=args.quick, stop=args.stop, step=args.step,
+                                 variants=variants, docs=args.docs,
+                                 log=lambda m: print(m, file=sys.stderr))
+    except KeyError as error:
+        raise UsageError(str(error.args[0])) from error
+    for key in ("scenario-a", "scenario-b"):
+        print(f"Scenario {key[-1].upper()}\n\n{result['tables'][key]}\n")
+    print(f"written: {args.out}/tables.md, {args.out}/compare.json")
+    return EXIT_OK
+
+
+def fuzzy_figures(args) -> int:
+    from cosim.study.fuzzy_figures import write_fuzzy_figures
+
+    for path in write_fuzzy_figures(args.out):
+        print(path)
+    return EXIT_OK
+
+
+def sweep_main(args) -> int:
+    from cosim.building.builder import cached_fmus
+    from cosim.study import scenarios
+    from cosim.study.sweep import SweepError, run_sweep
+
+    if args.system not in scenarios.SCENARIOS:
+        raise UsageError(f"unknown scenario '{args.system}' (built-in: "
+                         f"{', '.join(scenarios.SCENARIOS)})")
+    out = args.out or Path("results") / f"sweep-{args.system}"  # as run_sweep's default
+    try:
+        with lock_out(out):                 # one sweep per folder, like run
+            return run_sweep(args, cached_fmus(), parse_set(args.set))
+    except SweepError as error:
+        raise UsageError(str(error)) from error

@@ -1,0 +1,30 @@
+"""The root of every error puma-cosim's ``cosim`` package raises.
+
+===========================  ============================================  ==================
+class                        raised when                                   module
+===========================  ============================================  ==================
+``CosimError``               (the root)                                    ``cosim.errors``
+``SspError``                 a system file cannot be read or written       ``cosim.master.ssp``
+``FmuFileError``             an FMU file is missing or unreadable          ``cosim.master.fmi``
+``SimulationError``          the system or the run settings are unusable   ``cosim.master.execution``
+``FmiCallError``             an FMI call answered Discard or worse         ``cosim.master.fmi``
+``BuildError``               an FMU or the shim cannot be built            ``cosim.building.builder``
+``SweepError``               a sweep's spec is unusable                    ``cosim.study.sweep``
+``ReferenceSolutionError``   the monolithic reference cannot be computed   ``cosim.study.reference``
+``LockError``                an output folder is in use by another run     ``cosim.cli.locking``
+``UsageError``               bad input on the command line                 ``cosim.cli.common``
+===========================  ============================================  ==================
+
+The model library ``components`` stands below ``cosim`` and knows nothing of it (it
+travels inside the FMUs): its errors derive from ``components.errors.ModelError``.
+"""
+
+
+class CosimError(Exception):
+    """Root of the errors of the ``cosim`` package."""
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: line breaks (e.g. taken from a file or a name) shown as
+    ``\\r`` and ``\\n``."""
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")

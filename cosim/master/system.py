@@ -1,0 +1,81 @@
+"""The system model: instances, connections, start values, default experiment.
+
+What an SSP file (``cosim.master.ssp``) describes, and all the master needs to know
+about a system besides its FMUs' model descriptions.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Union
+
+Value = Union[float, int, bool, str]
+"""A start value."""
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``start_element.start_connector`` (an output) drives ``end_element.end_connector``.
+
+    The input receives ``factor * output + offset`` (SSP linear transformation; Real only).
+    """
+
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def source(self) -> str:
+        """``instance.variable`` of the driving output."""
+        return f"{self.start_element}.{self.start_connector}"
+
+    @property
+    def target(self) -> str:
+        """``instance.variable`` of the driven input."""
+        return f"{self.end_element}.{self.end_connector}"
+
+    def __str__(self) -> str:
+        return f"{self.source} -> {self.target}"
+
+
+@dataclass(frozen=True)
+class DefaultExperiment:
+    """Start and stop time [s]; ``step`` [s] is the OSP fixed-step annotation, if any."""
+
+    start: float = 0.0
+    stop: float | None = None
+    step: float | None = None
+
+
+@dataclass(frozen=True)
+class System:
+    """A co-simulation system.
+
+    Parameters
+    ----------
+    components : mapping of instance name to FMU file path, in description order
+    connections : output-to-input connections
+    parameters : start values per instance, ``{instance: {variable: value}}``
+    default_experiment : start/stop time and optional step
+    name : system name written to the SSD
+    """
+
+    components: Mapping[str, Path]
+    connections: tuple[Connection, ...] = ()
+    parameters: Mapping[str, Mapping[str, Value]] = field(default_factory=dict)
+    default_experiment: DefaultExperiment = DefaultExperiment()
+    name: str = "system"
+
+    def __post_init__(self):
+        setter = object.__setattr__  # frozen: normalise once, then never mutate
+        setter(self, "components", {k: Path(v) for k, v in self.components.items()})
+        setter(self, "connections", tuple(self.connections))
+        setter(self, "parameters", {k: dict(v) for k, v in self.parameters.items()})
+
+    def replace(self, **changes) -> "System":
+        """A copy with the given fields replaced."""
+        return dataclasses.replace(self, **changes)
