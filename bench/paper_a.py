@@ -17,8 +17,9 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
                  the per-FMU, per-step cost of pythonfmu + fmpy + the master loop;
 * ``fmi-pyloop`` ``fmi`` with the master's Python loop (exchange.run_python) instead of
                  the compiled one, h = 1e-4 s only;
-* ``fmi-fwd``    ``fmi`` with FMUs whose shim forwards every call to pythonfmu
-                 (``install_shim(serve=False)``), h = 1e-4 s only;
+* ``fmi-pyfmu``  ``fmi`` with the FMUs as pythonfmu builds them: its own C++ binary
+                 instead of the project's native layer (``build_all(native=False)``),
+                 h = 1e-4 s only;
 
 and, for growth, ``fmi`` and ``fmi+rec`` at h = 1e-4 s with a 10x longer stop time (20 s).
 Printed: ``wall`` (the whole run), ``loop`` (stepping only), real-time factor
@@ -59,7 +60,7 @@ def peak_rss_mb() -> float:
 
 def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
     t_start = time.perf_counter()
-    if case in ("fmi", "fmi+rec", "fmi+cli", "floor", "fmi-pyloop", "fmi-fwd"):
+    if case in ("fmi", "fmi+rec", "fmi+cli", "floor", "fmi-pyloop", "fmi-pyfmu"):
         from cosim.master import stepping as exchange, ssp
         from cosim import master
         from cosim.study import metrics, scenarios
@@ -77,7 +78,7 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
                                 parameters={},
                                 default_experiment=ssp.DefaultExperiment(0.0, stop, step))
         else:
-            folder = Path(fmu_dir) / "forwarded" if case == "fmi-fwd" else Path(fmu_dir)
+            folder = Path(fmu_dir) / "pythonfmu" if case == "fmi-pyfmu" else Path(fmu_dir)
             system = scenarios.system(scenarios.scenario("paper-a"), folder)
         runner = exchange.run_python if case == "fmi-pyloop" else None
         sim = master.Simulation(system, step=step, stop=stop, observers=observers,
@@ -125,21 +126,16 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
 
 # ------------------------------------------------------------------ parent side
 def prepare(folder: Path) -> Path:
-    """The FMUs (served, and forwarded in ``folder/forwarded``), paper-a.ssp and the empty
-    Affine FMU in ``folder``."""
-    import shutil
-
+    """The FMUs (with the native layer, and with pythonfmu's binary in ``folder/pythonfmu``),
+    paper-a.ssp and the empty Affine FMU in ``folder``."""
     from pythonfmu.builder import FmuBuilder
 
     from cosim.building import builder as build
-    from cosim.study import scenarios
     from cosim.master import ssp
-    from cosim.building.shim import install_shim
+    from cosim.study import scenarios
 
     build.build_all(folder)
-    (folder / "forwarded").mkdir()
-    for fmu in list(folder.glob("*.fmu")):
-        install_shim(shutil.copy(fmu, folder / "forwarded" / fmu.name), serve=False)
+    build.build_all(folder / "pythonfmu", native=False)
     ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder), folder / "paper-a.ssp")
     FmuBuilder.build_FMU(ROOT / "tests" / "tiny_fmus" / "affine.py", dest=folder)
     return folder
@@ -168,7 +164,7 @@ def main() -> None:
     reps = 3 if args.quick else args.reps
     cases = [(c, h, 2.0) for h in (1e-4, 1e-3)
              for c in ("fmi", "fmi+rec", "fmi+cli", "inproc", "libcosim")]
-    cases += [("floor", 1e-4, 2.0), ("fmi-pyloop", 1e-4, 2.0), ("fmi-fwd", 1e-4, 2.0)]
+    cases += [("floor", 1e-4, 2.0), ("fmi-pyloop", 1e-4, 2.0), ("fmi-pyfmu", 1e-4, 2.0)]
     if not args.quick:
         cases += [("fmi", 1e-4, 20.0), ("fmi+rec", 1e-4, 20.0), ("inproc", 1e-4, 20.0)]
     with tempfile.TemporaryDirectory(prefix="bench_fmus_") as tmp:
@@ -212,7 +208,7 @@ def main() -> None:
     for h in (1e-4, 1e-3):
         rows.append((f"CLI observers / recorder only, h={h:g} (loop)",
                      ratio(("fmi+cli", h, 2.0), ("fmi+rec", h, 2.0), "loop"), "-"))
-    for c, what in (("fmi-pyloop", "Python master loop"), ("fmi-fwd", "shim forwarding all")):
+    for c, what in (("fmi-pyloop", "Python master loop"), ("fmi-pyfmu", "pythonfmu's binary")):
         rows.append((f"{what} / fmi, h=1e-4 (loop)", ratio((c, 1e-4, 2.0), a4, "loop"), "-"))
     floor = med[("floor", 1e-4, 2.0)]["loop"] / 20000 * 1e6
     rows.append(("floor: one empty FMU per step [us]", floor, "-"))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+from .errors import ModelError
 from .params import DHParams, Vec3
 
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -25,7 +26,7 @@ SHOULDERS = ("left", "right")
 ELBOWS = ("up", "down")
 
 
-class WorkspaceError(ValueError):
+class WorkspaceError(ModelError, ValueError):
     """A position the arm cannot reach."""
 
 

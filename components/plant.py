@@ -27,13 +27,14 @@ import math
 from typing import NamedTuple, Sequence
 
 from . import dynamics, kinematics
+from .errors import ModelError
 from .params import PlantParams
 
 STATE_NAMES = ("q[1]", "q[2]", "q[3]", "dq[1]", "dq[2]", "dq[3]", "i[1]", "i[2]", "i[3]")
 INPUT_NAMES = ("v[1]", "v[2]", "v[3]", "tau_ext[1]", "tau_ext[2]", "tau_ext[3]")
 
 
-class NonFiniteError(ArithmeticError):
+class NonFiniteError(ModelError, ArithmeticError):
     """A state, input or derivative is NaN or infinite.
 
     Attributes

@@ -8,7 +8,7 @@ class                        raised when                                   modul
 ``FmuFileError``             an FMU file is missing or unreadable          ``cosim.master.fmi``
 ``SimulationError``          the system or the run settings are unusable   ``cosim.master.execution``
 ``FmiCallError``             an FMI call answered Discard or worse         ``cosim.master.fmi``
-``BuildError``               an FMU or the shim cannot be built            ``cosim.building.builder``
+``BuildError``               an FMU or the shim cannot be built            ``cosim.building.shim``
 ``SweepError``               a sweep's spec is unusable                    ``cosim.study.sweep``
 ``ReferenceSolutionError``   the monolithic reference cannot be computed   ``cosim.study.reference``
 ``LockError``                an output folder is in use by another run     ``cosim.cli.locking``

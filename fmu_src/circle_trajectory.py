@@ -8,8 +8,7 @@ start time. ``pos_dist`` is the additive disturbance on the measured position.
 from pythonfmu import Fmi2Slave
 
 from components import trajectory
-from slave_support import (StepDiscipline, declare, fast_get_real, fast_set_real,
-                           load_lists, save_lists)
+from slave_support import StepDiscipline, declare, load_lists, save_lists
 
 PARAMETERS = {  # name -> (unit, description)
     "radius": ("m", "circle radius"),
@@ -23,7 +22,6 @@ PARAMETERS = {  # name -> (unit, description)
 
 class CircleTrajectory(Fmi2Slave):
     author = "puma-cosim"
-    get_real, set_real = fast_get_real, fast_set_real   # batched Real access
     description = ("Circular wrist-centre reference x = R sin(w t), y = R cos(w t) about a "
                    "centre, and a rectangular disturbance pulse on the measured x")
 

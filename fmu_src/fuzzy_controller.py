@@ -10,7 +10,7 @@ from pythonfmu import Fmi2Slave
 from components import controllers
 from components.params import MotorParams
 from controller_support import ControllerPorts, controller_lifecycle
-from slave_support import declare, declare_boolean, fast_get_real, fast_set_real
+from slave_support import declare, declare_boolean
 
 PARAMETERS = {  # name -> (unit, description, minimum)
     "A0": ("1/rad", "initial input scaling factor A1 (A2 = A2_ratio A1)", 0.0),
@@ -41,7 +41,6 @@ VECTORS = ("threshold", "Ki")
 
 class FuzzyController(Fmi2Slave):
     author = "puma-cosim"
-    get_real, set_real = fast_get_real, fast_set_real   # batched Real access
     description = ("Self-tuning Takagi-Sugeno fuzzy controller with modifiable input "
                    "scaling factors, task space through the inverse Jacobian")
 

@@ -9,7 +9,7 @@ from pythonfmu import Fmi2Slave
 
 from components import controllers
 from controller_support import ControllerPorts, controller_lifecycle
-from slave_support import declare, fast_get_real, fast_set_real
+from slave_support import declare
 
 PARAMETERS = {  # name -> (unit, description)
     "Kp": ("V/rad", "proportional gain on the joint error"),
@@ -20,7 +20,6 @@ PARAMETERS = {  # name -> (unit, description)
 
 class PDController(Fmi2Slave):
     author = "puma-cosim"
-    get_real, set_real = fast_get_real, fast_set_real   # batched Real access
     description = "Per-joint PD controller in task space through the inverse Jacobian"
 
     def __init__(self, **kwargs):

@@ -13,8 +13,7 @@ from pythonfmu import Fmi2Slave
 
 from components import integrators, plant
 from components.params import DHParams, MotorParams, PlantParams
-from slave_support import (StepDiscipline, declare, declare_integer, fast_get_real,
-                           fast_set_real, first_non_finite, load_lists, save_lists)
+from slave_support import StepDiscipline, declare, declare_integer, load_lists, save_lists
 
 INPUT_NAMES = [f"v[{k}]" for k in (1, 2, 3)] + [f"tau_ext[{k}]" for k in (1, 2, 3)]
 STATE_NAMES = ([f"q[{k}]" for k in (1, 2, 3)] + [f"dq[{k}]" for k in (1, 2, 3)]
@@ -99,9 +98,7 @@ class PumaPlant(Fmi2Slave):
     def get_real(self, vrs):
         if self.stale:
             self.derive()
-        return fast_get_real(self, vrs)
-
-    set_real = fast_set_real   # batched Real access (slave_support)
+        return super().get_real(vrs)
 
     # --- FMI lifecycle ---------------------------------------------------------
     def setup_experiment(self, start_time, *args):
@@ -119,7 +116,7 @@ class PumaPlant(Fmi2Slave):
         if reason is None and self.substeps[0] < 1:
             reason = f"substeps = {self.substeps[0]} must be at least 1"
         u = self.v + self.tau_ext
-        bad = None if math.isfinite(sum(u)) else first_non_finite(INPUT_NAMES, u)
+        bad = None if math.isfinite(sum(u)) else plant.check_finite(INPUT_NAMES, u)
         if reason is None and bad is not None:
             reason = f"input {bad} is {u[INPUT_NAMES.index(bad)]!r} at t = {current_time!r} s"
         if reason is not None:
@@ -130,7 +127,7 @@ class PumaPlant(Fmi2Slave):
         try:
             x_new = integrators.integrate(plant.derivatives, current_time, self.x,
                                           step_size, u, self.params, self.substeps[0])
-            bad = None if math.isfinite(sum(x_new)) else first_non_finite(STATE_NAMES, x_new)
+            bad = None if math.isfinite(sum(x_new)) else plant.check_finite(STATE_NAMES, x_new)
         except plant.NonFiniteError as error:
             bad = str(error)
         if bad is not None:

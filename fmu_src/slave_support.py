@@ -1,38 +1,39 @@
 """What every puma-cosim slave shares: variables with units, and FMI call discipline.
 
-Shipped inside each FMU next to the slave script. Only pythonfmu and the
-standard library are imported here.
+Shipped inside each FMU next to the slave script. Only pythonfmu, the standard library
+and the FMI calling rules (``cosim/master/fmi_rules.py``, vendored) are imported here.
 
 Variables are declared with :func:`declare`, which binds the FMI scalar
 ``name[k]`` (1-based) to element ``k - 1`` of a Python list attribute of the
 slave, and records a unit, a description and an optional range that the
 model description carries (pythonfmu writes none of these by itself).
 
-The native shim (``cosim/native/fmu_shim.c``) serves fmi2GetReal, fmi2SetReal
-of inputs and fmi2DoStep of an initialized slave without pythonfmu: it reads
-and writes the declared lists itself and calls ``do_step`` directly (see
-:func:`shim_interface`). A slave therefore keeps its declared lists (updates
-them in place, never rebinds them), and its ``get_real`` may do more than read
-them only after a value was set through pythonfmu (the shim takes pythonfmu's
-path then, until the next doStep).
+The project's native FMI layer (``cosim/building/native``, through
+``cosim/building/runtime.py``) reads and writes the declared lists of an initialized
+slave itself (``slave._real_slots``) and calls ``do_step`` directly. A slave therefore
+keeps its declared lists (updates them in place, never rebinds them), and its
+``get_real`` may do more than read them only after a value was set through Python (the
+layer calls ``get_real`` then, until the next doStep).
 
-:class:`StepDiscipline` checks each ``fmi2DoStep`` before the model runs: the
-slave must be initialized and not terminated, the step size positive and
-finite, and the communication point equal to the slave's own time. A refused
-step is logged and answered with fmi2Discard (pythonfmu can return nothing
-in between fmi2OK, fmi2Discard and fmi2Fatal); the slave's state is untouched.
+:class:`StepDiscipline` checks each ``fmi2DoStep`` before the model runs, by the rules
+of ``fmi_rules``: the slave must be initialized and not terminated, the step size
+positive and finite, and the communication point equal to the slave's own time. A
+refused step is logged and answered with fmi2Discard (pythonfmu can return nothing
+in between fmi2OK, fmi2Discard and fmi2Fatal); the slave's state is untouched. The
+native layer checks the same rules before a call reaches the slave; the Python check
+is what a host running pythonfmu's own binary (Windows) gets.
 """
 
 from __future__ import annotations
 
 import math
-import threading
-import weakref
 from typing import Callable, Sequence
 from xml.etree.ElementTree import Element
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+import fmi_rules   # cosim/master/fmi_rules.py, vendored next to this module
 
 CAUSALITY = {
     "input": Fmi2Causality.input,
@@ -91,131 +92,16 @@ def declare(slave: Fmi2Slave, name: str, values: list, causality: str, unit: str
             else f"{description} ({k + 1})",
             getter=get, setter=None if kind == Fmi2Causality.output else put)
         slave.register_variable(var)
-        slots[var.value_reference] = (values, k, kind != Fmi2Causality.output and on_set is None,
-                                      kind == Fmi2Causality.input and on_set is None)
-
-
-# --- batched Real access ------------------------------------------------------------------
-# pythonfmu's Fmi2Slave.get_real / set_real loop over the value references and call one
-# closure per variable. The slaves use these two instead (``get_real = fast_get_real``):
-# every Real declared with :func:`declare` lives at a slot (list, index), and for each
-# pattern of value references asked for, a straight-line function reading or writing
-# those slots is generated once and reused. Any value reference outside the tables (or
-# a setter with an ``on_set`` hook, or an output) takes pythonfmu's own path, so errors
-# and hooks behave exactly as before.
-_PATTERNS_KEPT = 64
+        slots[var.value_reference] = (values, k, kind == Fmi2Causality.input and on_set is None)
 
 
 def _slots(slave: Fmi2Slave) -> dict:
+    """The slave's declared Reals: value reference -> (list, index, settable), settable
+    for inputs without an ``on_set`` hook (what the native layer may write itself)."""
     slots = slave.__dict__.get("_real_slots")
     if slots is None:
         slots = slave._real_slots = {}
-        slave._real_getters = {}
-        slave._real_setters = {}
-        _constructed.slave = weakref.ref(slave)
     return slots
-
-
-# --- the native shim's view of a slave ----------------------------------------------------
-_constructed = threading.local()   # the slave whose variables were declared last, per thread
-                                   # (a weak reference: an unclaimed slave is not kept alive)
-
-
-def shim_interface(instance_name: str):
-    """What the native shim needs to serve the slave constructed last in this thread.
-
-    Called by the shim right after pythonfmu instantiated (or reset) the slave
-    ``instance_name``, in the same thread. Returns None unless that slave was
-    constructed since the last call, else
-    ``(do_step, log_queue, drain_log, slots)``: the bound ``do_step``, pythonfmu's
-    list of pending log messages, a function emptying it into
-    ``[(status, category, message)]``, and one ``(vr, list, index, settable)``
-    per Real, ``settable`` for inputs without an ``on_set`` hook.
-    """
-    ref = getattr(_constructed, "slave", None)
-    _constructed.slave = None
-    slave = ref() if ref is not None else None
-    if slave is None or slave.instance_name != instance_name:
-        return None
-    queue = slave.log_queue
-
-    def drain_log() -> list[tuple[int, str, str]]:
-        messages = [(int(m.status), m.category or "", str(m.msg)) for m in queue]
-        del queue[:len(messages)]
-        return messages
-
-    slots = tuple((vr, values, k, settable_input)
-                  for vr, (values, k, _, settable_input) in slave._real_slots.items())
-    return slave.do_step, queue, drain_log, slots
-
-
-def _runs(slots: dict, vrs: tuple) -> list[tuple[int, int, int, int]] | None:
-    """``vrs`` as runs (list number, first index, position in vrs, length), or None."""
-    lists: list = []
-    runs: list[list[int]] = []
-    for pos, vr in enumerate(vrs):
-        slot = slots.get(vr)
-        if slot is None:
-            return None
-        values, k = slot[0], slot[1]
-        ident = next((j for j, held in enumerate(lists) if held is values), None)
-        if ident is None:
-            ident = len(lists)
-            lists.append(values)
-        last = runs[-1] if runs else None
-        if last and last[0] == ident and last[1] + last[3] == k and last[2] + last[3] == pos:
-            last[3] += 1
-        else:
-            runs.append([ident, k, pos, 1])
-    return lists, [tuple(r) for r in runs]
-
-
-def _compile(slots: dict, vrs: tuple, setter: bool):
-    found = _runs(slots, vrs)
-    if found is None or (setter and not all(slots[vr][2] for vr in vrs)):
-        return None
-    lists, runs = found
-    env = {f"L{j}": values for j, values in enumerate(lists)}
-    if setter:
-        body = "\n".join(f"    L{j}[{k}:{k + n}] = map(float, v[{p}:{p + n}])" if n > 1
-                         else f"    L{j}[{k}] = float(v[{p}])" for j, k, p, n in runs)
-        code = f"def access(v):\n{body}\n"
-    else:
-        items = ", ".join(f"*L{j}[{k}:{k + n}]" if n > 1 else f"L{j}[{k}]"
-                          for j, k, p, n in runs)
-        code = f"def access():\n    return [{items}]\n"
-    exec(code, env)
-    return env["access"]
-
-
-def fast_get_real(slave: Fmi2Slave, vrs) -> list:
-    """fmi2GetReal: the values of ``vrs``, as pythonfmu's ``get_real`` gives them."""
-    key = tuple(vrs)
-    getters = slave._real_getters
-    access = getters.get(key)
-    if access is None:
-        access = _compile(slave._real_slots, key, setter=False)
-        if access is None:
-            return Fmi2Slave.get_real(slave, vrs)
-        if len(getters) < _PATTERNS_KEPT:
-            getters[key] = access
-    return access()
-
-
-def fast_set_real(slave: Fmi2Slave, vrs, values) -> None:
-    """fmi2SetReal: as pythonfmu's ``set_real``."""
-    key = tuple(vrs)
-    if len(values) != len(key):
-        return Fmi2Slave.set_real(slave, vrs, values)
-    setters = slave._real_setters
-    access = setters.get(key)
-    if access is None:
-        access = _compile(slave._real_slots, key, setter=True)
-        if access is None:
-            return Fmi2Slave.set_real(slave, vrs, values)
-        if len(setters) < _PATTERNS_KEPT:
-            setters[key] = access
-    access(values)
 
 
 def declare_integer(slave: Fmi2Slave, name: str, holder: list, description: str,
@@ -243,14 +129,6 @@ def declare_boolean(slave: Fmi2Slave, name: str, holder: list, description: str)
         getter=lambda: holder[0], setter=put))
 
 
-def first_non_finite(names: Sequence[str], values: Sequence[float]) -> str | None:
-    """The name of the first value that is NaN or infinite, else None."""
-    for name, value in zip(names, values):
-        if not math.isfinite(value):
-            return name
-    return None
-
-
 class StepDiscipline:
     """Tracks the slave's own time and lifecycle, and refuses wrong doSteps."""
 
@@ -271,7 +149,7 @@ class StepDiscipline:
             return "fmi2DoStep called after fmi2Terminate"
         if not (math.isfinite(h) and h > 0.0):
             return f"step size h = {h!r} must be positive and finite"
-        if not math.isfinite(t) or abs(t - self.time) > 1e-9 * max(1.0, abs(self.time)):
+        if not math.isfinite(t) or not fmi_rules.same_time(t, self.time):
             return (f"communication point t = {t!r} differs from the FMU's own time "
                     f"{self.time!r}")
         return None

@@ -132,9 +132,14 @@ def complete_model_description(xml: bytes,
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
+FMI_RULES = ROOT / "cosim" / "master" / "fmi_rules.py"
+"""The FMI calling rules: the master follows them, the slaves' runtime enforces them."""
+
+
 def helper_sources() -> list[Path]:
-    """What the slaves import besides pythonfmu: ``components/`` and ``fmu_src/*_support.py``."""
-    return [COMPONENTS, *sorted(FMU_SOURCES.glob("*_support.py"))]
+    """What the slaves import besides pythonfmu: ``components/``, ``fmu_src/*_support.py``
+    and the FMI calling rules (``fmi_rules``)."""
+    return [COMPONENTS, *sorted(FMU_SOURCES.glob("*_support.py")), FMI_RULES]
 
 
 def _source_files(path: Path) -> list[Path]:
@@ -313,15 +318,18 @@ def bytecode(entries) -> list[tuple[str, bytes]]:
     return out
 
 
-def build_fmu(model: str, out_dir: Path) -> Path:
-    """Build one FMU of :data:`FMUS` into ``out_dir``; returns its path."""
+def build_fmu(model: str, out_dir: Path, native: bool = True) -> Path:
+    """Build one FMU of :data:`FMUS` into ``out_dir``; returns its path. ``native=False``
+    keeps pythonfmu's own Linux binary instead of the project's layer (for comparisons)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = build_isolated_fmu(
         FMU_SOURCES / FMUS[model], helper_sources(), model, out_dir / f"{model}.fmu",
         needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _finish_fmu(Path(fmu), model)
-    if shutil.which("cc"):
+    if not native:
+        pass
+    elif shutil.which("cc"):
         install_shim(fmu)
     else:
         warnings.warn(f"no C compiler 'cc' on PATH: {model}.fmu is built without the native "
@@ -329,10 +337,11 @@ def build_fmu(model: str, out_dir: Path) -> Path:
     return Path(fmu)
 
 
-def build_all(out_dir: Path, models: list[str] | None = None) -> dict[str, Path]:
+def build_all(out_dir: Path, models: list[str] | None = None, native: bool = True
+              ) -> dict[str, Path]:
     """Build the FMUs named in ``models`` (default: every one whose source exists)."""
     names = models or [m for m, script in FMUS.items() if (FMU_SOURCES / script).exists()]
-    return {name: build_fmu(name, out_dir) for name in names}
+    return {name: build_fmu(name, out_dir, native) for name in names}
 
 
 def source_digest() -> str:
@@ -342,9 +351,11 @@ def source_digest() -> str:
     import pythonfmu
 
     digest = hashlib.sha256(pythonfmu.__version__.encode())
+    native = Path(__file__).parent / "native"
     for path in sorted([*COMPONENTS.rglob("*.py"), *COMPONENTS.rglob("*.json"),
-                        *FMU_SOURCES.glob("*.py"), *(Path(__file__).parent / "native").glob("*.c"),
-                        Path(__file__), Path(__file__).with_name("shim.py")]):
+                        *FMU_SOURCES.glob("*.py"), *native.rglob("*.[ch]"), FMI_RULES,
+                        Path(__file__), Path(__file__).with_name("shim.py"),
+                        Path(__file__).with_name("runtime.py")]):
         digest.update(str(path.relative_to(ROOT)).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]

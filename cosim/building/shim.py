@@ -1,20 +1,24 @@
-"""Make pythonfmu-built FMUs loadable by non-Python hosts on Linux.
+"""The project's native FMI layer for pythonfmu-built FMUs on Linux: loadable by any host.
 
-``install_shim(fmu)`` compiles ``cosim/native/fmu_shim.c`` with the machine's C
-compiler and rewrites the FMU in place: pythonfmu's ``binaries/linux64/<id>.so``
-becomes ``binaries/linux64/<id>_pythonfmu.so`` and the shim takes its name. The
-shim loads the libpython this interpreter uses, sets up the module search path
-of this environment, enforces the FMI 2.0 calling sequence per instance (wrong
-calls: fmi2Error with a message; nothing after fmi2Fatal reaches pythonfmu) and
-forwards the FMI 2.0 calls (see docs/native-hosts.md).
-Every other member of the FMU (modelDescription.xml, resources, win64 binary)
-keeps its content; ``resources/native_shim.json`` is added for inspection only.
+``install_shim(fmu)`` compiles ``cosim/building/native/*.c`` with the machine's C compiler
+and rewrites the FMU in place: the compiled layer becomes ``binaries/linux64/<id>.so``
+(pythonfmu's own binary for Linux is left out: the layer replaces it), and
+``resources/pumacosim_runtime_<digest>.py`` (``cosim/building/runtime.py``) is added.
+The layer loads the libpython this interpreter uses where the host has no Python, sets
+up the module search path of this environment, enforces the FMI 2.0 calling rules per
+instance (``cosim.master.fmi_rules``) and calls the Python slave (docs/native-hosts.md).
+Every other member of the FMU (modelDescription.xml, resources, the win64 binary) keeps
+its content; ``resources/native_shim.json`` is added for inspection only.
+
+What the layer must know is written into two headers at build time: ``fmi_rules.h``
+(the calling rules) and ``shim_config.h`` (the FMU's identity, the Python it was built
+with, the runtime module's name).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
-import re
 import shutil
 import site
 import subprocess
@@ -25,8 +29,17 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-SHIM_SOURCE = Path(__file__).parent / "native" / "fmu_shim.c"
-REAL_SUFFIX = "_pythonfmu"
+from cosim.errors import CosimError
+from cosim.master import fmi_rules
+
+NATIVE = Path(__file__).parent / "native"
+SOURCES = sorted(NATIVE.glob("*.c"))
+RUNTIME = Path(__file__).with_name("runtime.py")
+CFLAGS = ("-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-std=gnu11")
+
+
+class BuildError(CosimError, RuntimeError):
+    """An FMU or its native layer cannot be built here (no compiler, a failed compile)."""
 
 
 def _find_libpython() -> str:
@@ -42,13 +55,13 @@ def _find_libpython() -> str:
             p = os.path.join(d, n)
             if n.endswith((".so", ".so.1.0")) and os.path.isfile(p):
                 return os.path.abspath(p)
-    raise RuntimeError(
+    raise BuildError(
         f"no shared libpython{ver} found for {sys.executable} (looked in {[d for d in dirs if d]}); "
         "a native host needs Python built with --enable-shared or a libpython package")
 
 
 def build_facts() -> dict:
-    """What the shim must know about the Python this FMU is built with."""
+    """What the layer must know about the Python this FMU is built with."""
     bases = tuple(os.path.abspath(p) for p in {sys.base_prefix, sys.base_exec_prefix})
     site_dirs = [d for d in site.getsitepackages() if os.path.isdir(d)]
     if site.ENABLE_USER_SITE and os.path.isdir(site.getusersitepackages()):
@@ -68,29 +81,24 @@ def build_facts() -> dict:
     }
 
 
+def runtime_module() -> str:
+    """``pumacosim_runtime_<digest>``: the runtime's module name inside an FMU (its digest
+    is the source's: two FMUs with the same runtime share the module, others cannot clash)."""
+    return f"pumacosim_runtime_{hashlib.sha256(RUNTIME.read_bytes()).hexdigest()[:12]}"
+
+
 def _c_string(s: str) -> str:
     """A C string literal (octal escapes for anything not plain printable ASCII)."""
     return '"' + "".join(chr(b) if 32 <= b < 127 and chr(b) not in '"\\?' else f"\\{b:03o}"
                          for b in s.encode()) + '"'
 
 
-def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
-                 extra_args: tuple[str, ...] = (), guid: str | None = None,
-                 fast_module: str | None = None) -> Path:
-    """Compile the shim for ``model_identifier`` with ``facts`` (see build_facts) into ``out``.
-
-    With ``guid``, fmi2Instantiate refuses any other GUID (as the FMI standard intends).
-    With ``fast_module`` (the FMU's vendored ``slave_support``, see :func:`fast_module_of`),
-    the shim serves fmi2GetReal, fmi2SetReal and fmi2DoStep of the initialized slave
-    itself instead of through pythonfmu (docs/native-hosts.md).
-    """
-    compiler = shutil.which(cc)
-    if compiler is None:
-        raise RuntimeError(f"no C compiler {cc!r} found on PATH: the native FMU shim is compiled at build "
-                           "time (install gcc, e.g. 'apt-get install gcc', or pass cc=...)")
-    defines = {
-        "SHIM_REAL_BINARY": f"{model_identifier}{REAL_SUFFIX}.so",
+def config_header(model_identifier: str, guid: str, facts: dict) -> str:
+    """``shim_config.h``: the FMU's identity, the build's Python, the runtime module."""
+    values = {
         "SHIM_MODEL_ID": model_identifier,
+        "SHIM_GUID": guid,
+        "SHIM_RUNTIME_MODULE": runtime_module(),
         "SHIM_LIBPYTHON": facts["libpython"],
         "SHIM_PY_VERSION": facts["python_version"],
         "SHIM_PY_HOME": facts["home"],
@@ -99,21 +107,34 @@ def compile_shim(out: Path, model_identifier: str, facts: dict, cc: str = "cc",
         "SHIM_PY_STDLIB": os.pathsep.join(facts["stdlib"]),
         "SHIM_PY_SITE_DIRS": repr(list(facts["site_dirs"])),
     }
-    if guid is not None:
-        defines["SHIM_GUID"] = guid
-    if fast_module is not None:
-        defines["SHIM_FAST_MODULE"] = fast_module
-    args = [compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(out), str(SHIM_SOURCE)]
-    args[1:1] = [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
-    include = sysconfig.get_paths()["include"]
-    if os.path.isfile(os.path.join(include, "Python.h")):
-        args[1:1] = ["-I", include]
-    else:  # no headers: PYTHONHOME-based fallback (see docs/native-hosts.md)
-        args[1:1] = ["-DSHIM_NO_PYTHON_H"]
-    args += [*extra_args, "-ldl", "-lpthread", "-lm"]
-    proc = subprocess.run(args, capture_output=True, text=True)
+    lines = ["/* shim_config.h -- written by cosim.building.shim.config_header(); do not edit. */",
+             "#ifndef SHIM_CONFIG_H", "#define SHIM_CONFIG_H"]
+    lines += [f"#define {k} {_c_string(v)}" for k, v in values.items()]
+    return "\n".join(lines + ["#endif", ""])
+
+
+def compile_shim(out: Path, model_identifier: str, guid: str, facts: dict, cc: str = "cc",
+                 extra_args: tuple[str, ...] = ()) -> Path:
+    """Compile the layer for ``model_identifier`` (``guid``: the only one fmi2Instantiate
+    accepts) with ``facts`` (:func:`build_facts`) into ``out``."""
+    compiler = shutil.which(cc)
+    if compiler is None:
+        raise BuildError(f"no C compiler {cc!r} found on PATH: the native FMU layer is compiled at "
+                         "build time (install gcc, e.g. 'apt-get install gcc', or pass cc=...)")
+    with tempfile.TemporaryDirectory(prefix="fmu_shim_headers_") as gen:
+        Path(gen, "fmi_rules.h").write_text(fmi_rules.c_header())
+        Path(gen, "shim_config.h").write_text(config_header(model_identifier, guid, facts))
+        args = [compiler, *CFLAGS, "-I", gen, "-I", str(NATIVE), "-I", str(NATIVE / "fmi2"),
+                "-o", str(out), *map(str, SOURCES)]
+        include = sysconfig.get_paths()["include"]
+        if os.path.isfile(os.path.join(include, "Python.h")):
+            args[1:1] = ["-I", include]
+        else:  # no headers: PYTHONHOME-based fallback (see docs/native-hosts.md)
+            args[1:1] = ["-DSHIM_NO_PYTHON_H"]
+        args += [*extra_args, "-ldl", "-lpthread", "-lm"]
+        proc = subprocess.run(args, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"compiling the FMU shim failed ({' '.join(args)}):\n{proc.stderr}")
+        raise BuildError(f"compiling the FMU layer failed ({' '.join(args)}):\n{proc.stderr}")
     return out
 
 
@@ -126,62 +147,39 @@ def _model_identity(zf: zipfile.ZipFile) -> tuple[str, str]:
     return cs.get("modelIdentifier"), root.get("guid")
 
 
-def fast_module_of(names: list[str]) -> str | None:
-    """``<package>.slave_support`` if the FMU (file ``names``) ships exactly one vendored
-    ``resources/<package>/slave_support.py`` (cosim.building.builder), else None."""
-    found = [n.split("/")[1] for n in names
-             if re.fullmatch(r"resources/pumacosim_\w+/slave_support\.py", n)]
-    return f"{found[0]}.slave_support" if len(found) == 1 else None
-
-
-def install_shim(fmu_path, cc: str = "cc", serve: bool = True) -> None:
-    """Rewrite the FMU at ``fmu_path`` in place so its linux64 binary loads in any host.
-
-    With ``serve`` (and a vendored ``slave_support``), the shim serves the stepping calls
-    itself (:func:`compile_shim`); ``serve=False`` forwards every call to pythonfmu.
-    Idempotent: on an FMU that already has the shim, only the shim is rebuilt.
-    """
+def install_shim(fmu_path, cc: str = "cc") -> None:
+    """Rewrite the FMU at ``fmu_path`` in place so its linux64 binary loads in any host
+    (module docstring). Idempotent: on an FMU that already has the layer, it is rebuilt."""
     fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as zin:
         mid, guid = _model_identity(zin)
-        names = zin.namelist()
         binary = f"binaries/linux64/{mid}.so"
-        real = f"binaries/linux64/{mid}{REAL_SUFFIX}.so"
-        if binary not in names:
+        if binary not in zin.namelist():
             raise ValueError(f"{fmu_path}: no {binary} in the FMU")
-        shimmed = real in names
         facts = build_facts()
         out = fmu_path.with_name(fmu_path.name + ".shim-tmp")  # same directory: atomic replace
         with tempfile.TemporaryDirectory(prefix="fmu_shim_") as tmp:
-            shim = compile_shim(Path(tmp) / f"{mid}.so", mid, facts, cc=cc, guid=guid,
-                                fast_module=fast_module_of(names) if serve else None)
+            shim = compile_shim(Path(tmp) / f"{mid}.so", mid, guid, facts, cc=cc)
             try:
-                _rewrite(zin, out, binary, real, shimmed, shim, facts)
+                _rewrite(zin, out, binary, shim, facts)
             except BaseException:
                 out.unlink(missing_ok=True)
                 raise
     os.replace(out, fmu_path)
 
 
-def _rewrite(zin: zipfile.ZipFile, out: Path, binary: str, real: str, shimmed: bool, shim: Path,
-             facts: dict) -> None:
-    """Copy ``zin`` to ``out`` with pythonfmu's binary renamed and the shim added."""
+def _rewrite(zin: zipfile.ZipFile, out: Path, binary: str, shim: Path, facts: dict) -> None:
+    """Copy ``zin`` to ``out`` with the layer as ``binary`` and the runtime in resources."""
+    runtime = f"resources/{runtime_module()}.py"
+    ours = (binary, runtime, "resources/native_shim.json")
     with zipfile.ZipFile(out, "w") as zout:
         for info in zin.infolist():
-            if info.filename in (binary, "resources/native_shim.json"):
-                if shimmed or info.filename != binary:
-                    continue  # old shim / old facts: replaced below
-                info = _renamed(info, real)
-                zout.writestr(info, zin.read(binary))
-            else:
-                zout.writestr(info, zin.read(info.filename))
+            name = info.filename
+            if name in ours or (name.startswith("resources/pumacosim_runtime_")
+                                and name.endswith(".py")) or name.endswith("_pythonfmu.so"):
+                continue        # replaced below (or pythonfmu's old binary, no longer used)
+            zout.writestr(info, zin.read(name))
         zout.write(shim, binary, compress_type=zipfile.ZIP_DEFLATED)
+        zout.write(RUNTIME, runtime, compress_type=zipfile.ZIP_DEFLATED)
         zout.writestr("resources/native_shim.json", json.dumps(facts, indent=1) + "\n",
                       compress_type=zipfile.ZIP_DEFLATED)
-
-
-def _renamed(info: zipfile.ZipInfo, name: str) -> zipfile.ZipInfo:
-    new = zipfile.ZipInfo(name, date_time=info.date_time)
-    new.compress_type, new.external_attr, new.create_system = (
-        info.compress_type, info.external_attr, info.create_system)
-    return new

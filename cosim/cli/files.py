@@ -7,6 +7,7 @@ from cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError
 
 
 def add_parsers(sub) -> None:
+    """The ``build`` and ``validate`` sub-commands."""
     build = sub.add_parser("build", help="build the FMUs and the scenario SSP files")
     build.add_argument("--out", type=Path, default=Path("fmus"), help="folder (default: fmus)")
     build.set_defaults(command=build_main)
@@ -16,6 +17,7 @@ def add_parsers(sub) -> None:
 
 
 def build_main(args) -> int:
+    """``puma-cosim build``: the FMUs and one SSP file per scenario into ``--out``."""
     from cosim.building.builder import build_all
     from cosim.master.ssp import write_ssp
     from cosim.study import scenarios
@@ -29,6 +31,7 @@ def build_main(args) -> int:
 
 
 def validate_main(args) -> int:
+    """``puma-cosim validate``: every problem of an SSP file; exit 2 if one is an error."""
     from cosim.errors import CosimError
     from cosim.master.ssp import read_ssp
     from cosim.master.validate import ERROR, validate

@@ -41,6 +41,7 @@ exit codes: 0 ok, 1 run stopped early (results kept), 2 bad input, 130 interrupt
 
 
 def make_parser() -> argparse.ArgumentParser:
+    """The argument parser of every command."""
     parser = Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.",
@@ -54,6 +55,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv``); the exit code."""
     args = make_parser().parse_args(argv)
     try:
         return args.command(args)

@@ -19,6 +19,7 @@ FIGURE_NAMES = ("path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_
 
 
 def add_parser(sub) -> None:
+    """The ``run`` sub-command."""
     from cosim.study.scenarios import CONTROLLERS, SCENARIOS, VARIANTS
 
     run = sub.add_parser(
@@ -79,6 +80,7 @@ def load_system(args: argparse.Namespace):
 
 
 def main(args: argparse.Namespace) -> int:
+    """``puma-cosim run``: check, lock ``--out``, run, write results, summary and figures."""
     from cosim.errors import CosimError
     from cosim.master import Simulation
     from cosim.study import workspace

@@ -13,6 +13,7 @@ from cosim.files import write_atomic
 
 
 def add_parsers(sub) -> None:
+    """The study's sub-commands."""
     from cosim.study.scenarios import CONTROLLERS, VARIANTS
 
     design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
@@ -76,6 +77,7 @@ def add_parsers(sub) -> None:
 
 
 def design_pd(args) -> int:
+    """``puma-cosim design-pd``: gains, margins, figures."""
     from cosim.study import pd_design
 
     text, _ = pd_design.run(args.out, zeta=args.zeta, h=args.step, figures=not args.no_figures)
@@ -85,6 +87,7 @@ def design_pd(args) -> int:
 
 
 def design_fuzzy(args) -> int:
+    """``puma-cosim design-fuzzy``: the derivation of the calm and extended sets."""
     from cosim.study import fuzzy_design
 
     design = fuzzy_design.design()
@@ -104,6 +107,7 @@ def design_fuzzy(args) -> int:
 
 
 def compare_main(args) -> int:
+    """``puma-cosim compare``: the reproduction (optionally rewriting docs/reproduction.md)."""
     from cosim.study import compare
 
     variants = tuple(v.strip() for v in args.variants.split(",")) if args.variants else None
@@ -122,6 +126,7 @@ def compare_main(args) -> int:
 
 
 def fuzzy_figures(args) -> int:
+    """``puma-cosim fuzzy-figures``: the paper's Figures 4 and 5."""
     from cosim.study.fuzzy_figures import write_fuzzy_figures
 
     for path in write_fuzzy_figures(args.out):
@@ -130,6 +135,7 @@ def fuzzy_figures(args) -> int:
 
 
 def sweep_main(args) -> int:
+    """``puma-cosim sweep``: a grid or Monte Carlo sweep on Dask."""
     from cosim.building.builder import cached_fmus
     from cosim.study import scenarios
     from cosim.study.sweep import SweepError, run_sweep

@@ -56,6 +56,7 @@ class Jacobi:
     name = "jacobi"
 
     def step_calls(self, wiring: Wiring, instances: Sequence[Instance]) -> list[Call]:
+        """Every set, then every doStep, then every get."""
         return ([c for i in instances for c in writes(wiring, i)] + [step(i) for i in instances]
                 + [c for i in instances for c in reads(wiring, i)])
 
@@ -69,6 +70,7 @@ class GaussSeidel:
         self.order = list(order)
 
     def step_calls(self, wiring: Wiring, instances: Sequence[Instance]) -> list[Call]:
+        """Set, doStep and get of each FMU, in the order."""
         by_name = {i.name: i for i in instances}
         return [c for name in self.order
                 for c in (*writes(wiring, by_name[name]), step(by_name[name]),

@@ -240,6 +240,7 @@ class FmuFiles:
         self.folders: dict[Path, str] = {}
 
     def model_description(self, fmu: Path):
+        """The model description of ``fmu``, read once (FmuFileError if unreadable)."""
         from fmpy import read_model_description
 
         key = Path(fmu).resolve()
@@ -252,12 +253,14 @@ class FmuFiles:
         return self.descriptions[key]
 
     def instance(self, name: str, fmu: Path, md) -> FmuInstance:
+        """An instance of ``fmu``, extracted on first use."""
         key = Path(fmu).resolve()
         if key not in self.folders:
             self.folders[key] = extract_for_here(key)
         return FmuInstance(name, md, self.folders[key])
 
     def close(self, keep_files: bool = False) -> None:
+        """Remove the extraction folders, unless kept (``keep``, or after fmi2Fatal)."""
         if not (self.keep or keep_files):
             self.remove()
 

@@ -42,6 +42,11 @@ class State(IntEnum):
     ERROR = 4
     FATAL = 5
 
+    @property
+    def description(self) -> str:
+        """The state as messages name it ("initialization mode", "error", ...)."""
+        return "initialization mode" if self is State.INITIALIZATION else self.name.lower()
+
 
 TIME_TOLERANCE = 1e-9
 """Relative tolerance of a communication point against the FMU's own time."""
@@ -120,7 +125,7 @@ def c_header() -> str:
              "enum fmi_state {"]
     lines += [f"    S_{s.name} = {s.value}," for s in State]
     lines += ["};", "static const char *const fmi_state_names[] = {"
-              + ", ".join(f'"{s.name.lower()}"' for s in State) + "};",
+              + ", ".join(f'"{s.description}"' for s in State) + "};",
               "#define S_BIT(s) (1u << (s))"]
     for function, states in ALLOWED.items():
         mask = " | ".join(f"S_BIT(S_{s.name})" for s in sorted(states)) or "0u"

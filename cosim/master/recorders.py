@@ -148,6 +148,7 @@ class MemoryRecorder(Observer):
             self.rows.append((t, *self._read().tolist()))
 
     def table(self) -> np.ndarray:
+        """The samples so far, as :func:`read_results` gives a CSV's."""
         return structured(["time", *self.names], self.rows)
 
 

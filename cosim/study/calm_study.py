@@ -174,6 +174,7 @@ def _diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def sensitivity_table(rows: list[dict]) -> str:
+    """The rows of :func:`sensitivity` as a Markdown table."""
     lines = ["| set | scenario | voltages (h = 0.1 ms) | t = n h against t += h, whole run: "
              "position [mm] | voltage [V] | Jacobi against Gauss-Seidel, steady state: "
              "position [mm] | voltage [V] |", "|---|---|---|---|---|---|---|"]

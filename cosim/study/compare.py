@@ -271,6 +271,7 @@ def _seconds(x: float | None) -> str:
 
 
 def results_table(rows: list[dict], scenario: str) -> str:
+    """The runs of ``scenario`` as a Markdown table, the voltages' verdict first."""
     b = scenario == "paper-b"
     lines = ["| controller | voltages (largest RMS change per step) | steady-state max [mm] "
              "| steady-state RMS [mm] | RMS error [mm] | max error [mm] | peak voltage [V] "
@@ -292,6 +293,7 @@ def results_table(rows: list[dict], scenario: str) -> str:
 
 
 def scaling_table(rows: list[dict]) -> str:
+    """The scaling factors of the fuzzy runs (largest, first growth, resets, final)."""
     lines = ["| scenario | controller | joint | largest A | first growth [s] | resets "
              "| A at the end |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -303,6 +305,7 @@ def scaling_table(rows: list[dict]) -> str:
 
 
 def convergence_table(conv: dict) -> str:
+    """The errors against the monolithic reference per step, with the orders."""
     steps = None
     lines = []
     for ctrl, entry in conv.items():
@@ -322,6 +325,7 @@ def convergence_table(conv: dict) -> str:
 
 
 def study_table(rows: list[dict]) -> str:
+    """The study's rows as a Markdown table."""
     lines = ["| run | h [s] | algorithm | A: voltages | A: steady-state max [mm] "
              "| B: voltages | B: steady-state max [mm] | B: recovery [s] |",
              "|---|---|---|---|---|---|---|---|"]
@@ -334,6 +338,7 @@ def study_table(rows: list[dict]) -> str:
 
 
 def variants_table() -> str:
+    """Every parameter set of the scenarios, chattering ones marked."""
     lines = ["| set | what | parameters on top of the FMU's defaults (the paper's values) "
              "|", "|---|---|---|"]
     for name, ps in scenarios.VARIANTS.items():
@@ -451,6 +456,7 @@ def voltage_figures(envelopes: dict, runs: dict, out: Path, step: float,
 
 
 def convergence_figure(conv: dict, out: Path, dpi: int = 80) -> Path:
+    """Error against the monolithic reference over h, log-log."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
     for i, (ctrl, entry) in enumerate(conv.items()):

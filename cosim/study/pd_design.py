@@ -69,12 +69,15 @@ class JointDesign:
     standing_error: float = 0.0                  # rad = standing_voltage / Kp
 
     def plant(self) -> control.TransferFunction:
+        """The joint's transfer function q/v [rad/V]."""
         return linearize.joint_model(self.constants)
 
     def controller(self, k: float = 1.0) -> control.TransferFunction:
+        """The PD, its gains times ``k``."""
         return control.tf([k * self.Kd, k * self.Kp], [1.0])
 
     def loop(self, k: float = 1.0) -> control.TransferFunction:
+        """Controller times plant, the gains times ``k``."""
         return self.controller(k) * self.plant()
 
 

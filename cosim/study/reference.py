@@ -24,7 +24,7 @@ straight from ``components`` (DESIGN.md: the in-process reference calls the comp
   except for the kinks of the piecewise-bilinear fuzzy surface. This is the continuous-time
   limit of the discrete mechanism of ``components.scaling`` (reset at once, linear growth,
   clip). A run that would need more than ``max_events`` crossings (an error chattering
-  about its threshold) raises :class:`ReferenceError` instead of crawling; the fixed
+  about its threshold) raises :class:`ReferenceSolutionError` instead of crawling; the fixed
   controllers (PD, fuzzy-fixed) need no events. The feed-forward of the extended
   controller is a function of the state; its integral action is not modelled (its
   freeze at the voltage limit is a discontinuity of the right-hand side that keeps the
@@ -38,6 +38,8 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Sequence
 
 import numpy as np
+
+from cosim.errors import CosimError
 
 from components import controllers, integrators, kinematics, plant, trajectory
 from components.params import DHParams, MotorParams, PlantParams
@@ -55,7 +57,7 @@ MOTOR_FIELDS = tuple(f.name for f in fields(MotorParams) if f.name not in ("Tc",
 TRAJECTORY_FIELDS = ("radius", "rate", "dist_amplitude", "dist_start", "dist_duration")
 
 
-class ReferenceError(RuntimeError):
+class ReferenceSolutionError(CosimError):
     """The monolithic reference could not be computed (solver failure, event flood)."""
 
 
@@ -87,6 +89,7 @@ class Loop:
     name: str = ""
 
     def make_controller(self):
+        """A fresh controller object of the loop's parameters."""
         if isinstance(self.controller, controllers.PDControllerParams):
             return controllers.PDController(self.controller)
         return controllers.FuzzyController(self.controller)
@@ -333,7 +336,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
     fuzzy_mode = isinstance(cp, controllers.FuzzyControllerParams)
     adaptive = fuzzy_mode and cp.adaptive and cp.rate > 0.0
     if fuzzy_mode and cp.integral:
-        raise ReferenceError("the monolithic reference does not model integral action "
+        raise ReferenceSolutionError("the monolithic reference does not model integral action "
                              "(controller.integral)")
     ctrl = lp.make_controller()
     fz = ctrl.fuzzy.evaluate if fuzzy_mode else None
@@ -406,14 +409,14 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
                         dense_output=True, events=events)
         nfev += sol.nfev
         if sol.status < 0:
-            raise ReferenceError(f"solve_ivp failed at t = {sol.t[-1]}: {sol.message}")
+            raise ReferenceSolutionError(f"solve_ivp failed at t = {sol.t[-1]}: {sol.message}")
         pieces.append(sol.sol)
         breaks.append(t0)
         y = list(sol.y[:, -1])
         if sol.status == 1:                           # a scaling event
             n_events += 1
             if n_events > max_events:
-                raise ReferenceError(f"more than {max_events} scaling events by "
+                raise ReferenceSolutionError(f"more than {max_events} scaling events by "
                                      f"t = {sol.t[-1]:.6f} s")
             for i in range(3):
                 if sol.t_events[i].size:

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from cosim.errors import CosimError
 from cosim.study.scenarios import DEFAULT_VARIANT
 
 PSEUDO = ("step", "stop")           # run settings that --grid/--uniform may vary
@@ -42,7 +43,7 @@ METRICS = ("rms_error_m", "max_error_m", "steady_state_max_error_m",
            "voltage_verdict")
 
 
-class SweepError(ValueError):
+class SweepError(CosimError, ValueError):
     """The sweep spec is unusable (reported before any run starts)."""
 
 
@@ -200,6 +201,7 @@ class ProgressBar:
         self.done = self.failed = 0
 
     def update(self, ok: bool) -> None:
+        """One more run done (``ok``: it reached its stop time)."""
         self.done += 1
         self.failed += not ok
         bar = "#" * int(30 * self.done / max(self.total, 1))

@@ -297,7 +297,7 @@ def shimmed_faulty(tmp_path_factory) -> Path:
     return Path(fmu)
 
 
-def test_after_a_fatal_error_nothing_reaches_pythonfmu(shimmed_faulty, c_calls, tmp_path):
+def test_after_a_fatal_error_nothing_reaches_the_slave(shimmed_faulty, c_calls, tmp_path):
     unzipped, md, var = unzip(shimmed_faulty, tmp_path / "u")
     call_log = tmp_path / "calls.txt"
     vr = {name: var[name].valueReference for name in ("error_at", "y", "call_log")}
@@ -309,11 +309,12 @@ def test_after_a_fatal_error_nothing_reaches_pythonfmu(shimmed_faulty, c_calls, 
     statuses = [s.split()[0] for _, s, _ in results[1:]]
     assert statuses == ["OK"] * 6 + ["Fatal"] * 6 + ["done"]
     fatal_logs = results[7][2]
-    assert any("[Fatal]" in ln and "fmi2DoStep failed with fmi2Fatal for instance 'calls'" in ln
-               and "raised an exception" in ln for ln in fatal_logs), fatal_logs
+    assert any("[Fatal]" in ln and "failed with fmi2Fatal for instance 'calls'" in ln
+               and "raised an exception, RuntimeError: exploded at t=0.1" in ln
+               for ln in fatal_logs), fatal_logs
     for call, _, logs_of_call in results[8:12]:
         assert any("fatal state" in ln and "only fmi2FreeInstance" in ln for ln in logs_of_call), call
-    assert any("[Warning]" in ln and "cannot be released safely" in ln for ln in results[-1][2])
+    assert not results[-1][2]             # freed cleanly: the slave's objects were intact
     reached = call_log.read_text().split("\n")
     assert "terminate" not in reached and reached.count("do_step 0.1") == 1
 

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from cosim.building.shim import runtime_module
+
 from cosim.building.builder import build_isolated_fmu, rewrite_imports
 from cosim.study.scenarios import start_angles
 
@@ -81,7 +83,7 @@ def test_project_fmus_ship_only_uniquely_named_modules(project_fmus):
         vendored = {t for t in top if t.startswith(f"pumacosim_{model.lower()}_")}
         assert len(vendored) == 1, top
         assert top == vendored | {f"{script}.py", "slavemodule.txt", "native_shim.json", "pythonfmu",
-                                  "__pycache__"}
+                                  "__pycache__", f"{runtime_module()}.py"}
         assert script.endswith(next(iter(vendored)).rsplit("_", 1)[1])
         packages |= vendored
     assert len(packages) == 4

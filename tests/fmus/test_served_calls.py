@@ -1,11 +1,12 @@
-"""The native shim's served path (fmi2GetReal, fmi2SetReal, fmi2DoStep without pythonfmu).
+"""The project's FMI layer against pythonfmu's own binary, on one slave.
 
-Two builds of one slave (tests/native_fmus/served.py, on slave_support): the shim
-serving the stepping calls, and the shim forwarding every call to pythonfmu. The same
-FMI call sequence (sets, steps, a parameter set after initialization, FMU state
-save/restore, a discarded step, debug-logging switches, reset, an exception) must give
-the same statuses, the same values bit for bit and the same log messages, while the
-served build answers most fmi2GetReal calls without entering the slave's ``get_real``.
+Two builds of one slave (tests/native_fmus/served.py, on slave_support): with the
+project's native layer (``install_shim``), and as pythonfmu builds it (its C++ binary,
+loaded here in a Python host). The same FMI call sequence (sets, steps, a parameter set
+after initialization, FMU state save/restore, a discarded step, debug-logging switches,
+reset, an exception) must give the same statuses, the same values bit for bit and the
+same log messages, while the layer answers most fmi2GetReal calls from the slave's
+lists without entering its ``get_real`` (the fast path).
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.building.builder import FMU_SOURCES, build_isolated_fmu
+from cosim.building.builder import FMI_RULES, FMU_SOURCES, build_isolated_fmu
 from cosim.master import fmi_callbacks
 from cosim.building.shim import install_shim
 
@@ -28,14 +29,16 @@ VALUES = ["x", "y[1]", "y[2]", "u[1]", "u[2]", "gain"]
 
 @pytest.fixture(scope="module")
 def twins(tmp_path_factory) -> dict[str, Path]:
-    """``served`` and ``forwarded`` builds of the same slave."""
+    """``ours`` (the native layer) and ``pythonfmu`` (its own binary) builds of one slave."""
     fmus = {}
-    for variant, serve in (("served", True), ("forwarded", False)):
+    for variant in ("ours", "pythonfmu"):
         dest = tmp_path_factory.mktemp(variant)
         fmu = build_isolated_fmu(HERE / "native_fmus" / "served.py",
-                                 [FMU_SOURCES / "slave_support.py"], "Served", dest / "Served.fmu",
-                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        install_shim(fmu, cc="gcc", serve=serve)
+                                 [FMU_SOURCES / "slave_support.py", FMI_RULES], "Served",
+                                 dest / "Served.fmu", canGetAndSetFMUstate=True,
+                                 canSerializeFMUstate=True)
+        if variant == "ours":
+            install_shim(fmu, cc="gcc")
         fmus[variant] = fmu
     return fmus
 
@@ -85,8 +88,11 @@ class Raw:
         return self.get(["python_gets"])[1][0]
 
 
-def exercise(fmu: Path, dest: Path) -> tuple[list, Raw]:
-    """The call sequence of this module; returns its trace and the instance."""
+def exercise(fmu: Path, dest: Path, after_fatal: bool = True) -> tuple[list, Raw]:
+    """The call sequence of this module; returns its trace and the instance.
+
+    ``after_fatal``: also call doStep after the slave raised (pythonfmu's binary would
+    crash the process then: it releases its Python objects)."""
     s = Raw(fmu, dest)
     trace: list = [("start", s.start({"chatty": 1.0}))]
     t, saved = 0.0, c_void_p()
@@ -114,7 +120,7 @@ def exercise(fmu: Path, dest: Path) -> tuple[list, Raw]:
     trace.append(("log on", s.debug_logging(True, [])))
     trace.append(("reset", s.call("fmi2Reset"), s.start({"raise_at": 3 * H})))
     t = 0.0
-    for k in range(5):
+    for k in range(5 if after_fatal else 4):
         s.set({"u[1]": 1.0, "u[2]": 0.5})
         status = s.step(t)
         trace.append(("after reset", k, status, s.get(VALUES) if status < 3 else None))
@@ -122,20 +128,26 @@ def exercise(fmu: Path, dest: Path) -> tuple[list, Raw]:
     return trace, s
 
 
-def test_served_path_equals_pythonfmus_path(twins, tmp_path):
-    served, s = exercise(twins["served"], tmp_path / "a")
-    forwarded, f = exercise(twins["forwarded"], tmp_path / "b")
-    assert repr(served) == repr(forwarded)      # repr: exact for floats, and nan == nan
-    statuses = [entry[2] for entry in served if entry[0] == "step"]
+def test_the_layer_computes_what_pythonfmus_binary_computes(twins, tmp_path):
+    ours, s = exercise(twins["ours"], tmp_path / "a", after_fatal=False)
+    theirs, f = exercise(twins["pythonfmu"], tmp_path / "b", after_fatal=False)
+    assert repr(ours) == repr(theirs)      # repr: exact for floats, and nan == nan
+    statuses = [entry[2] for entry in ours if entry[0] == "step"]
     assert statuses.count(2) == 2 and statuses.count(0) == 38     # the two NaN steps discard
-    after = [entry[2] for entry in served if entry[0] == "after reset"]
-    assert after == [0, 0, 0, 4, 4]             # raise_at = 3 h: Fatal, then refused as Fatal
-    # every message of pythonfmu's path, in the same order, but the fatal one's wording
-    fatal = [m for m in s.log if m[0] == "FATAL"]
+    after = [entry[2] for entry in ours if entry[0] == "after reset"]
+    assert after == [0, 0, 0, 4]                # raise_at = 3 h: Fatal
+    # every message of pythonfmu's binary, in the same order, but the fatal one's wording
     assert [m for m in s.log if m[0] != "FATAL"] == [m for m in f.log if m[0] != "FATAL"]
-    assert any("RuntimeError: asked to raise at t = 0.03" in m[2] for m in fatal)
-    for close in (s, f):
-        close.fmu.freeInstance()
+    assert any("RuntimeError: asked to raise at t = 0.03" in m[2] for m in s.log
+               if m[0] == "FATAL")
+    s.fmu.freeInstance()
+
+
+def test_after_the_slave_raised_every_call_is_refused_as_fatal(twins, tmp_path):
+    trace, s = exercise(twins["ours"], tmp_path)
+    assert [entry[2] for entry in trace if entry[0] == "after reset"] == [0, 0, 0, 4, 4]
+    assert any("fatal state" in m[2] for m in s.log if m[0] == "FATAL")
+    s.fmu.freeInstance()
 
 
 def test_served_path_does_not_enter_get_real(twins, tmp_path):
@@ -151,17 +163,17 @@ def test_served_path_does_not_enter_get_real(twins, tmp_path):
         gets[variant] = s.python_gets() - before
         s.call("fmi2Terminate")
         s.fmu.freeInstance()
-    assert gets == {"served": 0.0, "forwarded": 101.0}
+    assert gets == {"ours": 0.0, "pythonfmu": 101.0}
 
 
 def test_parameter_set_after_initialization_is_seen_by_the_next_get(twins, tmp_path):
-    s = Raw(twins["served"], tmp_path)
+    s = Raw(twins["ours"], tmp_path)
     s.start()
     s.set({"u[1]": 1.0, "u[2]": 0.0})
     assert s.step(0.0) == 0
     x = s.get(["x"])[1][0]
     assert s.get(["y[1]"])[1] == [2.0 * x]
-    assert s.set({"gain": 5.0}) == 0        # through pythonfmu: the next gets are too
+    assert s.set({"gain": 5.0}) == 0        # through Python: the next gets are too
     assert s.get(["y[1]"])[1] == [5.0 * x]
     assert s.step(H) == 0
     x = s.get(["x"])[1][0]
@@ -182,8 +194,8 @@ def test_log_messages_follow_the_debug_logging_switch(twins, tmp_path):
 
 
 def test_fatal_exception_frees_cleanly_in_a_child_process(twins, tmp_path):
-    """After a Fatal from a served doStep the instance is freed through pythonfmu (its
-    objects are intact); the child process must exit normally."""
+    """After a Fatal from doStep the instance is freed (the slave's objects are intact);
+    the child process must exit normally."""
     import subprocess
     import sys
 
@@ -196,7 +208,7 @@ def test_fatal_exception_frees_cleanly_in_a_child_process(twins, tmp_path):
         "assert s.step(0.0) == 4\n"
         "s.fmu.freeInstance()\n"
         "print('freed')\n").format(root=str(HERE.parent), tests=str(HERE / "fmus"),
-                                   fmu=str(twins["served"]), dest=str(tmp_path))
+                                   fmu=str(twins["ours"]), dest=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "freed"

@@ -1,5 +1,5 @@
-"""The native shim (cosim/native_shim.py, cosim/native/fmu_shim.c) makes pythonfmu FMUs
-load in non-Python hosts, and changes nothing for Python hosts.
+"""The native FMI layer (cosim/building/shim.py, cosim/building/native) makes pythonfmu FMUs
+load in non-Python hosts, and computes what pythonfmu's own binary computes.
 
 A plain C host (tests/c_host/fmi2_host.c), run with an environment stripped of every
 Python hint, must print exactly (``%.17g``) what fmpy computes with the unshimmed FMU.
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.building.shim import REAL_SUFFIX, build_facts, compile_shim, install_shim
+from cosim.building.shim import build_facts, compile_shim, install_shim, runtime_module
 
 HERE = Path(__file__).parents[1]
 SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"
@@ -144,12 +144,11 @@ def test_install_shim_keeps_everything_else(shim_fmus):
     with zipfile.ZipFile(plain) as zp, zipfile.ZipFile(shimmed) as zs:
         p_names, s_names = set(zp.namelist()), set(zs.namelist())
         binary = f"binaries/linux64/{MID}.so"
-        real = f"binaries/linux64/{MID}{REAL_SUFFIX}.so"
-        assert s_names == p_names | {real, "resources/native_shim.json"}
+        runtime = f"resources/{runtime_module()}.py"
+        assert s_names == p_names | {runtime, "resources/native_shim.json"}
         for name in p_names - {binary}:
             assert zp.read(name) == zs.read(name), name
-        assert zs.read(real) == zp.read(binary)
-        assert zs.read(binary) != zp.read(binary)
+        assert zs.read(binary) != zp.read(binary)       # the layer replaces pythonfmu's binary
 
 
 def test_install_shim_is_idempotent(shim_fmus, tmp_path):
@@ -191,7 +190,7 @@ def test_c_host_ignores_foreign_python_environment(shim_fmus, host, tmp_path):
 
 
 def test_c_host_without_dlclose_exits_cleanly(shim_fmus, tmp_path):
-    """Unloading left to exit(): pythonfmu's static PyState must not be freed twice."""
+    """Unloading left to exit(): nothing is released twice."""
     exe = tmp_path / "fmi2_host_nodlclose"
     subprocess.run(["gcc", "-O2", "-DFMI2_HOST_NO_DLCLOSE", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
@@ -204,7 +203,7 @@ def test_c_host_without_dlclose_exits_cleanly(shim_fmus, tmp_path):
 def test_fallback_without_python_h_matches(shim_fmus, host, tmp_path):
     """-DSHIM_NO_PYTHON_H (build machine without Python headers) gives the same numbers."""
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
-    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, build_facts(), cc="gcc",
+    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, guid, build_facts(), cc="gcc",
                  extra_args=("-DSHIM_NO_PYTHON_H",))
     proc = run_host(host, unzipped, guid, variables, n=5)
     assert proc.returncode == 0, proc.stderr
@@ -225,7 +224,7 @@ def test_fmpy_in_process_uses_this_interpreter(shim_fmus, tmp_path):
     finally:
         del sys._puma_native_marker
     assert all(ln.split()[-1] == "1234.5" for ln in lines[1:])  # same `sys` module as this process
-    # host configuration untouched (build site dir already there); pythonfmu itself prepends resources/
+    # host configuration untouched (build site dir already there); resources/ prepended, as pythonfmu does
     assert sys.path == [str(tmp_path / "s" / "resources")] + path_before
     assert _maps_libpython() == libs_before  # no second libpython mapped
     strip = [" ".join(ln.split()[:-1]) for ln in lines]
@@ -256,7 +255,7 @@ def _set_step_reset_trace(fmu: Path, dest: Path) -> list[float]:
     return trace
 
 
-def test_set_and_reset_forwarded(shim_fmus, tmp_path):
+def test_set_and_reset_as_pythonfmu(shim_fmus, tmp_path):
     assert _set_step_reset_trace(shim_fmus[1], tmp_path / "s") == _set_step_reset_trace(shim_fmus[0], tmp_path / "p")
 
 
@@ -303,7 +302,7 @@ def test_libcosimpy_runs_shimmed_fmu(shim_fmus, tmp_path):
 def _broken_copy(shim_fmus, tmp_path, **facts_override) -> tuple[Path, str, dict]:
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
     facts = {**build_facts(), **facts_override}
-    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, facts, cc="gcc")
+    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, guid, facts, cc="gcc")
     return unzipped, guid, variables
 
 
@@ -330,23 +329,24 @@ def test_missing_site_dir_is_reported(shim_fmus, host, tmp_path):
     bogus = str(tmp_path / "no" / "site-packages")
     unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, site_dirs=[bogus])
     proc = run_host(host, unzipped, guid, variables, n=1)
-    assert proc.returncode == 3  # pythonfmu cannot import numpy
+    assert proc.returncode == 3  # the slave cannot import numpy
     assert "[Warning][logStatusWarning]" in proc.stderr and bogus in proc.stderr
     assert "No module named 'numpy'" in proc.stderr
 
 
-def test_missing_real_binary_is_reported(shim_fmus, host, tmp_path):
+def test_missing_runtime_is_reported(shim_fmus, host, tmp_path):
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
-    (unzipped / "binaries" / "linux64" / f"{MID}{REAL_SUFFIX}.so").unlink()
+    (unzipped / "resources" / f"{runtime_module()}.py").unlink()
     proc = run_host(host, unzipped, guid, variables, n=1)
     assert proc.returncode == 3
-    assert "[Error][logStatusError]" in proc.stderr and "cannot load the pythonfmu binary" in proc.stderr
+    assert "[Error][logStatusError]" in proc.stderr and "could not be made" in proc.stderr
+    assert f"No module named '{runtime_module()}'" in proc.stderr
 
 
 def test_no_compiler_is_a_clear_error(shim_fmus, tmp_path):
     fmu = tmp_path / shim_fmus[0].name
     shutil.copy2(shim_fmus[0], fmu)
     before = fmu.read_bytes()
-    with pytest.raises(RuntimeError, match="no C compiler 'no-such-cc'"):
+    with pytest.raises(RuntimeError, match="no C compiler 'no-such-cc'"):   # a BuildError
         install_shim(fmu, cc="no-such-cc")
     assert fmu.read_bytes() == before

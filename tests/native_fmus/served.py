@@ -1,4 +1,4 @@
-"""A slave on slave_support for the native shim's served path (tests/test_native_fast.py).
+"""A slave on slave_support for the native layer's fast path (tests/fmus/test_served_calls.py).
 
 ``x`` integrates ``u[1] + u[2]``; ``y[1] = gain * x`` is derived lazily after ``gain``
 is set (like the plant's parameters), ``y[2] = x + u[2]``. ``python_gets`` counts the
@@ -11,13 +11,12 @@ import math
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
-from slave_support import StepDiscipline, declare, fast_get_real, fast_set_real
+from slave_support import StepDiscipline, declare
 
 
 class Served(Fmi2Slave):
     author = "puma-cosim tests"
     description = "integrator with a lazily derived output"
-    set_real = fast_set_real
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -46,7 +45,7 @@ class Served(Fmi2Slave):
         self.python_gets[0] += 1.0
         if self.stale:
             self.derive()
-        return fast_get_real(self, vrs)
+        return super().get_real(vrs)
 
     def setup_experiment(self, start_time, *args):
         self.clock.start(start_time)

@@ -42,5 +42,5 @@ def test_adaptive_reference_handles_the_scaling_events():
 
 
 def test_the_monolithic_reference_refuses_integral_action():
-    with pytest.raises(reference.ReferenceError, match="integral"):
+    with pytest.raises(reference.ReferenceSolutionError, match="integral"):
         reference.monolithic(reference.loop("paper-a", "fuzzy", variant="extended"), stop=0.01)
