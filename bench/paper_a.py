@@ -13,9 +13,9 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 * ``inproc``     the same closed loop stepped from ``components`` (cosim.study.reference.simulate);
                  its ``wall`` includes importing ``components`` and building the loop;
 * ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
-* ``floor``      one empty pythonfmu FMU (tests/tiny_fmus/affine.py) under our master:
-                 the per-FMU, per-step cost of pythonfmu + fmpy + the master loop;
-* ``fmi-pyloop`` ``fmi`` with the master's Python loop (exchange.run_python) instead of
+* ``floor``      one empty FMU as pythonfmu builds it (tests/tiny_fmus/affine.py) under
+                 our master: the per-FMU, per-step cost of pythonfmu + fmpy + the master loop;
+* ``fmi-pyloop`` ``fmi`` with the master's Python loop (stepping.run_python) instead of
                  the compiled one, h = 1e-4 s only;
 * ``fmi-pyfmu``  ``fmi`` with the FMUs as pythonfmu builds them: its own C++ binary
                  instead of the project's native layer (``build_all(native=False)``),
@@ -61,8 +61,8 @@ def peak_rss_mb() -> float:
 def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
     t_start = time.perf_counter()
     if case in ("fmi", "fmi+rec", "fmi+cli", "floor", "fmi-pyloop", "fmi-pyfmu"):
-        from cosim.master import stepping as exchange, ssp
         from cosim import master
+        from cosim.master import ssp, stepping
         from cosim.study import metrics, scenarios
         from cosim.master.recorders import Recorder, StepEnvelope, interval_for
 
@@ -80,7 +80,7 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         else:
             folder = Path(fmu_dir) / "pythonfmu" if case == "fmi-pyfmu" else Path(fmu_dir)
             system = scenarios.system(scenarios.scenario("paper-a"), folder)
-        runner = exchange.run_python if case == "fmi-pyloop" else None
+        runner = stepping.run_python if case == "fmi-pyloop" else None
         sim = master.Simulation(system, step=step, stop=stop, observers=observers,
                                 log=lambda *a: None, runner=runner)
         t0 = time.perf_counter()

@@ -148,7 +148,7 @@ class FuzzyControllerParams:
 class PDControllerParams:
     """Parameters of the task-space PD controller (FMU ``PDController``).
 
-    Defaults are the per-joint design of ``cosim.pd_design`` (``puma-cosim
+    Defaults are the per-joint design of ``cosim.study.pd_design`` (``puma-cosim
     design-pd``, docs/reproduction.md): decoupled joint model at the circle's
     operating point, dominant closed-loop pole pair of damping 0.7 and the
     largest Kp that damping allows (the loop's pole sum is fixed at

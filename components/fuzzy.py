@@ -20,8 +20,8 @@ Because the memberships are a partition of unity, sum_j w_j = 1 analytically
 for every (z1, z2); the engine divides by the computed sum anyway, as
 equation 9 does, so the result stays a weighted average under rounding.
 
-The default rule base is the paper's Table 2 in the reading fixed by
-shared/DESIGN.md: rows are z1 (error), columns z2 (change of error), each
+The default rule base is the paper's Table 2 in the reading of docs/controller.md:
+rows are z1 (error), columns z2 (change of error), each
 ordered P, Z, N; the centre rule is the PD law 9 z1 + z2.
 
 :class:`TSFuzzySystem.evaluate` is the fast path (plain floats, precomputed
@@ -177,7 +177,7 @@ def paper_table2(transposed: bool = False) -> RuleBase:
     Parameters
     ----------
     transposed : bool
-        False (default, the reading of shared/DESIGN.md): rows = z1, columns
+        False (default, the reading of docs/controller.md): rows = z1, columns
         = z2. True: the other reading, rows = z2, columns = z1, kept only to
         compare the stability conditions (docs/controller.md).
     """

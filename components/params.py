@@ -1,6 +1,6 @@
 """Physical parameters of the PUMA 560 arm and its joint motors, in SI units.
 
-Every value cites its source; the choices are fixed in ``shared/DESIGN.md``.
+Every value cites its source; docs/model.md tabulates them with the readings chosen.
 All parameter sets are frozen dataclasses, so a set can be shared freely and
 varied with :func:`dataclasses.replace`.
 """
@@ -39,7 +39,7 @@ class LinkInertia:
 def _puma_links() -> tuple[LinkInertia, ...]:
     # Corke and Armstrong-Helouvry consensus set (Corke, "A search for
     # consensus among model parameters reported for the PUMA 560 robot",
-    # ICRA 1994), as tabulated in shared/DESIGN.md.
+    # ICRA 1994), as tabulated in docs/model.md.
     return (
         LinkInertia(0.0, (0.0, 0.0, 0.0), (0.0, 0.35, 0.0)),
         LinkInertia(17.4, (-0.3638, 0.006, 0.2275), (0.13, 0.524, 0.539)),
@@ -75,7 +75,7 @@ class MotorParams:
     Km: Vec3 = (0.2611, 0.2611, 0.2611)        # torque constant [N m/A]
     Kb: Vec3 = (0.19, 0.19, 0.19)              # back-EMF constant [V s/rad]
     gear: Vec3 = (62.55, 107.81, 53.15)        # gear ratio r [-]
-    # Optional Coulomb friction, off for the paper's scenarios (DESIGN.md):
+    # Optional Coulomb friction, off for the paper's scenarios (docs/model.md):
     # motor-side torque Tc [N m], acting at the joint as r Tc tanh(dq / Tc_width),
     # smoothed over a joint rate Tc_width [rad/s] so fixed-step RK4 stays accurate.
     Tc: Vec3 = (0.0, 0.0, 0.0)                 # Coulomb friction, motor side [N m]

@@ -2,8 +2,8 @@
 
 A thin pythonfmu slave over ``components.plant``: each fmi2DoStep(t, h)
 integrates the plant from t to t + h with classical RK4 in ``substeps``
-equal substeps, inputs held constant over the step. Interface per
-shared/DESIGN.md; equations in docs/model.md.
+equal substeps, inputs held constant over the step. Interface and
+equations in docs/model.md.
 """
 
 import math

@@ -76,7 +76,7 @@ UNITS = {
 #: model -> variable -> (min, max), None for no bound: ranges the slave scripts cannot
 #: declare themselves (pythonfmu's Integer writes no min/max) or that they leave open.
 #: No variable has a physical upper bound independent of other parameters (scale <= scale_max
-#: is a relation, joint limits are off per DESIGN.md), so no max is declared.
+#: is a relation, joint limits are off, docs/model.md), so no max is declared.
 RANGES: dict[str, dict[str, tuple[float | None, float | None]]] = {
     "PumaPlant": {"substeps": (1, None)},
     "FuzzyController": {f"scale[{k}]": (0.0, None) for k in (1, 2, 3)},
@@ -111,7 +111,7 @@ def complete_model_description(xml: bytes,
                    if (real := sv.find("Real")) is not None and real.get("unit")})
     unknown = [u for u in used if u not in UNITS]
     if unknown:
-        raise ValueError(f"units without a definition in cosim/build.py: {unknown}")
+        raise ValueError(f"units without a definition in cosim/building/builder.py: {unknown}")
     if used and root.find("UnitDefinitions") is None:
         units = ET.Element("UnitDefinitions")
         for name in used:
@@ -327,13 +327,11 @@ def build_fmu(model: str, out_dir: Path, native: bool = True) -> Path:
         FMU_SOURCES / FMUS[model], helper_sources(), model, out_dir / f"{model}.fmu",
         needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _finish_fmu(Path(fmu), model)
-    if not native:
-        pass
-    elif shutil.which("cc"):
+    if native and shutil.which("cc"):
         install_shim(fmu)
-    else:
-        warnings.warn(f"no C compiler 'cc' on PATH: {model}.fmu is built without the native "
-                      "shim and loads only in Python hosts (docs/native-hosts.md)")
+    elif native:
+        warnings.warn(f"no C compiler 'cc' on PATH: {model}.fmu keeps pythonfmu's binary "
+                      "and loads only in Python hosts (docs/native-hosts.md)")
     return Path(fmu)
 
 

@@ -33,6 +33,7 @@ from cosim.errors import CosimError
 from cosim.master import fmi_rules
 
 NATIVE = Path(__file__).parent / "native"
+FMI2_HEADERS = NATIVE / "fmi2"    # the standard FMI 2.0 headers (Modelica Association, BSD)
 SOURCES = sorted(NATIVE.glob("*.c"))
 RUNTIME = Path(__file__).with_name("runtime.py")
 CFLAGS = ("-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-std=gnu11")
@@ -124,7 +125,7 @@ def compile_shim(out: Path, model_identifier: str, guid: str, facts: dict, cc: s
     with tempfile.TemporaryDirectory(prefix="fmu_shim_headers_") as gen:
         Path(gen, "fmi_rules.h").write_text(fmi_rules.c_header())
         Path(gen, "shim_config.h").write_text(config_header(model_identifier, guid, facts))
-        args = [compiler, *CFLAGS, "-I", gen, "-I", str(NATIVE), "-I", str(NATIVE / "fmi2"),
+        args = [compiler, *CFLAGS, "-I", gen, "-I", str(NATIVE), "-I", str(FMI2_HEADERS),
                 "-o", str(out), *map(str, SOURCES)]
         include = sysconfig.get_paths()["include"]
         if os.path.isfile(os.path.join(include, "Python.h")):

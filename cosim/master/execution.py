@@ -31,7 +31,7 @@ from cosim.master import hooks, stepping
 from cosim.master.algorithms import ALGORITHMS, algorithm as make_algorithm, propagation_calls
 from cosim.master.fmi import (KIND_OF, Backend, FmiCallError, FmiStatus, FmuFiles, Instance,
                               LogCallback, fmi_callbacks, print_log)
-from cosim.master.fmi_rules import State
+from cosim.master.fmi_rules import TIME_TOLERANCE, State
 from cosim.master.ordering import default_order, order_notes
 from cosim.master.stepping import Plan
 from cosim.master.system import System, Value
@@ -84,11 +84,11 @@ class RunResult:
 def steps_between(t_from: float, t_to: float, step: float) -> int:
     """Number of steps of ``step`` from ``t_from`` to ``t_to``; SimulationError unless integral.
 
-    Integral means within 1e-9 relative of an integer.
+    Integral means within :data:`fmi_rules.TIME_TOLERANCE` relative of an integer.
     """
     x = (t_to - t_from) / step
     n = round(x)
-    if not math.isfinite(x) or abs(x - n) > 1e-9 * max(1.0, abs(x)):
+    if not math.isfinite(x) or abs(x - n) > TIME_TOLERANCE * max(1.0, abs(x)):
         raise SimulationError(f"{t_to - t_from!r} s is not a whole number of {step!r} s steps")
     return n
 

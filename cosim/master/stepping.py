@@ -1,11 +1,11 @@
 """The FMI calls of one communication step as a plan, and two ways to repeat it.
 
-:class:`Plan` holds the calls of one step in order (see ``cosim/native/exchange.c``):
+:class:`Plan` holds the calls of one step in order (see ``cosim/master/native/exchange.c``):
 set (gathered from the output arrays), doStep, get (into the output arrays). The master
 builds one plan per algorithm and one for the initial propagation. :func:`run_native`
 repeats a plan in compiled C, one ctypes call for many steps; :func:`run_python` does
 the same in Python and is used where no C compiler is available. Both give the same
-samples bit for bit (tests/test_exchange.py).
+samples bit for bit (tests/master/test_stepping.py).
 
 The library is compiled on first use with the machine's ``cc`` into the cache folder
 (:func:`cosim.cache.root`), one file per source digest; a failure to compile or load it
@@ -227,7 +227,7 @@ def _compiled() -> Path:
         return path
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        raise RuntimeError("no C compiler (cc) to build cosim/native/exchange.c")
+        raise RuntimeError("no C compiler (cc) to build cosim/master/native/exchange.c")
     root.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix="exchange-", suffix=".so", dir=root)
     os.close(fd)

@@ -36,6 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from cosim.master import StepObserver
+from cosim.master.fmi_rules import TIME_TOLERANCE
 
 AXES = (1, 2, 3)
 STEADY_STATE_WINDOW = 0.5   # s, the last part of the run that counts as steady state
@@ -130,7 +131,8 @@ class TrackingMetrics(StepObserver):
         if above.size:
             self._last_above = float(times[above[-1]])
         t_ss, t_end = self.window
-        ss = times >= t_ss - 1e-9 * max(1.0, abs(t_ss))
+        t_from = t_ss - TIME_TOLERANCE * max(1.0, abs(t_ss))    # a sample at t_ss is inside
+        ss = times >= t_from
         if ss.any():
             self._ss_n += int(ss.sum())
             self._ss_sum_e2 += float(e[ss] @ e[ss])
@@ -142,7 +144,7 @@ class TrackingMetrics(StepObserver):
             v = rows[:, col["v"]]
             self._peak_v = max(self._peak_v, float(np.abs(values[:, col["v"]]).max()))
             dv = np.diff(v, axis=0)
-            inside = t[:-1] >= t_ss - 1e-9 * max(1.0, abs(t_ss))
+            inside = t[:-1] >= t_from
             half = t[1:] >= (t_ss + t_end) / 2
             for k, part in enumerate((inside & ~half, inside & half)):
                 self._dv2[k] += np.sum(dv[part] ** 2, axis=0)

@@ -1,7 +1,7 @@
 """In-process closed loops: the sampled co-simulation loop and the monolithic reference ODE.
 
 Two ways to run the paper's closed loop (plant, controller, trajectory) without FMUs,
-straight from ``components`` (DESIGN.md: the in-process reference calls the components):
+straight from ``components``:
 
 * :func:`simulate` reproduces the master's fixed-step exchange exactly (docs/master.md):
   under ``jacobi`` the voltage applied over [t_n, t_n+1] was computed from the plant

@@ -1,8 +1,10 @@
 """The paper's scenarios A and B (section 5) as co-simulation systems.
 
 Three instances: ``trajectory`` (CircleTrajectory), ``controller``
-(FuzzyController or PDController) and ``plant`` (PumaPlant), wired per
-shared/DESIGN.md. The plant starts at rest with the wrist centre at
+(FuzzyController or PDController) and ``plant`` (PumaPlant), each input
+wired to the output of the same name (``pos_ref``, ``vel_ref``, ``pos_dist`` of the
+trajectory, ``pos``, ``vel``, ``q`` of the plant into the controller, its ``v`` into
+the plant). The plant starts at rest with the wrist centre at
 [0.0097, 0.15, 0.42] m on the IK branch shoulder "left", elbow "up" (r < 0:
 the branch on which the arm then tracks the circle with r = -0.137 m; see
 docs/model.md for the singularity next to the start point).
@@ -51,7 +53,7 @@ class ParameterSet:
         return self.name + (f" (chattering {self.chatters})" if self.chatters else "")
 
 
-# The derived values of cosim.study.fuzzy_design (tests/test_fuzzy_design.py keeps them equal):
+# The derived values of cosim.study.fuzzy_design (tests/study/test_fuzzy_design.py keeps them equal):
 # A2/A1 = 33 ms (E12) maximises the scaling range that keeps 6 dB and 30 deg of margin at
 # h = 1 ms under Jacobi; the bound is that range's end; Ki puts the integral corner at
 # a quarter of each joint's crossover at A0; the calm set's thresholds are twice the

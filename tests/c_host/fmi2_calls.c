@@ -1,7 +1,7 @@
 /*
  * FMI 2.0 call-sequence host in plain C: dlopens the binary of an unzipped FMU,
  * instantiates it once and makes the calls named on the command line, in order,
- * printing the status of each.  Used by tests/test_fmu_hosts.py to check the
+ * printing the status of each.  Used by tests/fmus/test_hosts.py to check the
  * native shim's call discipline (wrong calls -> fmi2Error, nothing after a
  * fatal error reaches pythonfmu, no crash).
  *
@@ -25,7 +25,7 @@
  * exit:   0 after the last call, 1 usage, 2 dlopen/dlsym failed, 3 fmi2Instantiate
  *         returned NULL.
  *
- * Build: cc -O2 -o fmi2_calls fmi2_calls.c -ldl
+ * Build: cc -O2 -o fmi2_calls fmi2_calls.c -I cosim/building/native/fmi2 -ldl
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -33,41 +33,22 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Byte;
-typedef const char *fmi2String;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+#include "fmi2FunctionTypes.h"   /* the standard FMI 2.0 headers, cosim/building/native/fmi2 */
 
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-typedef struct {
-    fmi2CallbackLogger logger;
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
-
-typedef fmi2Component (*fInstantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
-                                      const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
-typedef void (*fFree)(fmi2Component);
-typedef fmi2Status (*fSetup)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
-typedef fmi2Status (*fComp)(fmi2Component);
-typedef fmi2Status (*fDoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
-typedef fmi2Status (*fGetReal)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
-typedef fmi2Status (*fSetReal)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2Real *);
-typedef fmi2Status (*fSetString)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2String *);
-typedef fmi2Status (*fGetState)(fmi2Component, fmi2FMUstate *);
-typedef fmi2Status (*fSetState)(fmi2Component, fmi2FMUstate);
-typedef fmi2Status (*fStateSize)(fmi2Component, fmi2FMUstate, size_t *);
-typedef fmi2Status (*fSerialize)(fmi2Component, fmi2FMUstate, fmi2Byte *, size_t);
-typedef fmi2Status (*fDeSerialize)(fmi2Component, const fmi2Byte *, size_t, fmi2FMUstate *);
+/* the calls this host makes, as pointers to the standard function types */
+typedef fmi2InstantiateTYPE *fInstantiate;
+typedef fmi2FreeInstanceTYPE *fFree;
+typedef fmi2SetupExperimentTYPE *fSetup;
+typedef fmi2EnterInitializationModeTYPE *fComp;
+typedef fmi2DoStepTYPE *fDoStep;
+typedef fmi2GetRealTYPE *fGetReal;
+typedef fmi2SetRealTYPE *fSetReal;
+typedef fmi2SetStringTYPE *fSetString;
+typedef fmi2GetFMUstateTYPE *fGetState;
+typedef fmi2SetFMUstateTYPE *fSetState;
+typedef fmi2SerializedFMUstateSizeTYPE *fStateSize;
+typedef fmi2SerializeFMUstateTYPE *fSerialize;
+typedef fmi2DeSerializeFMUstateTYPE *fDeSerialize;
 
 static const char *status_name(fmi2Status s)
 {

@@ -1,6 +1,6 @@
 /*
  * Minimal FMI 2.0 co-simulation host in plain C: dlopens the binary of an
- * unzipped FMU and steps it.  Used by tests/test_native_host.py.
+ * unzipped FMU and steps it.  Used by tests/fmus/test_shim.py.
  *
  * usage: fmi2_host [--set VR[:i]=VALUE]... [--ramp VR=RATE]... [--t0 T0]
  *                  UNZIPPED_DIR MODEL_IDENTIFIER GUID STEP_SIZE N_STEPS OUT...
@@ -16,7 +16,7 @@
  * exit:   0 ok, 1 usage, 2 dlopen/dlsym failed, 3 fmi2Instantiate returned
  *         NULL, 4 another FMI call failed.
  *
- * Build: cc -O2 -ffp-contract=off -o fmi2_host fmi2_host.c -ldl   [-DFMI2_HOST_NO_DLCLOSE]
+ * Build: cc -O2 -ffp-contract=off -o fmi2_host fmi2_host.c -I cosim/building/native/fmi2 -ldl   [-DFMI2_HOST_NO_DLCLOSE]
  * (no fused multiply-add, so the ramp matches Python's arithmetic bit for bit)
  */
 #include <dlfcn.h>
@@ -25,39 +25,19 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef const char *fmi2String;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+#include "fmi2FunctionTypes.h"   /* the standard FMI 2.0 headers, cosim/building/native/fmi2 */
 
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
-typedef void (*fmi2CallbackFreeMemory)(void *);
-typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
-typedef struct {
-    fmi2CallbackLogger logger;
-    fmi2CallbackAllocateMemory allocateMemory;
-    fmi2CallbackFreeMemory freeMemory;
-    fmi2StepFinished stepFinished;
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
-
-typedef const char *(*fGetStr)(void);
-typedef fmi2Component (*fInstantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
-                                      const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
-typedef void (*fFree)(fmi2Component);
-typedef fmi2Status (*fSetup)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
-typedef fmi2Status (*fComp)(fmi2Component);
-typedef fmi2Status (*fDoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
-typedef fmi2Status (*fGetReal)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
-typedef fmi2Status (*fGetInt)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Integer *);
-typedef fmi2Status (*fSetReal)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2Real *);
-typedef fmi2Status (*fSetInt)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2Integer *);
+/* the calls this host makes, as pointers to the standard function types */
+typedef fmi2GetTypesPlatformTYPE *fGetStr;
+typedef fmi2InstantiateTYPE *fInstantiate;
+typedef fmi2FreeInstanceTYPE *fFree;
+typedef fmi2SetupExperimentTYPE *fSetup;
+typedef fmi2EnterInitializationModeTYPE *fComp;
+typedef fmi2DoStepTYPE *fDoStep;
+typedef fmi2GetRealTYPE *fGetReal;
+typedef fmi2GetIntegerTYPE *fGetInt;
+typedef fmi2SetRealTYPE *fSetReal;
+typedef fmi2SetIntegerTYPE *fSetInt;
 
 struct setting {
     fmi2ValueReference vr;

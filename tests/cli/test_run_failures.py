@@ -2,8 +2,8 @@
 
 Cases (numbers of the issue): 1 kill, interrupt, FMU exception mid-run; 2 NaN and
 infinity; 3 a reference outside the workspace; 5 bad CLI numbers; 7 two runs on one
-``--out``; 9 atomic whole-file results. Case 4 (malformed SSP) is tests/test_ssp_fuzz.py,
-case 6 (Discard/Error/Fatal) tests/test_reliability_status.py. Where the process
+``--out``; 9 atomic whole-file results. Case 4 (malformed SSP) is tests/master/test_ssp_fuzz.py,
+case 6 (Discard/Error/Fatal) tests/master/test_fmi_statuses.py. Where the process
 itself is the subject (signals, locks, crashes), the CLI runs in a subprocess.
 """
 import json

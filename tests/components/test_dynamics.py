@@ -1,7 +1,7 @@
 """Arm dynamics: reference values, structure of D and C, gravity as a gradient,
 the explicit model against its rne primitive, energy conservation.
 
-Reference values: shared/reference/puma560_arm_terms.json (independent RNE,
+Reference values: tests/data/puma560_arm_terms.json (an independent RNE,
 printed to 12 decimals, hence the 1e-9 relative bound).
 """
 

@@ -1,6 +1,6 @@
 """Kinematics of the wrist centre: Jacobian, inverse kinematics branches, reference poses.
 
-Reference values: shared/reference/puma560_arm_terms.json (an independent
+Reference values: tests/data/puma560_arm_terms.json (an independent
 implementation); tolerances follow from the quantity (rounding of the
 reference, finite-difference truncation).
 """

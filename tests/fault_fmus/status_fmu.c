@@ -1,6 +1,6 @@
 /*
  * status_fmu.c -- a minimal FMI 2.0 co-simulation FMU that fails on demand with a chosen
- * status, and records every FMI call it receives, for tests/test_reliability_status.py.
+ * status, and records every FMI call it receives, for tests/master/test_fmi_statuses.py.
  *
  * Variables (value references):
  *   0 u           Real input
@@ -13,41 +13,16 @@
  * Before failing it logs "status_fmu: <function> fails on purpose at t=<t>" through the
  * logger callback with the failure status, and writes "<function> FAILED" to the call log.
  *
- * gcc -shared -fPIC -o StatusFmu.so status_fmu.c
+ * gcc -shared -fPIC -I cosim/building/native/fmi2 -o StatusFmu.so status_fmu.c
  */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-/* the few FMI 2.0 typedefs this FMU needs (fmi2TypesPlatform.h, fmi2FunctionTypes.h) */
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Char;
-typedef const fmi2Char *fmi2String;
-typedef char fmi2Byte;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String,
-                                   fmi2String, ...);
-typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
-typedef void (*fmi2CallbackFreeMemory)(void *);
-typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
-typedef struct {
-    const fmi2CallbackLogger logger;
-    const fmi2CallbackAllocateMemory allocateMemory;
-    const fmi2CallbackFreeMemory freeMemory;
-    const fmi2StepFinished stepFinished;
-    const fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
+#include "fmi2Functions.h"   /* the standard FMI 2.0 headers, cosim/building/native/fmi2 */
 
-#define EXPORT __attribute__((visibility("default")))
+#define EXPORT FMI2_Export
 
 typedef struct {
     char name[256];

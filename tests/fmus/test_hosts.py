@@ -23,12 +23,11 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from c_host import compile_c_host
 
 from cosim.study.scenarios import start_angles
 
 HERE = Path(__file__).parents[1]
-HOST_SRC = HERE / "c_host" / "fmi2_host.c"
-CALLS_SRC = HERE / "c_host" / "fmi2_calls.c"
 H, N_STEPS = 1e-3, 40
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("gcc") is None,
@@ -56,20 +55,14 @@ RAMPS = {
 }
 
 
-def compile_c(src: Path, exe: Path) -> Path:
-    subprocess.run(["gcc", "-O2", "-ffp-contract=off", "-Wall", "-o", str(exe), str(src), "-ldl"],
-                   check=True)
-    return exe
-
-
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory) -> Path:
-    return compile_c(HOST_SRC, tmp_path_factory.mktemp("c_host") / "fmi2_host")
+    return compile_c_host("fmi2_host", tmp_path_factory.mktemp("c_host") / "fmi2_host")
 
 
 @pytest.fixture(scope="module")
 def c_calls(tmp_path_factory) -> Path:
-    return compile_c(CALLS_SRC, tmp_path_factory.mktemp("c_calls") / "fmi2_calls")
+    return compile_c_host("fmi2_calls", tmp_path_factory.mktemp("c_calls") / "fmi2_calls")
 
 
 def clean_env() -> dict[str, str]:

@@ -16,12 +16,12 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from c_host import compile_c_host
 
 from cosim.building.shim import build_facts, compile_shim, install_shim, runtime_module
 
 HERE = Path(__file__).parents[1]
 SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"
-HOST_SRC = HERE / "c_host" / "fmi2_host.c"
 MID = "NumpyIntegrator"
 H, N_STEPS = 0.1, 25
 OUTPUTS = ["x", "y", "n", "host_marker"]
@@ -56,9 +56,7 @@ def shim_fmus(tmp_path_factory) -> tuple[Path, Path]:
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
-    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    subprocess.run(["gcc", "-O2", "-Wall", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
-    return exe
+    return compile_c_host("fmi2_host", tmp_path_factory.mktemp("c_host") / "fmi2_host")
 
 
 def unzip(fmu: Path, dest: Path) -> tuple[Path, str, dict[str, tuple[int, str]]]:
@@ -191,8 +189,7 @@ def test_c_host_ignores_foreign_python_environment(shim_fmus, host, tmp_path):
 
 def test_c_host_without_dlclose_exits_cleanly(shim_fmus, tmp_path):
     """Unloading left to exit(): nothing is released twice."""
-    exe = tmp_path / "fmi2_host_nodlclose"
-    subprocess.run(["gcc", "-O2", "-DFMI2_HOST_NO_DLCLOSE", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+    exe = compile_c_host("fmi2_host", tmp_path / "fmi2_host_nodlclose", "-DFMI2_HOST_NO_DLCLOSE")
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
     for _ in range(3):
         proc = run_host(exe, unzipped, guid, variables, n=3)

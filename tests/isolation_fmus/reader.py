@@ -1,6 +1,6 @@
 """Outputs ``value`` = ``helper.CONSTANT`` of the helper module shipped with it.
 
-Built by tests/test_fmu_isolation.py twice, with two different ``helper.py``.
+Built by tests/fmus/test_isolation.py twice, with two different ``helper.py``.
 """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+from cosim.building.shim import FMI2_HEADERS
 from cosim.master import RunStatus, Simulation
 from cosim.master.recorders import Recorder, read_results
 from cosim.master.ssp import Connection, System, write_ssp
@@ -48,7 +49,7 @@ def status_fmu(tmp_path_factory) -> Path:
     binaries = root / "content" / "binaries" / "linux64"
     binaries.mkdir(parents=True)
     subprocess.run([compiler, "-shared", "-fPIC", "-O1", "-Wall", "-Werror",
-                    "-Wno-unused-parameter", "-o", str(binaries / "StatusFmu.so"),
+                    "-Wno-unused-parameter", "-I", str(FMI2_HEADERS), "-o", str(binaries / "StatusFmu.so"),
                     str(FAULT / "status_fmu.c")], check=True, capture_output=True)
     fmu = root / "StatusFmu.fmu"
     with zipfile.ZipFile(fmu, "w") as archive:

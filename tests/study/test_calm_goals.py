@@ -1,7 +1,7 @@
 """The built-in sets are calm and the extended controller meets its goals.
 
 Whole 2 s runs of scenarios A and B in process (``cosim.study.reference.simulate``: the
-samples of the FMU co-simulation bit for bit, tests/test_performance_equivalence.py),
+samples of the FMU co-simulation bit for bit, tests/study/test_equivalence.py),
 every step measured by ``cosim.study.metrics``, at h = 0.1 ms and 1 ms under both algorithms.
 """
 import pytest

@@ -2,7 +2,7 @@
 are listed in sweep.csv with their status and error message.
 
 Uses the public functions of ``cosim.study.sweep`` run by run (``run_one``, as each Dask worker
-does), so no cluster is started here; tests/test_sweep.py runs ``execute`` on a local
+does), so no cluster is started here; tests/study/test_sweep.py runs ``execute`` on a local
 cluster with one failing run.
 """
 import csv

@@ -2,7 +2,7 @@
  * exchange.c -- the stepping loop of cosim.master, in C: one call runs many steps.
  *
  * A plan is the list of FMI calls of one communication step, in order (built by
- * cosim/exchange.py from the algorithm: Jacobi = every set, every doStep, every
+ * cosim/master/stepping.py from the algorithm: Jacobi = every set, every doStep, every
  * get; Gauss-Seidel = set, doStep, get per FMU in the order):
  *   EXCHANGE_SET   gather the inputs from the output array (optionally
  *                  factor * y + offset, Real only), then fmi2SetReal/Integer/Boolean;
@@ -14,7 +14,7 @@
  * step it copies the `ntap` doubles check[tap_index[i]] into row n - n_from of
  * `tap_out` (the every-step observers' block: metrics see each step, whatever is
  * recorded).  Its results are those of
- * cosim.exchange.run_python bit for bit (same operations in the same order; built
+ * cosim.master.stepping.run_python bit for bit (same operations in the same order; built
  * with -ffp-contract=off, so factor * y + offset is rounded twice, as numpy does).
  *
  * cc -shared -fPIC -O2 -ffp-contract=off exchange.c -o exchange.so

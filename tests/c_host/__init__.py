@@ -1,0 +1,15 @@
+"""The plain C FMI 2.0 hosts of the tests, compiled against the standard FMI 2.0 headers."""
+import subprocess
+from pathlib import Path
+
+from cosim.building.shim import FMI2_HEADERS
+
+HERE = Path(__file__).parent
+
+
+def compile_c_host(name: str, exe: Path, *flags: str) -> Path:
+    """``tests/c_host/<name>.c`` compiled with gcc into ``exe``; no fused multiply-add, so
+    the hosts' arithmetic matches Python's bit for bit."""
+    subprocess.run(["gcc", "-O2", "-ffp-contract=off", "-Wall", *flags, "-I", str(FMI2_HEADERS),
+                    "-o", str(exe), str(HERE / f"{name}.c"), "-ldl"], check=True)
+    return exe
