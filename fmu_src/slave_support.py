@@ -18,10 +18,14 @@ layer calls ``get_real`` then, until the next doStep).
 :class:`StepDiscipline` checks each ``fmi2DoStep`` before the model runs, by the rules
 of ``fmi_rules``: the slave must be initialized and not terminated, the step size
 positive and finite, and the communication point equal to the slave's own time. A
-refused step is logged and answered with fmi2Discard (pythonfmu can return nothing
-in between fmi2OK, fmi2Discard and fmi2Fatal); the slave's state is untouched. The
-native layer checks the same rules before a call reaches the slave; the Python check
-is what a host running pythonfmu's own binary (Windows) gets.
+refused step (those, or a slave's own refusal: a non-finite input, a state turning
+non-finite) is logged, the slave's state untouched, and ``do_step`` returns False.
+The project's native layer answers it with **fmi2Error** (the slave declares
+``refusal_status``): no retry of the same step can succeed, and a master that retries
+a discarded step (fmpy's ``simulate_fmu``, for one) would otherwise never stop. Under
+pythonfmu's own binary (Windows) it is fmi2Discard with fmi2Terminated = true, the
+only refusal pythonfmu can give. The native layer checks the calling rules before a
+call reaches the slave; the Python check is what pythonfmu's binary gets.
 """
 
 from __future__ import annotations
@@ -134,6 +138,7 @@ class StepDiscipline:
 
     def __init__(self, slave: Fmi2Slave):
         self.slave = slave
+        slave.refusal_status = fmi_rules.ERROR    # what the native layer answers a refusal
         self.time = 0.0
         self.initialized = False
         self.terminated = False

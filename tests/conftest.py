@@ -1,11 +1,17 @@
-"""Shared fixtures: tiny pythonfmu FMUs built once per test session."""
+"""Shared fixtures: the test FMUs (tiny pythonfmu ones, the project's, the C StatusFmu), built once per session."""
+import shutil
+import subprocess
+import zipfile
 from pathlib import Path
 
 import pytest
 
 from fmu_driver import Instance
 
+from cosim.building.shim import FMI2_HEADERS
+
 TINY = Path(__file__).parent / "tiny_fmus"
+FAULT = Path(__file__).parent / "fault_fmus"
 
 
 @pytest.fixture(scope="session")
@@ -42,3 +48,23 @@ def instance(project_fmus):
             inst.close()
         except Exception:
             pass
+
+
+@pytest.fixture(scope="session")
+def status_fmu(tmp_path_factory) -> Path:
+    """``StatusFmu.fmu`` (tests/fault_fmus): fails, or asks to end the simulation, on request."""
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    root = tmp_path_factory.mktemp("status_fmu")
+    binaries = root / "content" / "binaries" / "linux64"
+    binaries.mkdir(parents=True)
+    subprocess.run([compiler, "-shared", "-fPIC", "-O1", "-Wall", "-Werror",
+                    "-Wno-unused-parameter", "-I", str(FMI2_HEADERS),
+                    "-o", str(binaries / "StatusFmu.so"), str(FAULT / "status_fmu.c")],
+                   check=True, capture_output=True)
+    fmu = root / "StatusFmu.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.write(FAULT / "StatusFmu.xml", "modelDescription.xml")
+        archive.write(binaries / "StatusFmu.so", "binaries/linux64/StatusFmu.so")
+    return fmu

@@ -59,6 +59,9 @@ def slave_class(module):
     return found[0]
 
 
+DISCARD = 2     # fmi2Discard
+
+
 class Slave:
     """One instance's Python slave, as the shim sees it.
 
@@ -77,6 +80,10 @@ class Slave:
                                          visible=visible)
         self.do_step = self.slave.do_step
         self.log_queue = self.slave.log_queue
+        self.refusal = int(getattr(self.slave, "refusal_status", DISCARD))
+        """The fmi2Status of a doStep the slave refused (``do_step`` returned False):
+        fmi2Discard as pythonfmu answers, unless the slave declares another
+        (``refusal_status``; the project's slaves: fmi2Error, see slave_support)."""
         slots = getattr(self.slave, "_real_slots", {})
         self.slots = tuple((vr, values, k, settable)
                            for vr, (values, k, settable) in slots.items())

@@ -163,6 +163,7 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
             "status": "interrupted" if interrupted else str(result.status),
             "message": (f"interrupted by {stop_on_signal.name} at {where}" if interrupted
                         else result.message),
+            "ended_by": None if interrupted else result.ended_by,
             "overrides": overrides, "results": "results.csv", "output_interval": interval,
             "metrics_from": "every communication step",
         }
@@ -186,6 +187,8 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
               f"results so far in {out}", file=sys.stderr)
         return EXIT_RUN_FAILED
     line = f"{name}: {sim.n} steps of {sim.step} s in {wall:.2f} s wall"
+    if result.status is RunStatus.ENDED:
+        line += f"; {result.message}"
     if "rms_error_m" in summary:
         line += (f"; task-space error rms {summary['rms_error_m'] * 1e3:.3f} mm, "
                  f"steady state max {summary['steady_state_max_error_m'] * 1e3:.3f} mm")

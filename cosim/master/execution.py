@@ -31,11 +31,11 @@ from cosim.master import hooks, stepping
 from cosim.master.algorithms import ALGORITHMS, algorithm as make_algorithm, propagation_calls
 from cosim.master.fmi import (KIND_OF, Backend, FmiCallError, FmiStatus, FmuFiles, Instance,
                               LogCallback, fmi_callbacks, print_log)
-from cosim.master.fmi_rules import TIME_TOLERANCE, State
+from cosim.master.fmi_rules import TIME_TOLERANCE, State, same_time
 from cosim.master.ordering import default_order, order_notes
 from cosim.master.stepping import Plan
 from cosim.master.system import System, Value
-from cosim.master.validate import ERROR, read_model_descriptions, validate
+from cosim.master.validate import ERROR, enumeration_items, read_model_descriptions, validate
 from cosim.master.wiring import Wiring
 
 _MESSAGES_KEPT = 50
@@ -51,6 +51,7 @@ class RunStatus(StrEnum):
     """How a run (or initialization) ended."""
 
     OK = "ok"
+    ENDED = "ended"          # an FMU asked to end the simulation (fmi2Terminated)
     STOPPED = "stopped"
     DISCARD = "discard"
     ERROR = "error"
@@ -64,21 +65,24 @@ class RunResult:
 
     Attributes
     ----------
-    status : how it ended (``stopped``: by :meth:`Simulation.request_stop`)
+    status : how it ended (``stopped``: by :meth:`Simulation.request_stop`; ``ended``:
+        an FMU asked to end the simulation)
     time : last communication point with consistent results [s]
     steps : communication steps completed since ``start``
     message : empty when OK; otherwise names instance, variable or call, and time
+    ended_by : the instance that ended the simulation (status ``ended``)
     """
 
     status: RunStatus
     time: float
     steps: int
     message: str = ""
+    ended_by: str | None = None
 
     @property
     def ok(self) -> bool:
-        """True when the run reached its target."""
-        return self.status is RunStatus.OK
+        """True when the run reached its target, or ended normally at an FMU's request."""
+        return self.status in (RunStatus.OK, RunStatus.ENDED)
 
 
 def steps_between(t_from: float, t_to: float, step: float) -> int:
@@ -260,10 +264,12 @@ class Simulation:
     def step_to(self, t_end: float) -> RunResult:
         """Advance from the current time to communication point ``t_end`` [s] (on the grid).
 
-        Returns the failure result if the run has already ended by a failure; stops
-        early, with status ``stopped``, at the first hook call after :meth:`request_stop`.
+        Returns the result of a run that has already ended (failed, stopped, or ended by
+        an FMU); stops early, with status ``stopped``, at the first hook call after
+        :meth:`request_stop`, and with status ``ended`` where an FMU asks to end the
+        simulation (:meth:`_end_requested`).
         """
-        if self.result is not None and not self.result.ok:
+        if self.result is not None and self.result.status is not RunStatus.OK:
             return self.result
         if not self.instances or self._closed:
             raise SimulationError("step_to() needs an initialized, open simulation")
@@ -290,6 +296,9 @@ class Simulation:
                 n = self.n = n + done.steps
                 if not done.ok:
                     self._after_failed_step(done)
+                    ended = self._end_requested(done, observers)
+                    if ended is not None:
+                        return ended
                     self._deliver_steps()
                 done.raise_failure()
                 if done.nonfinite:
@@ -454,8 +463,73 @@ class Simulation:
     def _after_failed_step(self, done) -> None:
         """The instance whose call failed in the stepping loop follows its state."""
         if done.failed is not None:
-            inst = next(i for i in self.instances if i.name == done.failed.instance)
-            inst.answered(done.failed.function, done.status)
+            self._instance(done.failed.instance).answered(done.failed.function, done.status)
+
+    def _instance(self, name: str) -> Instance:
+        return next(i for i in self.instances if i.name == name)
+
+    def _end_requested(self, done, observers) -> RunResult | None:
+        """The run's end if the failed call of ``done`` is an FMU asking to end it.
+
+        FMI 2.0.5 section 4.2.3: a doStep that answers fmi2Discard with
+        ``fmi2Terminated`` = true ends the simulation at ``fmi2LastSuccessfulTime``. If
+        that is the step's end t_{n+1}, the step counts: its other calls are made (the
+        other FMUs step, every output is read), and t_{n+1} is the run's last
+        communication point; otherwise (the FMU stopped inside the step) the results end
+        at t_n, where the other FMUs have values too. Either way every observer sees the
+        last point, whatever its interval, and the status is ``ended``.
+        """
+        call = done.failed
+        if call is None or call.kind != stepping.STEP or done.status != FmiStatus.DISCARD:
+            return None
+        wants, last = self._instance(call.instance).end_requested()
+        if not wants:
+            return None
+        t_n, t_next = self.time, self.start + (self.n + 1) * self.step
+        enders = [call.instance]
+
+        def also_ending(other, status) -> bool:
+            if other.kind != stepping.STEP or status != FmiStatus.DISCARD:
+                return False
+            inst = self._instance(other.instance)
+            inst.answered(other.function, status)
+            w, t = inst.end_requested()
+            if w and t is not None and same_time(t_next, t):
+                enders.append(other.instance)
+                return True
+            return False
+
+        whole = last is not None and same_time(t_next, last)
+        if whole:
+            rest = stepping.finish_step(self._step_plan, call, t_n, self.step, also_ending)
+            if rest.failed is not None:
+                self._after_failed_step(rest)
+                self._deliver_steps()
+                return self._fail(FmiCallError(rest.failed.instance, rest.failed.function,
+                                               rest.status))
+            if rest.nonfinite:
+                self._deliver_steps()
+                return self._end(RunStatus.NONFINITE, f"non-finite value at t={t_next!r}: "
+                                 f"{self.wiring.nonfinite()}")
+            self.n += 1
+        self._deliver_steps()
+        for obs, k in observers:       # t_n was observed already where on the interval
+            if whole or self.n % k:
+                obs.observe(self, self.n, self.time)
+        who = " and ".join(f"'{name}'" for name in enders)
+        if whole:
+            how = f"at t={self.time!r} (fmi2Terminated after the step from t={t_n!r})"
+        elif last is not None and same_time(t_n, last):
+            how = f"at t={t_n!r} (fmi2Terminated, the step from t={t_n!r} not made)"
+        else:
+            at = "" if last is None else f" at t={last!r}"
+            how = (f"{at} inside the step from t={t_n!r} (fmi2Terminated); results end at "
+                   f"t={t_n!r}").lstrip()
+        message = f"instance {who} ended the simulation {how}"
+        message += self._last_words(enders[0])
+        self.result = RunResult(RunStatus.ENDED, self.time, self.n, message, enders[0])
+        self.log("master", "OK", "master", message)
+        return self.result
 
     def _variable(self, name: str):
         inst_name, _, var_name = name.partition(".")
@@ -476,6 +550,8 @@ class Simulation:
             grouped: dict[str, tuple[list, list]] = {}
             for var_name, value in values.get(inst.name, {}).items():
                 var = inst.variables[var_name]
+                if var.type == "Enumeration" and isinstance(value, str):
+                    value = enumeration_items(var)[value]      # an item name (SSP 1.0)
                 vrs, vals = grouped.setdefault(KIND_OF.get(var.type, var.type), ([], []))
                 vrs.append(var.valueReference)
                 vals.append(value)
@@ -500,10 +576,13 @@ class Simulation:
         if status is RunStatus.FATAL:
             for inst in self.instances:
                 inst.state = State.FATAL if inst.state is not None else None
-        logged = [m for lvl, _, m in self.messages.get(exc.instance, ()) if lvl != "OK"]
-        detail = f": {logged[-1]}" if logged else ""
         when = self._failed_during or f"in the step from t={self.time!r}"
-        return self._end(status, f"{exc} {when}{detail}")
+        return self._end(status, f"{exc} {when}{self._last_words(exc.instance)}")
+
+    def _last_words(self, name: str) -> str:
+        """``": <message>"``: the instance's last logged message worse than OK, if any."""
+        logged = [m for lvl, _, m in self.messages.get(name, ()) if lvl != "OK"]
+        return f": {logged[-1]}" if logged else ""
 
     def _end(self, status: RunStatus, message: str) -> RunResult:
         self.result = RunResult(status, self.time, self.n, message)

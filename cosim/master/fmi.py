@@ -156,6 +156,24 @@ class Instance:
         the stepping loop)."""
         self.state = fmi_rules.after(self.state, name, status)
 
+    def end_requested(self) -> tuple[bool, float | None]:
+        """After fmi2DoStep answered fmi2Discard: does the slave ask to end the simulation
+        (``fmi2GetBooleanStatus(fmi2Terminated)``), and its ``fmi2LastSuccessfulTime``
+        [s] (None if it gives none)? FMI 2.0.5 section 4.2.3; a status the slave cannot
+        give counts as no."""
+        wants, last = c_int(0), c_double(0.0)
+        try:
+            self.call("fmi2GetBooleanStatus", fmi_rules.TERMINATED, byref(wants))
+        except FmiCallError:
+            return False, None
+        if not wants.value:
+            return False, None
+        try:
+            self.call("fmi2GetRealStatus", fmi_rules.LAST_SUCCESSFUL_TIME, byref(last))
+        except FmiCallError:
+            return True, None
+        return True, last.value
+
     def set_values(self, kind: str, vrs: Sequence[int], values: Sequence[Value]) -> None:
         """Set variables of FMI type ``kind`` (Real, Integer, Boolean, String)."""
         n = len(vrs)

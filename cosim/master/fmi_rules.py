@@ -90,6 +90,7 @@ AFTER_SUCCESS: dict[str, State] = {
 """The state after a call answered fmi2OK or fmi2Warning (others keep the state)."""
 
 OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)   # fmi2Status
+DO_STEP_STATUS, PENDING_STATUS, LAST_SUCCESSFUL_TIME, TERMINATED = range(4)   # fmi2StatusKind
 
 
 def allowed(state: State, function: str) -> bool:

@@ -34,7 +34,8 @@ class Recorder(Observer):
     ----------
     path : CSV file to write (parent folders are created)
     variables : ``instance.variable`` names; None records every exchanged output
-    interval : record when ``n % interval == 0`` [steps]
+    interval : record when ``n % interval == 0`` [steps] (the master calls it then, and at
+        the last point of a run an FMU ended)
     flush_seconds : flush to disk at least this often [s wall time] ...
     flush_rows : ... and after this many rows; always on :meth:`close`
     """
@@ -61,8 +62,6 @@ class Recorder(Observer):
     def observe(self, sim, n: int, t: float) -> None:
         if self._file is None:
             self._open(sim)
-        if n % self.interval:
-            return
         values = self._read()
         self._file.write(",".join([repr(t), *map(repr, values.tolist())]) + "\n")
         self._pending += 1
@@ -144,8 +143,7 @@ class MemoryRecorder(Observer):
                           else [v for v in self.variables if v in set(exchanged)])
             self._read = sim.reader(self.names)
             self.interval = self.interval or interval_for(sim.step)
-        if n % self.interval == 0:
-            self.rows.append((t, *self._read().tolist()))
+        self.rows.append((t, *self._read().tolist()))
 
     def table(self) -> np.ndarray:
         """The samples so far, as :func:`read_results` gives a CSV's."""

@@ -252,11 +252,18 @@ def _read_bindings(component: etree._Element, file: str, resolve) -> dict[str, V
                 raise SspError(f"{_where(file, binding)} has no ssd:ParameterValues/ssv:ParameterSet")
         if pset.tag != _SSV + "ParameterSet":
             raise SspError(f"{_where(ssv_file, pset)} is not an ssv:ParameterSet")
-        prefix = binding.get("prefix", "")
+        prefix = binding.get("prefix", "")     # SSP 1.0: prepended to the set's names
         for par in pset.iterfind(f"{_SSV}Parameters/{_SSV}Parameter"):
-            name = _attr(par, "name", ssv_file).removeprefix(prefix)
-            values[name] = _parameter_value(par, ssv_file)
+            values[prefix + _attr(par, "name", ssv_file)] = _parameter_value(par, ssv_file)
     return values
+
+
+def _is_integer(text: str) -> bool:
+    try:
+        int(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _parameter_value(par: etree._Element, file: str) -> Value:
@@ -273,6 +280,10 @@ def _parameter_value(par: etree._Element, file: str) -> Value:
                 if not math.isfinite(value):
                     raise ValueError
                 return value
+            if kind == "Enumeration" and not _is_integer(text):
+                if not text.strip():
+                    raise ValueError
+                return text          # an item name (SSP 1.0), checked against the FMU
             if kind in ("Integer", "Enumeration"):
                 value = int(text)
                 if not -2**31 <= value < 2**31:  # fmi2Integer is a 32-bit int
@@ -317,8 +328,11 @@ def write_ssp(system: System, path: str | Path) -> Path:
     return path
 
 
-def _format(value: Value) -> tuple[str, str]:
-    """SSV type name and text of a start value (repr keeps floats bit-exact)."""
+def _format(value: Value, var_type: str | None = None) -> tuple[str, str]:
+    """SSV type name and text of a start value (repr keeps floats bit-exact); a value of
+    an Enumeration variable is an ssv:Enumeration (its item name, or integer)."""
+    if var_type == "Enumeration" and isinstance(value, (int, str)) and not isinstance(value, bool):
+        return "Enumeration", str(value)
     if isinstance(value, bool):
         return "Boolean", "true" if value else "false"
     if isinstance(value, int):
@@ -339,6 +353,7 @@ def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
     root = E(_SSD + "SystemStructureDescription", nsmap=nsmap, name=system.name, version="1.0")
     sys_el = S(root, _SSD + "System", name=system.name)
     elements = S(sys_el, _SSD + "Elements")
+    enumerations: dict[str, object] = {}      # declared type name -> fmpy SimpleType
     for name, fmu in system.components.items():
         comp = S(elements, _SSD + "Component", name=name, type=FMU_MIME, source=sources[fmu])
         connectors = S(comp, _SSD + "Connectors")
@@ -350,14 +365,18 @@ def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
             typed = S(con, _SSC + kind)
             if kind == "Real" and var.unit:
                 typed.set("unit", var.unit)
+            if kind == "Enumeration" and var.declaredType is not None:
+                typed.set("name", var.declaredType.name)
+                enumerations[var.declaredType.name] = var.declaredType
         values = system.parameters.get(name)
+        types = {v.name: v.type for v in descriptions[fmu].modelVariables}
         if values:
             binding = S(S(comp, _SSD + "ParameterBindings"), _SSD + "ParameterBinding")
             pset = S(S(binding, _SSD + "ParameterValues"), _SSV + "ParameterSet",
                      version="1.0", name=f"{name}_start_values")
             params = S(pset, _SSV + "Parameters")
             for var_name, value in values.items():
-                kind, text = _format(value)
+                kind, text = _format(value, types.get(var_name))
                 S(S(params, _SSV + "Parameter", name=var_name), _SSV + kind, value=text)
     if system.connections:
         conns = S(sys_el, _SSD + "Connections")
@@ -368,6 +387,12 @@ def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
             if (c.factor, c.offset) != (1.0, 0.0):
                 S(el, _SSC + "LinearTransformation", factor=repr(float(c.factor)),
                   offset=repr(float(c.offset)))
+    if enumerations:
+        defs = S(root, _SSD + "Enumerations")
+        for type_name, declared in enumerations.items():
+            enum = S(defs, _SSC + "Enumeration", name=type_name)
+            for item in declared.items:
+                S(enum, _SSC + "Item", name=item.name, value=str(item.value))
     de = system.default_experiment
     de_el = S(root, _SSD + "DefaultExperiment", startTime=repr(float(de.start)))
     if de.stop is not None:

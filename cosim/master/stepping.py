@@ -135,28 +135,53 @@ class _Op(Structure):
                 ("offset", c_void_p)]
 
 
+def _make(call: Call, t: float, h: float) -> int:
+    """Make one call of the step from ``t``; its fmi2Status."""
+    if call.kind == STEP:
+        return call.fn(call.component, t, h, 1)
+    if call.source is not None:
+        call.values[:] = call.source[call.index]
+        if call.factor is not None:
+            call.values *= call.factor
+            call.values += call.offset
+    return call.fn(call.component, call.vr, call.n, call.buffer)
+
+
+def _completed(plan: Plan, row: int) -> bool:
+    """After a step's calls: False if an output is non-finite, else the step's row tapped."""
+    if plan.check is not None and not np.isfinite(plan.check).all():
+        return False
+    if len(plan.tap):
+        plan.taps[row] = plan.check[plan.tap]
+    return True
+
+
 def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
     """Steps ``n_from .. n_to - 1`` of ``plan``, each doStep at ``t0 + n*h``."""
-    check, tap, taps, row = plan.check, plan.tap, plan.taps, plan.filled - n_from
+    row = plan.filled - n_from
     for n in range(n_from, n_to):
         t = t0 + n * h
         for call in plan.calls:
-            if call.kind == STEP:
-                status = call.fn(call.component, t, h, 1)
-            else:
-                if call.source is not None:
-                    call.values[:] = call.source[call.index]
-                    if call.factor is not None:
-                        call.values *= call.factor
-                        call.values += call.offset
-                status = call.fn(call.component, call.vr, call.n, call.buffer)
+            status = _make(call, t, h)
             if status > 1:
                 return _tapped(plan, Outcome(n - n_from, call, status))
-        if check is not None and not np.isfinite(check).all():
+        if not _completed(plan, row + n):
             return _tapped(plan, Outcome(n - n_from, nonfinite=True))
-        if len(tap):
-            taps[row + n] = check[tap]
     return _tapped(plan, Outcome(n_to - n_from))
+
+
+def finish_step(plan: Plan, after: Call, t: float, h: float, accept) -> Outcome:
+    """The calls of the step from ``t`` that follow ``after`` (which failed), then the
+    step's finiteness check and row; a call answering worse than fmi2Warning ends it
+    unless ``accept(call, status)``. One step on success."""
+    first = next(k for k, call in enumerate(plan.calls) if call is after) + 1
+    for call in plan.calls[first:]:
+        status = _make(call, t, h)
+        if status > 1 and not accept(call, status):
+            return Outcome(0, call, status)
+    if not _completed(plan, plan.filled):
+        return Outcome(0, nonfinite=True)
+    return _tapped(plan, Outcome(1))
 
 
 def _tapped(plan: Plan, outcome: Outcome) -> Outcome:

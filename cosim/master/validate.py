@@ -52,14 +52,38 @@ def _suggest(name: str, candidates: Iterable[str]) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _value_fits(kind: str, value: Value) -> bool:
+def enumeration_items(var) -> dict[str, int]:
+    """Item name -> value of an Enumeration variable's declared type ({} if it has none)."""
+    items = getattr(getattr(var, "declaredType", None), "items", None) or ()
+    return {item.name: int(item.value) for item in items}
+
+
+def _misfit(var, value: Value) -> str | None:
+    """Why ``value`` cannot be ``var``'s start value, or None.
+
+    An Enumeration takes an item name (SSP 1.0 ``ssv:Enumeration``) or, as an
+    extension, an item's integer value.
+    """
+    kind = var.type
     if kind == "Real":
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if kind in ("Integer", "Enumeration"):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if kind == "Boolean":
-        return isinstance(value, bool)
-    return isinstance(value, str)
+        fits = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif kind == "Integer":
+        fits = isinstance(value, int) and not isinstance(value, bool)
+    elif kind == "Enumeration":
+        items = enumeration_items(var)
+        if isinstance(value, bool) or not isinstance(value, (int, str)):
+            fits = False
+        elif not items or (value in items if isinstance(value, str) else value in items.values()):
+            return None
+        else:
+            listed = ", ".join(f"'{n}' ({v})" for n, v in items.items())
+            hint = _suggest(value, items) if isinstance(value, str) else ""
+            return f"{value!r} is not an item of {var.declaredType.name}: {listed}{hint}"
+    elif kind == "Boolean":
+        fits = isinstance(value, bool)
+    else:
+        fits = isinstance(value, str)
+    return None if fits else f"{value!r} does not fit type {kind}"
 
 
 def validate(system: System, model_descriptions: Mapping | None = None,
@@ -145,8 +169,13 @@ def validate(system: System, model_descriptions: Mapping | None = None,
             continue
         settable = var.causality in ("parameter", "input") or var.initial in ("exact", "approx") \
             or (var.initial is None and var.start is not None)
-        if var.variability == "constant" or var.causality == "independent" or not settable:
-            err(f"{role} for {inst}.{var_name}: a variable of causality {var.causality} cannot be set")
-        elif not _value_fits(var.type, value):
-            err(f"{role} for {inst}.{var_name}: {value!r} does not fit type {var.type}")
+        if var.variability == "constant":
+            err(f"{role} for {inst}.{var_name}: a constant (variability constant) cannot be set")
+        elif var.causality == "independent":
+            err(f"{role} for {inst}.{var_name}: the independent variable cannot be set")
+        elif not settable:
+            err(f"{role} for {inst}.{var_name}: a variable of causality {var.causality} "
+                "cannot be set")
+        elif (why := _misfit(var, value)) is not None:
+            err(f"{role} for {inst}.{var_name}: {why}")
     return problems

@@ -60,7 +60,7 @@ from components.fuzzy import TSFuzzySystem, default_rules
 from components.params import PlantParams
 
 from cosim.study import linearize
-from cosim.study.pd_design import DESIGN_TIME, margins
+from cosim.study.pd_design import DESIGN_TIME
 
 H_MAX = 1e-3                 # s, the largest communication step the sets must carry
 GAIN_MARGIN = 2.0            # loop gain factor kept at H_MAX under Jacobi (6 dB)

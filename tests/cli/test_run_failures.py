@@ -171,8 +171,8 @@ def test_plant_state_or_input_turning_non_finite_stops_at_that_step(value, words
     rec = Recorder(tmp_path / "results.csv")
     result = Simulation(System({"plant": project_fmus["PumaPlant"]}), 1e-3, 0.02,
                         manipulators=[blow_up], observers=[rec], log=lambda *m: None).run()
-    assert result.status is RunStatus.DISCARD and result.steps == 5
-    assert result.message.startswith("instance 'plant': fmi2DoStep returned fmi2Discard "
+    assert result.status is RunStatus.ERROR and result.steps == 5    # no retry can help
+    assert result.message.startswith("instance 'plant': fmi2DoStep returned fmi2Error "
                                      "in the step from t=0.005")
     assert words in result.message and "0.005" in result.message.split(words)[1]
     data = read_results(rec.path)

@@ -5,6 +5,14 @@
     generationTool="tests/fault_fmus/status_fmu.c" variableNamingConvention="structured"
     numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="StatusFmu" canHandleVariableCommunicationStepSize="true"/>
+  <TypeDefinitions>
+    <SimpleType name="EndPoint">
+      <Enumeration>
+        <Item name="step end" value="1" description="fmi2LastSuccessfulTime = t + h"/>
+        <Item name="inside the step" value="2" description="fmi2LastSuccessfulTime = t + h/2"/>
+      </Enumeration>
+    </SimpleType>
+  </TypeDefinitions>
   <ModelVariables>
     <ScalarVariable name="u" valueReference="0" causality="input" variability="continuous">
       <Real start="0"/>
@@ -28,6 +36,17 @@
     <ScalarVariable name="call_log" valueReference="5" causality="parameter" variability="fixed"
         initial="exact">
       <String start=""/>
+    </ScalarVariable>
+    <ScalarVariable name="end_at" valueReference="6" causality="parameter" variability="fixed"
+        initial="exact">
+      <Real start="1e300"/>
+    </ScalarVariable>
+    <ScalarVariable name="end_point" valueReference="7" causality="parameter"
+        variability="fixed" initial="exact">
+      <Enumeration declaredType="EndPoint" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="limit" valueReference="8" variability="constant">
+      <Real start="1"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

@@ -9,6 +9,11 @@
  *   3 fail_status Integer parameter: the status of the failure, 2 Discard, 3 Error, 4 Fatal
  *   4 fail_in     Integer parameter: 0 fails in fmi2DoStep, 1 in fmi2ExitInitializationMode
  *   5 call_log    String parameter: file to which every call's name is appended
+ *   6 end_at      Real parameter: the first fmi2DoStep from t >= end_at asks to end the
+ *                 simulation: fmi2Discard, then fmi2GetBooleanStatus(fmi2Terminated) true
+ *   7 end_point   Enumeration parameter (EndPoint): where that step ends, fmi2LastSuccessfulTime
+ *                 1 "step end" (t + h, y updated), 2 "inside the step" (t + h/2, y kept)
+ *   8 limit       Real constant (causality local), 1
  *
  * Before failing it logs "status_fmu: <function> fails on purpose at t=<t>" through the
  * logger callback with the failure status, and writes "<function> FAILED" to the call log.
@@ -27,8 +32,8 @@
 typedef struct {
     char name[256];
     const fmi2CallbackFunctions *cb;
-    double u, y, fail_at, time;
-    int fail_status, fail_in;
+    double u, y, fail_at, end_at, time;
+    int fail_status, fail_in, end_point, terminated;
     char call_log[4096];
 } Instance;
 
@@ -69,8 +74,9 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     if (!inst) return NULL;
     snprintf(inst->name, sizeof inst->name, "%s", name ? name : "?");
     inst->cb = cb;
-    inst->fail_at = 1e300;
+    inst->fail_at = inst->end_at = 1e300;
     inst->fail_status = fmi2Error;
+    inst->end_point = 1;
     return inst;
 }
 
@@ -110,6 +116,8 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
         case 0: value[i] = inst->u; break;
         case 1: value[i] = inst->y; break;
         case 2: value[i] = inst->fail_at; break;
+        case 6: value[i] = inst->end_at; break;
+        case 8: value[i] = 1.0; break;
         default: return fmi2Error;
         }
     }
@@ -124,6 +132,7 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
         switch (vr[i]) {
         case 0: inst->u = value[i]; break;
         case 2: inst->fail_at = value[i]; break;
+        case 6: inst->end_at = value[i]; break;
         default: return fmi2Error;
         }
     }
@@ -135,7 +144,7 @@ EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[],
     Instance *inst = (Instance *)c;
     CALLED("fmi2GetInteger");
     for (size_t i = 0; i < n; i++)
-        value[i] = vr[i] == 3 ? inst->fail_status : inst->fail_in;
+        value[i] = vr[i] == 3 ? inst->fail_status : vr[i] == 7 ? inst->end_point : inst->fail_in;
     return fmi2OK;
 }
 
@@ -146,6 +155,7 @@ EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[],
     for (size_t i = 0; i < n; i++) {
         if (vr[i] == 3) inst->fail_status = value[i];
         else if (vr[i] == 4) inst->fail_in = value[i];
+        else if (vr[i] == 7 && (value[i] == 1 || value[i] == 2)) inst->end_point = value[i];
         else return fmi2Error;
     }
     return fmi2OK;
@@ -222,6 +232,17 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     Instance *inst = (Instance *)c;
     inst->time = t;
     if (inst->fail_in == 0 && t >= inst->fail_at) return fail(inst, "fmi2DoStep");
+    if (t >= inst->end_at) {
+        CALLED("fmi2DoStep ENDS");
+        inst->terminated = 1;
+        if (inst->end_point == 2) {
+            inst->time = t + 0.5 * h;
+            return fmi2Discard;
+        }
+        inst->y = inst->u + 1.0;
+        inst->time = t + h;
+        return fmi2Discard;
+    }
     CALLED("fmi2DoStep");
     inst->y = inst->u + 1.0;
     inst->time = t + h;
@@ -245,7 +266,10 @@ EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
 }
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
                                        fmi2Boolean *value) {
-    CALLED("fmi2GetBooleanStatus"); return fmi2Discard;
+    CALLED("fmi2GetBooleanStatus");
+    if (s != fmi2Terminated) return fmi2Discard;
+    *value = ((Instance *)c)->terminated ? fmi2True : fmi2False;
+    return fmi2OK;
 }
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
                                       fmi2String *value) {

@@ -8,11 +8,15 @@ to the last bit, since the same Python code runs on both sides.
 
 import dataclasses
 import math
+import subprocess
+import sys
+import textwrap
 
 import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
 
 from components import controllers, integrators, kinematics, plant, trajectory
@@ -247,42 +251,78 @@ def test_wrong_do_steps_are_refused_with_a_message(instance, model):
         fmu.slave.freeFMUstate(state)
 
 
-def test_non_finite_plant_input_is_discarded_and_named(instance):
+def refused_with_error(fmu, t: float, h: float = 1e-3) -> None:
+    """fmi2DoStep(t, h) answers fmi2Error: no retry of the step could succeed."""
+    with pytest.raises(FMICallException) as caught:
+        fmu.slave.doStep(t, h)
+    assert caught.value.status == fmi2Error
+
+
+def test_non_finite_plant_input_is_refused_named_and_the_state_can_be_restored(instance):
     fmu = instance("PumaPlant", dict(zip(V3("q_start"), start_angles())))
     fmu.slave.doStep(0.0, 1e-3)
-    before = fmu.get(PLANT_OUT)
+    before, saved = fmu.get(PLANT_OUT), fmu.slave.getFMUstate()
     fmu.set({"v[2]": math.nan})
-    with pytest.raises(FMICallException):
-        fmu.slave.doStep(1e-3, 1e-3)
+    refused_with_error(fmu, 1e-3)
     assert any("v[2]" in text and "t = 0.001" in text for _, text in fmu.log), fmu.log
-    assert fmu.get(PLANT_OUT) == before
+    assert fmu.get(PLANT_OUT) == before          # getters still answer, the state kept
+    fmu.slave.setFMUstate(saved)                 # FMI 2.0.5 2.1.3: restart from a state
     fmu.set({"v[2]": 0.0, "tau_ext[1]": math.inf})
-    with pytest.raises(FMICallException):
-        fmu.slave.doStep(1e-3, 1e-3)
+    refused_with_error(fmu, 1e-3)
     assert any("tau_ext[1]" in text for _, text in fmu.log)
+    fmu.slave.setFMUstate(saved)
+    fmu.set({"tau_ext[1]": 0.0})
+    fmu.slave.doStep(1e-3, 1e-3)
+    fmu.slave.freeFMUstate(saved)
 
 
-def test_plant_state_that_blows_up_is_discarded(instance):
+def test_plant_state_that_blows_up_is_refused(instance):
     fmu = instance("PumaPlant", {"La[1]": 1e-12})    # electrically far too stiff for RK4
     fmu.set({"v[1]": 50.0})
-    with pytest.raises(FMICallException):
-        for k in range(100):                          # |1 - h Ra/La| ~ 1e9 per step
+    k = 0
+    while k < 100:                                     # |1 - h Ra/La| ~ 1e9 per step
+        try:
             fmu.slave.doStep(k * 1e-3, 1e-3)
+        except FMICallException as refused:
+            assert refused.status == fmi2Error
+            break
+        k += 1
     assert 0 < k < 100
     assert any("non-finite" in text for _, text in fmu.log), fmu.log
     assert all(math.isfinite(v) for v in fmu.get(PLANT_OUT))
 
 
-def test_non_finite_controller_input_is_discarded_and_named(instance):
+def test_non_finite_controller_input_is_refused_and_named(instance):
     fmu = instance("FuzzyController")
     fmu.set(dict(zip(CONTROLLER_IN, _controller_inputs(0, 1e-3, DHParams()))))
     fmu.slave.doStep(0.0, 1e-3)
     before = fmu.get(V3("v"))
     fmu.set({"pos[2]": math.nan})
-    with pytest.raises(FMICallException):
-        fmu.slave.doStep(1e-3, 1e-3)
+    refused_with_error(fmu, 1e-3)
     assert any("pos[2]" in text and "nan" in text for _, text in fmu.log), fmu.log
     assert fmu.get(V3("v")) == before
+
+
+@pytest.mark.parametrize("model, variable", [("PumaPlant", "v[1]"),
+                                             ("FuzzyController", "pos[1]")])
+def test_a_nan_input_stops_fmpys_simulate_fmu_with_the_message(project_fmus, model, variable):
+    """fmpy retries a discarded step that does not ask to terminate, for ever; our
+    refusal is fmi2Error, so it stops at once and says why (in a subprocess, timed)."""
+    code = textwrap.dedent(f"""
+        import numpy as np, fmpy
+        signal = np.array([(0.0, 0.0), (0.0045, 0.0), (0.0046, np.nan), (1.0, np.nan)],
+                          dtype=[("time", float), ("{variable}", float)])
+        fmpy.simulate_fmu({str(project_fmus[model])!r}, stop_time=0.02, step_size=1e-3,
+                          input=signal, output=["{'q[1]' if model == 'PumaPlant' else 'v[1]'}"],
+                          logger=lambda c, name, status, category, message:
+                              print("LOG", status, message.decode()))
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode != 0
+    assert "fmi2DoStep failed with status 3" in proc.stderr, proc.stderr[-2000:]
+    assert f"LOG 3 input {variable} is nan at t = " in proc.stdout, proc.stdout[-2000:]
+    assert proc.stdout.count(f"input {variable} is nan") == 1
 
 
 def test_plant_runs_in_fmpy_simulate_fmu(project_fmus):

@@ -98,7 +98,7 @@ def exercise(fmu: Path, dest: Path, after_fatal: bool = True) -> tuple[list, Raw
     t, saved = 0.0, c_void_p()
     for k in range(40):
         u = {"u[1]": math.sin(0.3 * k), "u[2]": math.cos(0.7 * k)}
-        if k in (15, 31):
+        if k in (15, 25):
             u["u[1]"] = math.nan
         trace.append(("set u", k, s.set(u)))
         if k == 5:   # a parameter with a hook, after initialization: y[1] derived again

@@ -12,7 +12,13 @@ tests compare):
 * ``Affine``: ``y = k*u + c`` of the input held during the step (k = c = 1);
 * ``Holder``: ``j = i`` and ``y = u`` (an Integer and a Real path);
 * ``Faulty``: ``y = u``, answering Discard, Error or Fatal, or giving NaN, from the first
-  step at or after ``discard_at``, ``error_at``, ``fatal_at``, ``nan_at``.
+  step at or after ``discard_at``, ``error_at``, ``fatal_at``, ``nan_at``;
+* ``Ender``: ``y = u + 1``; the first step from t >= ``end_at`` answers Discard with
+  fmi2Terminated = true and fmi2LastSuccessfulTime = t + ``end_fraction`` * h (1: the
+  whole step was made, y updated; less: it stopped inside the step, y kept).
+
+Every model answers fmi2GetBooleanStatus(fmi2Terminated) and
+fmi2GetRealStatus(fmi2LastSuccessfulTime) from ``terminated`` and ``time``.
 """
 from __future__ import annotations
 
@@ -40,7 +46,10 @@ _SIGNATURES = {
     **{f"fmi2{op}{t}": CFUNCTYPE(c_int, c_void_p, POINTER(c_uint), c_size_t, POINTER(c_int))
        for op in ("Get", "Set") for t in ("Integer", "Boolean")},
     "fmi2SetString": CFUNCTYPE(c_int, c_void_p, POINTER(c_uint), c_size_t, POINTER(c_char_p)),
+    "fmi2GetBooleanStatus": CFUNCTYPE(c_int, c_void_p, c_int, POINTER(c_int)),
+    "fmi2GetRealStatus": CFUNCTYPE(c_int, c_void_p, c_int, POINTER(c_double)),
 }
+TERMINATED, LAST_SUCCESSFUL_TIME = 3, 2
 
 
 class FakeModel:
@@ -51,6 +60,8 @@ class FakeModel:
 
     def __init__(self):
         self.v = {name: start for name, _, _, start in self.VARIABLES}
+        self.time = 0.0
+        self.terminated = False
 
     def step(self, t: float, h: float) -> int:
         return OK
@@ -97,7 +108,23 @@ class Faulty(FakeModel):
         return OK
 
 
-MODELS = {cls.__name__: cls for cls in (Counter, Affine, Holder, Faulty)}
+class Ender(FakeModel):
+    VARIABLES = (("u", "Real", "input", 0.0), ("y", "Real", "output", 0.0),
+                 ("end_at", "Real", "parameter", 1e300), ("end_fraction", "Real", "parameter", 1.0))
+
+    def step(self, t, h):
+        if t >= self.v["end_at"]:
+            self.terminated = True
+            self.time = t + self.v["end_fraction"] * h
+            if self.v["end_fraction"] == 1.0:
+                self.v["y"] = self.v["u"] + 1.0
+            return DISCARD
+        self.v["y"] = self.v["u"] + 1.0
+        self.time = t + h
+        return OK
+
+
+MODELS = {cls.__name__: cls for cls in (Counter, Affine, Holder, Faulty, Ender)}
 
 
 def model_description(cls: type[FakeModel]) -> ModelDescription:
@@ -197,6 +224,20 @@ class FakeInstance(Instance):
 
     def _SetString(self, c, vr, n, values):
         return self._set("fmi2SetString", vr, n, values, lambda b: b.decode())
+
+    def _GetBooleanStatus(self, c, kind, out):
+        self.calls.append(("fmi2GetBooleanStatus", kind))
+        if kind != TERMINATED:
+            return DISCARD
+        out[0] = int(self.model.terminated)
+        return OK
+
+    def _GetRealStatus(self, c, kind, out):
+        self.calls.append(("fmi2GetRealStatus", kind))
+        if kind != LAST_SUCCESSFUL_TIME:
+            return DISCARD
+        out[0] = self.model.time
+        return OK
 
 
 class FakeBackend:

@@ -2,7 +2,8 @@
 
 ``Counter`` outputs ``y = n**2`` after its n-th doStep and the (t, h) it was called with;
 ``Affine`` outputs ``y = k*u + c`` of the input held during the step (k = c = 1);
-``Holder`` passes an Integer and a Real; ``Faulty`` fails or emits NaN on request.
+``Holder`` passes an Integer and a Real; ``Faulty`` fails or emits NaN on request;
+``Ender`` asks to end the simulation (fmi2Terminated) on request.
 Expected sequences are derived by hand in each test; every test runs the compiled
 stepping loop and the Python one, which must agree bit for bit.
 """
@@ -302,6 +303,81 @@ def test_nan_output_stops_naming_instance_variable_and_time(runner):
     assert result.status is RunStatus.NONFINITE and (result.time, result.steps) == (0.2, 2)
     assert "f.y = nan" in result.message and "t=0.30000000000000004" in result.message
     assert len(s.t) == 3  # rows at t_0..t_2, none with the NaN
+
+
+# ----------------------------------------------------------------------------- FMU-requested end
+def ending(algorithm_order=None, **params):
+    """src (Counter) -> e (Ender) -> a1 (Affine)."""
+    return System({"src": "Counter", "e": "Ender", "a1": "Affine"},
+                  (Connection("src", "y", "e", "u"), Connection("e", "y", "a1", "u")),
+                  {"e": params})
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_an_fmu_ending_at_the_step_end_ends_the_run_there_normally(runner, algorithm):
+    """Ender answers Discard + fmi2Terminated in the step from 0.5 with
+    LastSuccessfulTime = 0.6: the step counts, every FMU steps, t = 0.6 is the last row.
+    Jacobi: e.y(t_n+1) = n^2 + 1, a1.y(t_n+1) = e.y(t_n) + 1 = (n-1)^2 + 2;
+    Gauss-Seidel (src, e, a1): e.y(t_n+1) = (n+1)^2 + 1, a1.y(t_n+1) = (n+1)^2 + 2."""
+    backend = FakeBackend()
+    result, s = simulate(ending(end_at=0.5), runner, backend=backend, algorithm=algorithm)
+    assert result.status is RunStatus.ENDED and result.ok
+    assert (result.time, result.steps, result.ended_by) == (6 * 0.1, 6, "e")
+    assert f"instance 'e' ended the simulation at t={6 * 0.1!r}" in result.message
+    n = np.arange(7)
+    assert np.allclose(s.t, n * 0.1) and np.array_equal(s["src.y"], n ** 2)
+    if algorithm == "jacobi":
+        assert np.array_equal(s["e.y"], np.where(n >= 1, (n - 1) ** 2 + 1, 0))
+        assert np.array_equal(s["a1.y"], np.where(n >= 2, (n - 2) ** 2 + 2, n))
+    else:
+        assert np.array_equal(s["e.y"], np.where(n >= 1, n ** 2 + 1, 0))
+        assert np.array_equal(s["a1.y"], np.where(n >= 1, n ** 2 + 2, 0))
+    for inst in backend.instances.values():     # every FMU stepped to 0.6, then terminated
+        steps = [c for c in inst.calls if c[0] == "fmi2DoStep"]
+        assert len(steps) == 6 and steps[-1][1] == pytest.approx(0.5)
+        assert [c[0] for c in inst.calls[-2:]] == ["fmi2Terminate", "fmi2FreeInstance"]
+    assert ("fmi2GetBooleanStatus", 3) in backend.instances["e"].calls
+
+
+def test_an_fmu_ending_inside_a_step_ends_the_results_at_the_step_start(runner):
+    result, s = simulate(ending(end_at=0.5, end_fraction=0.5), runner)
+    assert result.status is RunStatus.ENDED and (result.time, result.steps) == (0.5, 5)
+    assert "ended the simulation at t=0.55 inside the step from t=0.5" in result.message
+    assert "results end at t=0.5" in result.message
+    assert len(s.t) == 6 and s.t[-1] == 0.5
+
+
+@pytest.mark.parametrize("fraction, interval, rows", [
+    (1.0, 4, [0, 4, 6]), (1.0, 3, [0, 3, 6]), (0.5, 4, [0, 4, 5]), (0.5, 5, [0, 5])])
+def test_the_last_point_of_an_ended_run_is_observed_once_whatever_the_interval(
+        runner, fraction, interval, rows):
+    sparse = Samples(["src.y"], interval=interval)
+    result, _ = simulate(ending(end_at=0.5, end_fraction=fraction), runner,
+                         observers=[sparse])
+    assert result.status is RunStatus.ENDED
+    assert list(sparse["src.y"]) == [n ** 2 for n in rows]
+
+
+def test_two_fmus_ending_in_the_same_step_are_both_named(runner):
+    system = System({"e1": "Ender", "e2": "Ender"}, (Connection("e1", "y", "e2", "u"),),
+                    {"e1": {"end_at": 0.3}, "e2": {"end_at": 0.3}})
+    result, s = simulate(system, runner)
+    assert result.status is RunStatus.ENDED and result.time == pytest.approx(0.4)
+    assert "instance 'e1' and 'e2' ended the simulation" in result.message
+
+
+def test_an_ended_run_stays_ended(runner):
+    sim = Simulation(ending(end_at=0.2), 0.1, 1.0, runner=runner, backend=FakeBackend(),
+                     log=lambda *a: None)
+    assert sim.initialize().ok
+    first = sim.step_to(1.0)
+    assert first.status is RunStatus.ENDED and sim.step_to(1.0) is first
+    sim.close()
+
+
+def test_a_discard_without_fmi2terminated_is_still_a_failure(runner):
+    result, _ = simulate(faulty(discard_at=0.5), runner)
+    assert result.status is RunStatus.DISCARD and not result.ok
 
 
 # ----------------------------------------------------------------------------- step observers

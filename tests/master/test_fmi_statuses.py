@@ -10,52 +10,31 @@ cannot return fmi2Error, hence C.
 What the FMI 2.0 standard allows after each status (section 2.1.3 and the
 co-simulation state machine, section 4.2.4), and what the master must therefore do:
 
-* Discard from doStep: the step failed but the instance is usable: terminate, free.
+* Discard from doStep: the step failed but the instance is usable: ask whether it wants
+  to end the simulation (fmi2Terminated; tests/master/test_requested_end.py), terminate,
+  free.
 * Error: "the simulation cannot be continued with this FMU instance": only
   fmi2FreeInstance (or fmi2Reset) on it; the other instances are terminated and freed.
 * Fatal: "the model computations are irreparably corrupted for all FMU instances":
   no further call on any instance, not even fmi2FreeInstance.
 """
 import json
-import shutil
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import pytest
 
-from cosim.building.shim import FMI2_HEADERS
 from cosim.master import RunStatus, Simulation
 from cosim.master.recorders import Recorder, read_results
 from cosim.master.ssp import Connection, System, write_ssp
 
-FAULT = Path(__file__).parents[1] / "fault_fmus"
 STATUS = {"discard": 2, "error": 3, "fatal": 4}
 FMI_NAME = {"discard": "fmi2Discard", "error": "fmi2Error", "fatal": "fmi2Fatal"}
 # calls the failing instance may receive after its failed call, per FMI 2.0
-AFTER_FAILURE = {"discard": ["fmi2Terminate", "fmi2FreeInstance"],
+AFTER_FAILURE = {"discard": ["fmi2GetBooleanStatus", "fmi2Terminate", "fmi2FreeInstance"],
                  "error": ["fmi2FreeInstance"], "fatal": []}
 QUIET = dict(log=lambda *args: None)
-
-
-@pytest.fixture(scope="session")
-def status_fmu(tmp_path_factory) -> Path:
-    """``StatusFmu.fmu``, compiled from tests/fault_fmus/status_fmu.c."""
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    if compiler is None:
-        pytest.skip("no C compiler")
-    root = tmp_path_factory.mktemp("status_fmu")
-    binaries = root / "content" / "binaries" / "linux64"
-    binaries.mkdir(parents=True)
-    subprocess.run([compiler, "-shared", "-fPIC", "-O1", "-Wall", "-Werror",
-                    "-Wno-unused-parameter", "-I", str(FMI2_HEADERS), "-o", str(binaries / "StatusFmu.so"),
-                    str(FAULT / "status_fmu.c")], check=True, capture_output=True)
-    fmu = root / "StatusFmu.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.write(FAULT / "StatusFmu.xml", "modelDescription.xml")
-        archive.write(binaries / "StatusFmu.so", "binaries/linux64/StatusFmu.so")
-    return fmu
 
 
 def calls(path: Path) -> list[str]:

@@ -96,11 +96,15 @@ def faulty_system(tiny_fmus, tmp_path, **params):
                   {"f": {"call_log": str(log), **params}}), log
 
 
-def test_the_fmus_message_names_why_it_discarded(tiny_fmus, tmp_path):
+def test_a_pythonfmu_discard_ends_the_run_with_the_fmus_message(tiny_fmus, tmp_path):
+    """pythonfmu's binary answers a do_step that returned False with fmi2Discard and
+    fmi2Terminated = true at fmi2LastSuccessfulTime = t: the FMU ends the simulation at
+    the step's start (FMI 2.0.5 section 4.2.3), as fmpy's simulate_fmu ends it too."""
     system, calls = faulty_system(tiny_fmus, tmp_path, discard_at=0.5)
     logged = []
     result = Simulation(system, 0.1, 1.0, log=lambda *m: logged.append(m)).run()
-    assert result.status is RunStatus.DISCARD and (result.time, result.steps) == (0.5, 5)
+    assert result.status is RunStatus.ENDED and (result.time, result.steps) == (0.5, 5)
+    assert "instance 'f' ended the simulation at t=0.5" in result.message
     assert "cannot step from t=0.5" in result.message  # the FMU's own log message
     assert ("f", "DISCARD", "logStatusDiscard", "cannot step from t=0.5") in logged
     assert calls.read_text().splitlines()[-1] == "terminate"  # Discard: still terminated

@@ -64,14 +64,14 @@ def test_bare_ssd_with_external_ssv(tiny_fmus, tmp_path):
     (tmp_path / "resources").mkdir()
     (tmp_path / "resources/Affine.fmu").write_bytes(tiny_fmus["Affine"].read_bytes())
     (tmp_path / "a.ssv").write_text(f"""<ssv:ParameterSet xmlns:ssv="{NS_SSV}" version="1.0" name="p">
-      <ssv:Parameters><ssv:Parameter name="a.k"><ssv:Real value="4"/></ssv:Parameter>
-      <ssv:Parameter name="a.c"><ssv:Integer value="2"/></ssv:Parameter></ssv:Parameters>
+      <ssv:Parameters><ssv:Parameter name="k"><ssv:Real value="4"/></ssv:Parameter>
+      <ssv:Parameter name="c"><ssv:Integer value="2"/></ssv:Parameter></ssv:Parameters>
     </ssv:ParameterSet>""")
     (tmp_path / "s.ssd").write_text(f"""<?xml version="1.0"?>
     <x:SystemStructureDescription xmlns:x="{NS_SSD}" name="s" version="1.0">
       <x:System name="s"><x:Elements>
         <x:Component name="a" source="resources/Affine.fmu">
-          <x:ParameterBindings><x:ParameterBinding source="a.ssv" prefix="a."/></x:ParameterBindings>
+          <x:ParameterBindings><x:ParameterBinding source="a.ssv"/></x:ParameterBindings>
         </x:Component></x:Elements>
       </x:System></x:SystemStructureDescription>""")
     system = read_ssp(tmp_path / "s.ssd")

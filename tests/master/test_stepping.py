@@ -5,7 +5,6 @@ compilation.
 tests/master/test_exchange.py checks both on fake FMUs (every kind of connection,
 failures, NaN, hooks), this file on the paper's scenarios through the real FMUs.
 """
-import numpy as np
 import pytest
 
 from cosim.master import stepping

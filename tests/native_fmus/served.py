@@ -21,6 +21,7 @@ class Served(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.clock = StepDiscipline(self)
+        self.refusal_status = 2    # fmi2Discard, as pythonfmu's binary answers: the twins compare
         self.u, self.x, self.y = [0.0, 0.0], [0.0], [0.0, 0.0]
         self.python_gets = [0.0]
         self.gain, self.raise_at, self.chatty = [2.0], [1e300], [0.0]

@@ -48,13 +48,13 @@ def test_sweep_on_a_local_cluster_records_a_failed_run_and_goes_on(project_fmus,
     runs = sweep.make_runs("paper-a", stop=0.02, grid={"plant.substeps": [1, 0, 2]})
     rows = sweep.execute(runs, fmu_dir, workers=2)
     assert [r["index"] for r in rows] == [0, 1, 2]
-    assert [r["status"] for r in rows] == ["ok", "discard", "ok"]
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
     assert "substeps" in rows[1]["message"]
     assert rows[0]["steps"] == 200 and rows[0]["rms_error_m"] > 0
     path = sweep.write_csv(rows, tmp_path / "sweep.csv")
     with open(path) as f:
         table = list(csv.DictReader(f))
-    assert [t["status"] for t in table] == ["ok", "discard", "ok"]
+    assert [t["status"] for t in table] == ["ok", "error", "ok"]
     assert float(table[2]["param:plant.substeps"]) == 2
     # the chattering columns, from every step (0.02 s: the window is its second half)
     assert table[0]["voltage_verdict"] in ("calm", "settling", "limit cycle")

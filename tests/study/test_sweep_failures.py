@@ -29,7 +29,7 @@ def test_failed_runs_do_not_stop_the_others_and_are_listed_with_their_errors(
     assert [r["index"] for r in ok] == [0, 4] and all(r["steps"] == 50 for r in ok)
     assert all(r["rms_error_m"] > 0 for r in ok)
     failed = [r for r in rows if r["status"] != "ok"]
-    assert {r["status"] for r in failed} == {"discard", "exception"}
+    assert {r["status"] for r in failed} == {"error", "exception"}
     for row in failed:
         assert row["message"], row
     assert any("substeps = 0 must be at least 1" in r["message"] for r in failed)

@@ -107,6 +107,7 @@ typedef struct shim_instance {
     PyObj *slave;       /* runtime.Slave */
     PyObj *methods[16]; /* its bound methods, by enum slave_method */
     PyObj *do_step, *log_queue;
+    fmi2Status refusal; /* what a doStep the slave refused answers: runtime.Slave.refusal */
     fast_slot *slots;   /* by value reference */
     size_t nslots;
     int dirty;          /* set through Python since the last doStep: gets go to Python */

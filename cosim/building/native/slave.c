@@ -39,7 +39,8 @@ static int category_enabled(const shim_instance *s, const char *category)
     return 0;
 }
 
-/* The slave's pending log messages to the host (GIL held). */
+/* The slave's pending log messages to the host (GIL held): warnings and worse always,
+ * the others as fmi2SetDebugLogging asked. */
 static void forward_log(shim_instance *s)
 {
     if (!s->log_queue || py.ListSize(s->log_queue) <= 0) return;
@@ -50,7 +51,7 @@ static void forward_log(shim_instance *s)
         fmi2Status status = (fmi2Status)py.LongAsLong(py.TupleGetItem(m, 0));
         const char *category = py.UnicodeAsUTF8(py.TupleGetItem(m, 1));
         const char *text = py.UnicodeAsUTF8(py.TupleGetItem(m, 2));
-        if (category && text && category_enabled(s, category))
+        if (category && text && (status >= fmi2Warning || category_enabled(s, category)))
             shim_emit(s, status, *category ? category : NULL, text);
     }
     if (messages) py.DecRef(messages);
@@ -138,7 +139,10 @@ int slave_new(shim_instance *s, char *why, size_t whylen)
         if (!(s->methods[m] = py.GetAttrString(s->slave, method_names[m]))) goto out;
     s->do_step = py.GetAttrString(s->slave, "do_step");
     s->log_queue = s->do_step ? py.GetAttrString(s->slave, "log_queue") : NULL;
-    PyObj *table = s->log_queue ? py.GetAttrString(s->slave, "slots") : NULL;
+    PyObj *refusal = s->log_queue ? py.GetAttrString(s->slave, "refusal") : NULL;
+    s->refusal = refusal ? (fmi2Status)py.LongAsLong(refusal) : fmi2Discard;
+    if (refusal) py.DecRef(refusal);
+    PyObj *table = refusal ? py.GetAttrString(s->slave, "slots") : NULL;
     int taken = table ? slots_take(s, table) : -1;
     if (table) py.DecRef(table);
     if (taken != 0) goto out;
@@ -191,7 +195,7 @@ fmi2Status slave_do_step(shim_instance *s, double t, double h, char *why, size_t
     forward_log(s);
     py.GILRelease(g);
     if (truth < 0) return fmi2Fatal;
-    if (truth == 0) return fmi2Discard; /* the slave kept its state and time, and logged why */
+    if (truth == 0) return s->refusal; /* the slave kept its state and time, and logged why */
     s->dirty = 0;
     return fmi2OK;
 }
