@@ -1,6 +1,8 @@
 """Shared fixtures: the test FMUs (tiny pythonfmu ones, the project's, the C StatusFmu), built once per session."""
+import os
 import shutil
 import subprocess
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -12,6 +14,21 @@ from cosim.building.shim import FMI2_HEADERS
 
 TINY = Path(__file__).parent / "tiny_fmus"
 FAULT = Path(__file__).parent / "fault_fmus"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def temporary_files_in_pytests_folder(tmp_path_factory):
+    """What the tests and the processes they start put in the temporary folder lands in
+    pytest's own (which pytest rotates), not in /tmp."""
+    folder = tmp_path_factory.mktemp("tmp")
+    saved = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"] = tempfile.tempdir = str(folder)
+    yield folder
+    if saved[0] is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = saved[0]
+    tempfile.tempdir = saved[1]
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,5 @@
 """Drive one FMU instance directly through fmpy, its log messages collected (test helper)."""
+import shutil
 from pathlib import Path
 
 
@@ -17,7 +18,8 @@ class Instance:
         self.log: list[tuple[str, str]] = []
         self.callbacks = fmi_callbacks(lambda inst, status, cat, text:
                                        self.log.append((status, text)))
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu)),
+        self.unzipdir = extract(str(fmu))
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)
         self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
@@ -44,5 +46,8 @@ class Instance:
         return self.slave.getReal([self.vr[k] for k in names])
 
     def close(self) -> None:
-        self.slave.terminate()
-        self.slave.freeInstance()
+        try:
+            self.slave.terminate()
+        finally:
+            self.slave.freeInstance()
+            shutil.rmtree(self.unzipdir, ignore_errors=True)

@@ -25,7 +25,6 @@ import hashlib
 import re
 import shutil
 import sys
-import tempfile
 import warnings
 import zipfile
 from pathlib import Path
@@ -35,6 +34,7 @@ from xml.etree import ElementTree as ET
 from pythonfmu.builder import FmuBuilder
 
 from cosim.building.shim import install_shim
+from cosim.files import remove_stale, temporary, temporary_folder
 
 ROOT = Path(__file__).resolve().parents[2]
 FMU_SOURCES = ROOT / "fmu_src"
@@ -243,7 +243,7 @@ def build_isolated_fmu(script: Path, helpers: Iterable[Path], model: str, dest: 
             if name in (script_module, package_name) or name.startswith(package_name + "."):
                 del sys.modules[name]
 
-    with tempfile.TemporaryDirectory(prefix="puma_cosim_build_") as tmp:
+    with temporary("pumacosim-build") as tmp:
         staged, package = stage_isolated(script, helpers, model, Path(tmp))
         path_before = list(sys.path)
         forget(staged.stem, package.name)
@@ -303,7 +303,7 @@ def bytecode(entries) -> list[tuple[str, bytes]]:
     import py_compile
 
     out = []
-    with tempfile.TemporaryDirectory(prefix="puma_cosim_pyc_") as tmp:
+    with temporary("pumacosim-pyc") as tmp:
         for info, data in entries:
             name = info.filename
             if not (name.startswith("resources/") and name.endswith(".py")):
@@ -369,12 +369,18 @@ def cached_fmus(cache_dir: Path | None = None) -> Path:
 
     root = Path(cache_dir) if cache_dir else cache.root()
     folder = root / f"fmus-{source_digest()}"
+    remove_stale(root, "building")                 # builds killed before they finished
     if not all((folder / f"{model}.fmu").is_file() for model in FMUS):
         root.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix="building-", dir=root))
-        build_all(staging)
+        staging = temporary_folder("building", root)    # also removes dead builds' folders
         try:
+            build_all(staging)
             staging.rename(folder)
-        except OSError:          # built meanwhile by another process: use theirs
+        except OSError:
             shutil.rmtree(staging, ignore_errors=True)
+            if not folder.is_dir():
+                raise
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
     return folder

@@ -24,12 +24,12 @@ import site
 import subprocess
 import sys
 import sysconfig
-import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
 from cosim.errors import CosimError
+from cosim.files import temporary
 from cosim.master import fmi_rules
 
 NATIVE = Path(__file__).parent / "native"
@@ -122,7 +122,7 @@ def compile_shim(out: Path, model_identifier: str, guid: str, facts: dict, cc: s
     if compiler is None:
         raise BuildError(f"no C compiler {cc!r} found on PATH: the native FMU layer is compiled at "
                          "build time (install gcc, e.g. 'apt-get install gcc', or pass cc=...)")
-    with tempfile.TemporaryDirectory(prefix="fmu_shim_headers_") as gen:
+    with temporary("pumacosim-shim-headers") as gen:
         Path(gen, "fmi_rules.h").write_text(fmi_rules.c_header())
         Path(gen, "shim_config.h").write_text(config_header(model_identifier, guid, facts))
         args = [compiler, *CFLAGS, "-I", gen, "-I", str(NATIVE), "-I", str(FMI2_HEADERS),
@@ -159,7 +159,7 @@ def install_shim(fmu_path, cc: str = "cc") -> None:
             raise ValueError(f"{fmu_path}: no {binary} in the FMU")
         facts = build_facts()
         out = fmu_path.with_name(fmu_path.name + ".shim-tmp")  # same directory: atomic replace
-        with tempfile.TemporaryDirectory(prefix="fmu_shim_") as tmp:
+        with temporary("pumacosim-shim") as tmp:
             shim = compile_shim(Path(tmp) / f"{mid}.so", mid, guid, facts, cc=cc)
             try:
                 _rewrite(zin, out, binary, shim, facts)

@@ -95,7 +95,10 @@ def main(args: argparse.Namespace) -> int:
         sim = Simulation(system, step=args.step, stop=args.stop, algorithm=args.algorithm,
                          order=order, overrides=overrides)
     except CosimError as error:
-        raise UsageError(str(error)) from error
+        hint = {"no communication step": "; give one with --step H",
+                "no stop time": "; give one with --stop T"}
+        extra = next((h for start, h in hint.items() if str(error).startswith(start)), "")
+        raise UsageError(f"{error}{extra}") from error
     if sim.n_steps == 0:
         raise UsageError(f"the run from {sim.start} s to {sim.stop} s is shorter than one "
                          f"step of {sim.step} s")
@@ -128,7 +131,8 @@ def clear_previous_results(out: Path) -> None:
 def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     """Run ``sim`` into ``out`` (locked): results, summary, figures, the closing line."""
     from cosim.master import RunStatus
-    from cosim.master.recorders import Recorder, StepEnvelope, interval_for, read_results
+    from cosim.master.recorders import (Recorder, RecordingError, StepEnvelope, interval_for,
+                                        read_results)
     from cosim.study import metrics, plots
     from cosim.study.scenarios import DEFAULT_VARIANT, VARIANTS
 
@@ -141,15 +145,21 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     variant = ((args.variant or DEFAULT_VARIANT) if controller in ("fuzzy", "fuzzy-fixed")
                else None)
     started = time.perf_counter()
+    recording = None                  # a RecordingError: the disk is full, say
     with stop_on_signal:
         try:
             result = sim.run()
         except KeyboardInterrupt:     # a second signal: at once
             result = None
+        except RecordingError as error:
+            result, recording = None, error
         finally:
-            sim.close()
-        interrupted = (result is None or result.status is RunStatus.STOPPED
-                       or stop_on_signal.signum is not None)
+            try:
+                sim.close()
+            except RecordingError as error:
+                recording = recording or error
+        interrupted = recording is None and (result is None or result.status is RunStatus.STOPPED
+                                             or stop_on_signal.signum is not None)
         wall = time.perf_counter() - started
         where = f"t = {sim.time!r} s after {sim.n} of {sim.n_steps} steps"
         summary = {
@@ -160,10 +170,12 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
             "step_s": sim.step, "start_s": sim.start, "stop_s": sim.stop,
             "steps": sim.n, "time_reached_s": sim.time, "wall_time_s": wall,
             "real_time_factor": (sim.time - sim.start) / wall if wall > 0 else None,
-            "status": "interrupted" if interrupted else str(result.status),
-            "message": (f"interrupted by {stop_on_signal.name} at {where}" if interrupted
+            "status": ("recording failed" if recording else "interrupted" if interrupted
+                       else str(result.status)),
+            "message": (f"{recording}; the run stopped at {where}" if recording
+                        else f"interrupted by {stop_on_signal.name} at {where}" if interrupted
                         else result.message),
-            "ended_by": None if interrupted else result.ended_by,
+            "ended_by": None if interrupted or recording else result.ended_by,
             "overrides": overrides, "results": "results.csv", "output_interval": interval,
             "metrics_from": "every communication step",
         }
@@ -172,10 +184,22 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
         data = read_results(path) if path.is_file() else None
         if data is None:
             summary["results"] = None
-        elif len(data) > 1 and not args.no_figures:
+        elif len(data) > 1 and not args.no_figures and not recording:
             summary["figures"] = [p.name for p in plots.write_figures(data, out, name,
                                                                      envelope=envelope)]
-        write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        try:
+            write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        except OSError as error:
+            if not recording:
+                raise
+            summary_lost = f"; no summary.json ({error.strerror or error})"
+        else:
+            summary_lost = ""
+
+    if recording:
+        print(f"puma-cosim: error: {recording}; the run stopped at {where}{summary_lost}",
+              file=sys.stderr)
+        return EXIT_RUN_FAILED
 
     if interrupted:
         print(f"interrupted by {stop_on_signal.name} at {where}; results so far in {out}",

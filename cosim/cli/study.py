@@ -138,14 +138,16 @@ def sweep_main(args) -> int:
     """``puma-cosim sweep``: a grid or Monte Carlo sweep on Dask."""
     from cosim.building.builder import cached_fmus
     from cosim.study import scenarios
-    from cosim.study.sweep import SweepError, run_sweep
+    from cosim.study.sweep import SweepError, plan_sweep, run_sweep
 
     if args.system not in scenarios.SCENARIOS:
         raise UsageError(f"unknown scenario '{args.system}' (built-in: "
                          f"{', '.join(scenarios.SCENARIOS)})")
-    out = args.out or Path("results") / f"sweep-{args.system}"  # as run_sweep's default
+    fixed = parse_set(args.set)
     try:
-        with lock_out(out):                 # one sweep per folder, like run
-            return run_sweep(args, cached_fmus(), parse_set(args.set))
+        runs = plan_sweep(args, fixed)      # before anything is written
     except SweepError as error:
         raise UsageError(str(error)) from error
+    out = args.out or Path("results") / f"sweep-{args.system}"  # as run_sweep's default
+    with lock_out(out):                     # one sweep per folder, like run
+        return run_sweep(args, runs, cached_fmus(), fixed)

@@ -85,6 +85,15 @@ class RunResult:
         return self.status in (RunStatus.OK, RunStatus.ENDED)
 
 
+def _fmu_defaults(mds, attribute: str) -> dict[str, float | None]:
+    """``{instance: DefaultExperiment.<attribute>}`` of each model description."""
+    found = {}
+    for name, md in mds.items():
+        value = getattr(md.defaultExperiment, attribute, None) if md.defaultExperiment else None
+        found[name] = float(value) if value not in (None, "") else None
+    return found
+
+
 def steps_between(t_from: float, t_to: float, step: float) -> int:
     """Number of steps of ``step`` from ``t_from`` to ``t_to``; SimulationError unless integral.
 
@@ -97,16 +106,37 @@ def steps_between(t_from: float, t_to: float, step: float) -> int:
     return n
 
 
-def _times(system: System, start, stop, step) -> tuple[float, float, float, int]:
-    """(start, stop, step, steps) of a run, from the arguments or the default experiment."""
+def _times(system: System, start, stop, step, mds, log) -> tuple[float, float, float, int]:
+    """(start, stop, step, steps) of a run: from the arguments, else the system's default
+    experiment, else the FMUs' own (``DefaultExperiment`` of each model description:
+    the smallest stepSize, a stopTime they all agree on), said in the log."""
     de = system.default_experiment
     start = float(de.start if start is None else start)
     step = de.step if step is None else step
     stop = de.stop if stop is None else stop
-    if step is None or not step > 0:
+    if step is None:
+        sizes = _fmu_defaults(mds, "stepSize")
+        if not sizes or None in sizes.values():
+            raise SimulationError(
+                "no communication step: none given, none in the system's default experiment "
+                "and not every FMU's DefaultExperiment has a stepSize ("
+                + ", ".join(f"{n}: {v if v is not None else 'none'}" for n, v in sizes.items())
+                + ")")
+        step = min(sizes.values())
+        log("master", "INFO", "experiment", f"communication step {step!r} s: the smallest "
+            "DefaultExperiment stepSize of the FMUs (" + ", ".join(
+                f"{n}: {v!r}" for n, v in sizes.items()) + ")")
+    if not step > 0:
         raise SimulationError(f"communication step must be > 0, got {step!r}")
     if stop is None:
-        raise SimulationError("no stop time given and the system has no default stopTime")
+        stops = _fmu_defaults(mds, "stopTime")
+        if not stops or None in stops.values() or len(set(stops.values())) > 1:
+            raise SimulationError("no stop time: none given, none in the system's default "
+                                  "experiment, and the FMUs' DefaultExperiment stopTime "
+                                  "do not give one")
+        stop = next(iter(stops.values()))
+        log("master", "INFO", "experiment", f"stop time {stop!r} s: the FMUs' "
+            "DefaultExperiment stopTime")
     step, stop = float(step), float(stop)
     if not all(map(math.isfinite, (step, stop, start))):
         raise SimulationError(f"start {start!r} s, stop {stop!r} s and step "
@@ -156,7 +186,10 @@ class Simulation:
                  observers: Iterable = (), manipulators: Iterable = (),
                  log: LogCallback = print_log, runner=None, backend: Backend | None = None):
         self.system = system
-        self.start, self.stop, self.step, self.n_steps = _times(system, start, stop, step)
+        self.backend = backend or FmuFiles()
+        self.model_descriptions = read_model_descriptions(system, self.backend)
+        self.start, self.stop, self.step, self.n_steps = _times(
+            system, start, stop, step, self.model_descriptions, log)
         if algorithm not in ALGORITHMS:
             raise SimulationError(f"unknown algorithm '{algorithm}', expected one of {ALGORITHMS}")
         self.algorithm = algorithm
@@ -165,8 +198,6 @@ class Simulation:
         self.manipulators = tuple(manipulators)
         self.log = log
         self.runner = runner
-        self.backend = backend or FmuFiles()
-        self.model_descriptions = read_model_descriptions(system, self.backend)
         problems = validate(system, self.model_descriptions, self.overrides)
         errors = [str(p) for p in problems if p.severity == ERROR]
         if errors:

@@ -23,6 +23,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from cosim.errors import CosimError
+from cosim.files import temporary_folder
 from cosim.master import fmi_rules
 from cosim.master.fmi_rules import State
 
@@ -216,11 +217,17 @@ class Backend(Protocol):
 
 
 def extract_for_here(fmu) -> str:
-    """Extract ``fmu`` into a new temporary folder, without other platforms' binaries
-    and the documentation (a third less to write for our FMUs)."""
+    """Extract ``fmu`` into a new temporary folder (:func:`cosim.files.temporary_folder`),
+    without other platforms' binaries and the documentation (a third less to write for
+    our FMUs); the folder is removed again if extracting fails."""
     mine = f"binaries/{fmpy.platform}/"
-    return extract(str(fmu), include=lambda name: name.startswith(mine) or not (
-        name.startswith("binaries/") or name.startswith("documentation/")))
+    folder = temporary_folder("pumacosim-fmu")
+    try:
+        return extract(str(fmu), unzipdir=str(folder), include=lambda name: name.startswith(mine)
+                       or not (name.startswith("binaries/") or name.startswith("documentation/")))
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
 
 
 class FmuInstance(Instance):

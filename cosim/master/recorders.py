@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import time as _time
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from cosim.errors import CosimError
 from cosim.files import write_atomic
 from cosim.master.hooks import Observer, StepObserver
 
@@ -27,8 +29,23 @@ def interval_for(step: float, period: float = RECORD_PERIOD) -> int:
     return max(1, round(period / step))
 
 
+class RecordingError(CosimError):
+    """A results file could not be written (disk full, say); it was cut back to its last
+    whole row. ``time``: that row's time [s] (None: no row was kept)."""
+
+    def __init__(self, path: Path, error: OSError, time: float | None, header: bool):
+        self.path, self.time = path, time
+        kept = (f"it ends at its last whole row, t = {time!r} s" if time is not None
+                else "it holds its header only" if header else "nothing was written")
+        super().__init__(f"cannot write {path}: {error.strerror or error}; {kept}")
+
+
 class Recorder(Observer):
     """Observer writing every ``interval``-th communication point (n = 0 included) to CSV.
+
+    Rows are kept in memory and written in blocks; a block that cannot be written whole
+    (disk full) is cut off again, so the file always ends at a whole row, and
+    :class:`RecordingError` says so.
 
     Parameters
     ----------
@@ -36,7 +53,7 @@ class Recorder(Observer):
     variables : ``instance.variable`` names; None records every exchanged output
     interval : record when ``n % interval == 0`` [steps] (the master calls it then, and at
         the last point of a run an FMU ended)
-    flush_seconds : flush to disk at least this often [s wall time] ...
+    flush_seconds : write to disk at least this often [s wall time] ...
     flush_rows : ... and after this many rows; always on :meth:`close`
     """
 
@@ -49,9 +66,12 @@ class Recorder(Observer):
         self.interval = interval
         self.flush_seconds = flush_seconds
         self.flush_rows = flush_rows
-        self._file = None
+        self._fd = None
         self._read = None
-        self._pending = 0
+        self._rows: list[str] = []
+        self._written = 0              # bytes of whole rows on disk
+        self._written_t = None         # time of the last of them
+        self._pending_t = None
         self._last_flush = 0.0
 
     @property
@@ -60,37 +80,59 @@ class Recorder(Observer):
         return self.path.with_name(self.path.stem + ".units.json")
 
     def observe(self, sim, n: int, t: float) -> None:
-        if self._file is None:
+        if self._fd is None:
             self._open(sim)
         values = self._read()
-        self._file.write(",".join([repr(t), *map(repr, values.tolist())]) + "\n")
-        self._pending += 1
+        self._rows.append(",".join([repr(t), *map(repr, values.tolist())]) + "\n")
+        self._pending_t = t
         now = _time.monotonic()
-        if self._pending >= self.flush_rows or now - self._last_flush >= self.flush_seconds:
+        if len(self._rows) >= self.flush_rows or now - self._last_flush >= self.flush_seconds:
             self.flush(now)
 
     def _open(self, sim) -> None:
         names = sim.output_names if self.variables is None else self.variables
         self._read = sim.reader(names)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         units = {"time": "s", **{name: sim.unit(name) for name in names}}
-        write_atomic(self.units_path, json.dumps(units, indent=1) + "\n")
-        self._file = open(self.path, "w", newline="\n")
-        self._file.write(",".join(["time", *names]) + "\n")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(self.units_path, json.dumps(units, indent=1) + "\n")
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        except OSError as error:
+            raise RecordingError(Path(error.filename or self.path), error, None, False) from None
+        self._rows.append(",".join(["time", *names]) + "\n")
         self.flush()
 
     def flush(self, now: float | None = None) -> None:
-        """Write buffered rows to disk."""
-        if self._file is not None:
-            self._file.flush()
-        self._pending = 0
+        """Write the kept rows to disk; RecordingError if they do not fit."""
         self._last_flush = _time.monotonic() if now is None else now
+        if self._fd is None or not self._rows:
+            return
+        data = "".join(self._rows).encode()
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as error:
+            self._rows = []
+            try:
+                os.ftruncate(self._fd, self._written)
+            except OSError:
+                pass
+            raise RecordingError(self.path, error, self._written_t, self._written > 0) from None
+        self._written += len(data)
+        self._written_t = self._pending_t
+        self._rows = []
 
     def close(self) -> None:
-        """Flush and close the file (called by ``Simulation.close``); idempotent."""
-        file, self._file = self._file, None
-        if file is not None:
-            file.close()
+        """Write what is kept and close the file (called by ``Simulation.close``);
+        idempotent."""
+        if self._fd is None:
+            return
+        try:
+            self.flush()
+        finally:
+            fd, self._fd = self._fd, None
+            os.close(fd)
 
 
 def read_results(path: str | Path) -> np.ndarray:

@@ -10,7 +10,6 @@ systems, system-level connectors, parameter mappings) is rejected with :class:`S
 from __future__ import annotations
 
 import math
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -18,7 +17,8 @@ from pathlib import Path
 from lxml import etree
 
 from cosim.errors import CosimError, one_line
-from cosim.master.system import Connection, DefaultExperiment, System, Value
+from cosim.files import temporary_folder
+from cosim.master.system import Connection, DefaultExperiment, System, Unpacked, Value
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -51,7 +51,8 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
     ----------
     path : the ``.ssp`` zip (FMUs under ``resources/``) or an ``.ssd`` whose component
         sources are relative to its folder
-    unpack_dir : where the archive's FMUs are extracted; a new temporary folder if None
+    unpack_dir : where the archive's FMUs are extracted; if None, a new temporary folder
+        that lives as long as the returned system (:class:`cosim.master.system.Unpacked`)
 
     Raises
     ------
@@ -66,17 +67,22 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
         return _parse_ssd(path.read_bytes(), str(path), _folder_reader(path.parent))
     if not zipfile.is_zipfile(path):
         raise SspError(f"{path}: not an SSP archive (not a zip file)")
+    unpacked = None if unpack_dir else Unpacked(temporary_folder("pumacosim-ssp"))
     try:
         with zipfile.ZipFile(path) as archive:
             if SSD_NAME not in archive.namelist():
                 raise SspError(f"{path}: archive has no {SSD_NAME}")
-            dest = Path(unpack_dir) if unpack_dir else Path(tempfile.mkdtemp(prefix="ssp-"))
-            return _parse_ssd(_read_member(archive, SSD_NAME, path), f"{path}:{SSD_NAME}",
-                              _archive_reader(archive, path, dest))
-    except SspError:
+            dest = Path(unpack_dir) if unpack_dir else unpacked.path
+            system = _parse_ssd(_read_member(archive, SSD_NAME, path), f"{path}:{SSD_NAME}",
+                                _archive_reader(archive, path, dest))
+            return system.replace(unpacked=unpacked)
+    except BaseException as exc:
+        if unpacked is not None:
+            unpacked.remove()
+        if isinstance(exc, _BROKEN_ZIP) and not isinstance(exc, SspError):
+            # a damaged central directory, detected on opening
+            raise SspError(f"{path}: broken SSP archive ({_reason(exc)})") from None
         raise
-    except _BROKEN_ZIP as exc:  # a damaged central directory, detected on opening
-        raise SspError(f"{path}: broken SSP archive ({_reason(exc)})") from None
 
 
 # what zipfile and zlib raise for damaged, truncated or unsupported archive members

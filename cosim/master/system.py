@@ -6,6 +6,8 @@ about a system besides its FMUs' model descriptions.
 from __future__ import annotations
 
 import dataclasses
+import shutil
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Union
@@ -51,6 +53,20 @@ class DefaultExperiment:
     step: float | None = None
 
 
+class Unpacked:
+    """A folder of FMUs extracted from an SSP archive, removed when no system refers to
+    it any more (the copies :meth:`System.replace` makes share it), at the latest when
+    the process exits."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._remove = weakref.finalize(self, shutil.rmtree, str(self.path), True)
+
+    def remove(self) -> None:
+        """Remove the folder now."""
+        self._remove()
+
+
 @dataclass(frozen=True)
 class System:
     """A co-simulation system.
@@ -62,6 +78,8 @@ class System:
     parameters : start values per instance, ``{instance: {variable: value}}``
     default_experiment : start/stop time and optional step
     name : system name written to the SSD
+    unpacked : the folder the FMUs were extracted to from an SSP archive, if so: it lives
+        as long as the system
     """
 
     components: Mapping[str, Path]
@@ -69,6 +87,7 @@ class System:
     parameters: Mapping[str, Mapping[str, Value]] = field(default_factory=dict)
     default_experiment: DefaultExperiment = DefaultExperiment()
     name: str = "system"
+    unpacked: Unpacked | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         setter = object.__setattr__  # frozen: normalise once, then never mutate

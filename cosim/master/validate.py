@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import difflib
+import zipfile
 from collections import defaultdict
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Iterable, Mapping
 
 from cosim.errors import one_line
@@ -50,6 +52,26 @@ def read_model_descriptions(system: System, backend: Backend | None = None) -> d
 def _suggest(name: str, candidates: Iterable[str]) -> str:
     close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _missing_binary(fmu, md) -> str | None:
+    """What is missing if the FMU archive ``fmu`` has no binary for this platform (FMI
+    2.0.5 section 2.3: ``binaries/<platform>/<modelIdentifier>.<ext>``), else None."""
+    import fmpy
+
+    path = Path(fmu) if fmu is not None else None
+    if path is None or not path.is_file() or not zipfile.is_zipfile(path):
+        return None           # not an FMU file on disk (a test backend's model)
+    member = (f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}"
+              f"{fmpy.sharedLibraryExtension}")
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    if member in names:
+        return None
+    platforms = sorted({n.split("/")[1] for n in names
+                        if n.startswith("binaries/") and n.count("/") >= 2 and n.split("/")[1]})
+    has = f"it has binaries for {', '.join(platforms)}" if platforms else "it has no binaries"
+    return f"{path.name} has no {member} for this platform ({has})"
 
 
 def enumeration_items(var) -> dict[str, int]:
@@ -115,6 +137,8 @@ def validate(system: System, model_descriptions: Mapping | None = None,
             err(f"instance name '{name}' contains '.', which 'instance.variable' names forbid")
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             err(f"instance '{name}': not an FMI 2.0 co-simulation FMU")
+        elif (missing := _missing_binary(system.components.get(name), md)) is not None:
+            err(f"instance '{name}': {missing}")
 
     def lookup(instance: str, variable: str, role: str):
         if instance not in variables:

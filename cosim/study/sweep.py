@@ -285,16 +285,20 @@ def error_figure(rows: Sequence[dict], path: Path, metric: str = "steady_state_m
     return path
 
 
-def run_sweep(args, fmu_dir: Path, fixed: dict) -> int:
-    """``puma-cosim sweep``: parse the spec of ``args``, run it, write the outputs."""
-    import json
-
-    runs = make_runs(args.system, args.controller, args.variant, args.algorithm, args.step,
+def plan_sweep(args, fixed: dict) -> list[Run]:
+    """The runs of the sweep ``args`` asks for (SweepError if its spec is unusable)."""
+    return make_runs(args.system, args.controller, args.variant, args.algorithm, args.step,
                      args.stop,
                      grid=parse_pairs(args.grid, "--grid"),
                      uniform=parse_pairs(args.uniform, "--uniform", 2),
                      normal=parse_pairs(args.normal, "--normal", 2),
                      samples=args.monte_carlo, seed=args.seed, fixed=fixed)
+
+
+def run_sweep(args, runs: list[Run], fmu_dir: Path, fixed: dict) -> int:
+    """``puma-cosim sweep``: run ``runs`` (:func:`plan_sweep`), write the outputs."""
+    import json
+
     out = args.out or Path("results") / f"sweep-{args.system}"
     out.mkdir(parents=True, exist_ok=True)
     where = args.scheduler or f"a local cluster of {args.workers} worker processes"

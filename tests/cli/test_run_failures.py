@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -353,3 +354,59 @@ def test_a_finished_run_leaves_no_part_files(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} == {"results.csv", "summary.json",
                                                 "results.units.json"}
     assert json.loads((out / "summary.json").read_text())["steps"] == 50
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 96 KiB tmpfs (root only): a disk that fills up during a run."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mount)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_full_disk_while_recording_is_one_line_and_the_file_ends_at_a_whole_row(
+        chain_ssp, small_disk):
+    out = small_disk / "out"
+    proc = subprocess.run(CLI + ["run", str(chain_ssp), *LONG, "--out", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith(f"puma-cosim: error: cannot write {out / 'results.csv'}: "
+                               "No space left on device; it ends at its last whole row, t = ")
+    assert "; the run stopped at t = " in lines[0]
+    assert (out / "results.csv").read_bytes().endswith(b"\n")
+    data = check_rows(out / "results.csv")
+    assert f"t = {float(data['time'][-1])!r} s" in lines[0]     # the row it names is the last
+    assert not list(out.glob("*.part")) and not (out / ".lock").exists()
+
+
+# ------------------------------------------------------------------- FMI 2.0 / SSP 1.0 inputs
+
+def test_an_ssp_without_a_step_says_how_to_give_one(chain_ssp, tmp_path, capsys):
+    assert cli.main(["run", str(chain_ssp), "--stop", "1", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys.readouterr().err, "no communication step: none given, none in the "
+                   "system's default experiment and not every FMU's DefaultExperiment has a "
+                   "stepSize (src: none, a1: none); give one with --step H")
+
+
+def test_an_fmu_without_a_binary_for_this_platform_is_found_by_validate_and_run(
+        tiny_fmus, tmp_path, capsys):
+    windows_only = tmp_path / "Affine.fmu"
+    with zipfile.ZipFile(tiny_fmus["Affine"]) as zin, zipfile.ZipFile(windows_only, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item))
+        zout.writestr("binaries/win64/Affine.dll", b"MZ")
+    ssp = write_ssp(System({"a": windows_only}), tmp_path / "w.ssp")
+    words = ("instance 'a': Affine.fmu has no binaries/linux64/Affine.so for this platform "
+             "(it has binaries for win64)")
+    assert cli.main(["validate", str(ssp)]) == 2
+    assert words in capsys.readouterr().out
+    assert cli.main(["run", str(ssp), "--step", "0.1", "--stop", "1",
+                     "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys.readouterr().err, words)

@@ -303,6 +303,24 @@ def test_non_finite_controller_input_is_refused_and_named(instance):
     assert fmu.get(V3("v")) == before
 
 
+def test_status_queries_answer_as_fmi_2_0_5_says(instance):
+    """fmi2LastSuccessfulTime and fmi2Terminated are answered; a status the FMU cannot
+    give is fmi2Discard (section 2.1.3), the instance staying usable."""
+    from ctypes import byref, c_int
+
+    from fmpy.fmi2 import fmi2DoStepStatus, fmi2LastSuccessfulTime, fmi2Terminated
+
+    fmu = instance("CircleTrajectory")
+    fmu.slave.doStep(0.0, 1e-3)
+    assert fmu.slave.getRealStatus(fmi2LastSuccessfulTime) == 1e-3
+    assert not fmu.slave.getBooleanStatus(fmi2Terminated)
+    with pytest.raises(FMICallException) as caught:
+        fmu.slave.fmi2GetStatus(fmu.slave.component, fmi2DoStepStatus, byref(c_int()))
+    assert caught.value.status == 2
+    assert any("status kind 0 is not available" in text for _, text in fmu.log)
+    fmu.slave.doStep(1e-3, 1e-3)                       # still initialized
+
+
 @pytest.mark.parametrize("model, variable", [("PumaPlant", "v[1]"),
                                              ("FuzzyController", "pos[1]")])
 def test_a_nan_input_stops_fmpys_simulate_fmu_with_the_message(project_fmus, model, variable):

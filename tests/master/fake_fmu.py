@@ -27,7 +27,8 @@ import math
 from ctypes import CFUNCTYPE, POINTER, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
-from fmpy.model_description import CoSimulation, ModelDescription, ScalarVariable
+from fmpy.model_description import (CoSimulation, DefaultExperiment, ModelDescription,
+                                     ScalarVariable)
 
 from cosim.master.fmi import Instance
 
@@ -57,6 +58,7 @@ class FakeModel:
     ``self.v`` (name -> value) and answers an fmi2Status."""
 
     VARIABLES: tuple = ()
+    EXPERIMENT: dict = {}       # the model description's DefaultExperiment, if any
 
     def __init__(self):
         self.v = {name: start for name, _, _, start in self.VARIABLES}
@@ -131,6 +133,8 @@ def model_description(cls: type[FakeModel]) -> ModelDescription:
     md = ModelDescription(fmiVersion="2.0", modelName=cls.__name__,
                           instantiationToken="{fake}",
                           coSimulation=CoSimulation(modelIdentifier=cls.__name__))
+    if cls.EXPERIMENT:
+        md.defaultExperiment = DefaultExperiment(**cls.EXPERIMENT)
     for vr, (name, kind, causality, start) in enumerate(cls.VARIABLES):
         md.modelVariables.append(ScalarVariable(
             name=name, valueReference=vr, type=kind, causality=causality,

@@ -70,4 +70,6 @@ def test_cli_sweep_writes_csv_summary_and_figure(tmp_path, monkeypatch, capsys):
     assert code == 0
     assert (tmp_path / "sweep.csv").is_file() and (tmp_path / "sweep.json").is_file()
     assert (tmp_path / "error_distribution.png").is_file()
+    monkeypatch.chdir(tmp_path)
     assert cli.main(["sweep", "paper-a", "--monte-carlo", "2"]) == cli.EXIT_USAGE
+    assert not (tmp_path / "results").exists()      # refused before anything is written

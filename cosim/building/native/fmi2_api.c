@@ -593,10 +593,30 @@ UNSUPPORTED(fmi2SetRealInputDerivatives,
 UNSUPPORTED(fmi2GetRealOutputDerivatives,
             (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], fmi2Real v[]))
 UNSUPPORTED(fmi2CancelStep, (fmi2Component c))
-UNSUPPORTED(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v))
-UNSUPPORTED(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v))
-UNSUPPORTED(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v))
 #undef UNSUPPORTED
+
+/* A status this FMU cannot give: fmi2Discard, the state unchanged ("fmi2Discard is
+ * returned also if the slave is not able to return the required status information",
+ * FMI 2.0.5 section 2.1.3). Nothing is ever pending: only the two statuses below exist. */
+static fmi2Status no_status(shim_instance *s, const char *func, int kind)
+{
+    shim_log(s, fmi2Discard, "%s: status kind %d is not available from this FMU (it answers "
+             "fmi2GetRealStatus(fmi2LastSuccessfulTime) and fmi2GetBooleanStatus(fmi2Terminated))",
+             func, kind);
+    return fmi2Discard;
+}
+
+#define NO_STATUS(name, type)                                                                  \
+    FMI2_Export fmi2Status name(fmi2Component c, const fmi2StatusKind k, type *v)             \
+    {                                                                                          \
+        INSTANCE(name);                                                                        \
+        (void)v;                                                                               \
+        return no_status(s, #name, (int)k);                                                    \
+    }
+NO_STATUS(fmi2GetStatus, fmi2Status)
+NO_STATUS(fmi2GetIntegerStatus, fmi2Integer)
+NO_STATUS(fmi2GetStringStatus, fmi2String)
+#undef NO_STATUS
 
 /* fmi2Terminated: never (the FMU does not end a simulation by itself). */
 FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
@@ -606,7 +626,7 @@ FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKin
         *v = fmi2False;
         return fmi2OK;
     }
-    return refuse(s, "fmi2GetBooleanStatus", "status kind %d is not a Boolean status", (int)k);
+    return no_status(s, "fmi2GetBooleanStatus", (int)k);
 }
 
 /* fmi2LastSuccessfulTime: the FMU's own time. */
@@ -617,5 +637,5 @@ FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k
         *v = s->time;
         return fmi2OK;
     }
-    return refuse(s, "fmi2GetRealStatus", "status kind %d is not a Real status", (int)k);
+    return no_status(s, "fmi2GetRealStatus", (int)k);
 }
