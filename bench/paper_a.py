@@ -9,8 +9,8 @@ them alike. Cases, for h = 1e-4 s and 1e-3 s over the 2 s of scenario A:
 * ``fmi``        our master, Jacobi, three FMUs, no observer;
 * ``fmi+rec``    the same with the CSV recorder at the CLI's default (every 1 ms);
 * ``fmi+cli``    the observers of ``puma-cosim run``: the recorder, the every-step metrics
-                 (cosim.study.metrics.TrackingMetrics) and the voltages' every-step envelope;
-* ``inproc``     the same closed loop stepped from ``components`` (cosim.study.reference.simulate);
+                 (puma_cosim.study.metrics.TrackingMetrics) and the voltages' every-step envelope;
+* ``inproc``     the same closed loop stepped from ``components`` (puma_cosim.study.reference.simulate);
                  its ``wall`` includes importing ``components`` and building the loop;
 * ``libcosim``   the same SSP (``puma-cosim build`` output) in libcosim (libcosimpy);
 * ``floor``      one empty FMU as pythonfmu builds it (tests/tiny_fmus/affine.py) under
@@ -61,10 +61,10 @@ def peak_rss_mb() -> float:
 def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
     t_start = time.perf_counter()
     if case in ("fmi", "fmi+rec", "fmi+cli", "floor", "fmi-pyloop", "fmi-pyfmu"):
-        from cosim import master
-        from cosim.master import ssp, stepping
-        from cosim.study import metrics, scenarios
-        from cosim.master.recorders import Recorder, StepEnvelope, interval_for
+        from puma_cosim import master
+        from puma_cosim.master import ssp, stepping
+        from puma_cosim.study import metrics, scenarios
+        from puma_cosim.master.recorders import Recorder, StepEnvelope, interval_for
 
         observers = []
         interval = interval_for(step)
@@ -95,11 +95,11 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         import numpy  # noqa: F401  (loaded before an FMU's code, too: fmpy imports it)
 
         t0 = time.perf_counter()
-        import components.controllers  # noqa: F401  (what the loop steps)
-        import components.plant  # noqa: F401
-        import components.trajectory  # noqa: F401
+        import puma_cosim.components.controllers  # noqa: F401  (what the loop steps)
+        import puma_cosim.components.plant  # noqa: F401
+        import puma_cosim.components.trajectory  # noqa: F401
         loading = time.perf_counter() - t0
-        from cosim.study import reference
+        from puma_cosim.study import reference
 
         t0 = time.perf_counter()
         lp = reference.loop("paper-a", "fuzzy")
@@ -130,9 +130,9 @@ def prepare(folder: Path) -> Path:
     paper-a.ssp and the empty Affine FMU in ``folder``."""
     from pythonfmu.builder import FmuBuilder
 
-    from cosim.building import builder as build
-    from cosim.master import ssp
-    from cosim.study import scenarios
+    from puma_cosim.building import builder as build
+    from puma_cosim.master import ssp
+    from puma_cosim.study import scenarios
 
     build.build_all(folder)
     build.build_all(folder / "pythonfmu", native=False)

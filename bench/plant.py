@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from components import dynamics, integrators, plant  # noqa: E402
-from components.params import PlantParams  # noqa: E402
+from puma_cosim.components import dynamics, integrators, plant  # noqa: E402
+from puma_cosim.components.params import PlantParams  # noqa: E402
 
 DEFAULT_SUBSTEPS = 1        # the PumaPlant FMU's default `substeps`
 
@@ -69,7 +69,7 @@ def fmu_step_us(h: float, steps: int = 2000, repeat: int = 7) -> float:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from cosim.building.builder import build_fmu
+    from puma_cosim.building.builder import build_fmu
 
     with tempfile.TemporaryDirectory() as tmp:
         fmu = build_fmu("PumaPlant", Path(tmp))

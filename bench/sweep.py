@@ -15,8 +15,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.building import builder as build  # noqa: E402
-from cosim.study import scenarios, sweep  # noqa: E402
+from puma_cosim.building import builder as build  # noqa: E402
+from puma_cosim.study import scenarios, sweep  # noqa: E402
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 """Where puma-cosim keeps what it builds: ``$PUMA_COSIM_CACHE``, default ``~/.cache/puma-cosim``.
 
-Built FMUs (``fmus-<digest>/``, :func:`cosim.building.builder.cached_fmus`) and the compiled stepping
-loop (``exchange-<digest>.so``, :mod:`cosim.master.stepping`) live there; it can be deleted at
+Built FMUs (``fmus-<digest>/``, :func:`puma_cosim.building.builder.cached_fmus`) and the compiled stepping
+loop (``exchange-<digest>.so``, :mod:`puma_cosim.master.stepping`) live there; it can be deleted at
 any time and is rebuilt on use.
 """
 from __future__ import annotations

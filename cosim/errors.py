@@ -3,16 +3,16 @@
 ===========================  ============================================  ==================
 class                        raised when                                   module
 ===========================  ============================================  ==================
-``CosimError``               (the root)                                    ``cosim.errors``
-``SspError``                 a system file cannot be read or written       ``cosim.master.ssp``
-``FmuFileError``             an FMU file is missing or unreadable          ``cosim.master.fmi``
-``SimulationError``          the system or the run settings are unusable   ``cosim.master.execution``
-``FmiCallError``             an FMI call answered Discard or worse         ``cosim.master.fmi``
-``BuildError``               an FMU or the shim cannot be built            ``cosim.building.shim``
-``SweepError``               a sweep's spec is unusable                    ``cosim.study.sweep``
-``ReferenceSolutionError``   the monolithic reference cannot be computed   ``cosim.study.reference``
-``LockError``                an output folder is in use by another run     ``cosim.cli.locking``
-``UsageError``               bad input on the command line                 ``cosim.cli.common``
+``CosimError``               (the root)                                    ``puma_cosim.errors``
+``SspError``                 a system file cannot be read or written       ``puma_cosim.master.ssp``
+``FmuFileError``             an FMU file is missing or unreadable          ``puma_cosim.master.fmi``
+``SimulationError``          the system or the run settings are unusable   ``puma_cosim.master.execution``
+``FmiCallError``             an FMI call answered Discard or worse         ``puma_cosim.master.fmi``
+``BuildError``               an FMU or the shim cannot be built            ``puma_cosim.building.shim``
+``SweepError``               a sweep's spec is unusable                    ``puma_cosim.study.sweep``
+``ReferenceSolutionError``   the monolithic reference cannot be computed   ``puma_cosim.study.reference``
+``LockError``                an output folder is in use by another run     ``puma_cosim.cli.locking``
+``UsageError``               bad input on the command line                 ``puma_cosim.cli.common``
 ===========================  ============================================  ==================
 
 The model library ``components`` stands below ``cosim`` and knows nothing of it (it

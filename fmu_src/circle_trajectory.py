@@ -61,8 +61,7 @@ class CircleTrajectory(Fmi2Slave):
         self.publish(self.clock.time)
 
     def exit_initialization_mode(self):
-        self.publish(self.clock.time)
-        self.clock.initialized = True
+        return self.clock.initialize(lambda: self.publish(self.clock.time))
 
     def do_step(self, current_time, step_size):
         reason = self.clock.refuse(current_time, step_size)

@@ -73,7 +73,7 @@ class ControllerPorts:
         self.clock.initialized = True
 
     def step(self, t: float, h: float) -> bool:
-        """doStep(t, h); False (fmi2Discard) with a logged reason when refused."""
+        """doStep(t, h); False (refused: fmi2Error) with a logged reason."""
         reason = self.clock.refuse(t, h)
         if reason is None:
             out = self.controller.step(h, *self._values())
@@ -124,7 +124,7 @@ def controller_lifecycle(parameters: tuple[str, ...]):
         self.ports.clock.start(start_time)
 
     def exit_initialization_mode(self):
-        self.ports.start(self.make_controller())
+        return self.ports.clock.initialize(lambda: self.ports.start(self.make_controller()))
 
     def do_step(self, current_time, step_size):
         return self.ports.step(current_time, step_size)

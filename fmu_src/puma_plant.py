@@ -77,7 +77,10 @@ class PumaPlant(Fmi2Slave):
 
     # --- derived data --------------------------------------------------------
     def derive(self) -> None:
-        """Rebuild the parameter set and, before the first step, the state."""
+        """Rebuild the parameter set and, before the first step, the state (ValueError for
+        a parameter against its rules)."""
+        if self.substeps[0] < 1:
+            raise ValueError(f"substeps = {self.substeps[0]} must be at least 1")
         dh = DHParams(self.a2[0], self.a3[0], self.d3[0], self.d4[0])
         base = PlantParams()
         self.params = PlantParams(
@@ -97,7 +100,10 @@ class PumaPlant(Fmi2Slave):
 
     def get_real(self, vrs):
         if self.stale:
-            self.derive()
+            try:
+                self.derive()
+            except ValueError:       # the next doStep refuses, naming the parameter
+                pass
         return super().get_real(vrs)
 
     # --- FMI lifecycle ---------------------------------------------------------
@@ -105,16 +111,18 @@ class PumaPlant(Fmi2Slave):
         self.clock.start(start_time)
 
     def exit_initialization_mode(self):
-        self.derive()
-        self.clock.initialized = True
+        return self.clock.initialize(self.derive)
 
     def terminate(self):
         self.clock.terminated = True
 
     def do_step(self, current_time, step_size):
         reason = self.clock.refuse(current_time, step_size)
-        if reason is None and self.substeps[0] < 1:
-            reason = f"substeps = {self.substeps[0]} must be at least 1"
+        if reason is None and (self.stale or self.substeps[0] < 1):   # a parameter was set
+            try:
+                self.derive()
+            except ValueError as error:
+                reason = str(error)
         u = self.v + self.tau_ext
         bad = None if math.isfinite(sum(u)) else plant.check_finite(INPUT_NAMES, u)
         if reason is None and bad is not None:
@@ -122,8 +130,6 @@ class PumaPlant(Fmi2Slave):
         if reason is not None:
             self.clock.log_error(reason)
             return False
-        if self.stale:
-            self.derive()
         try:
             x_new = integrators.integrate(plant.derivatives, current_time, self.x,
                                           step_size, u, self.params, self.substeps[0])

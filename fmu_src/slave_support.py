@@ -142,12 +142,29 @@ class StepDiscipline:
         self.time = 0.0
         self.initialized = False
         self.terminated = False
+        self.refused_start: str | None = None     # why the start values were refused
+
+    def initialize(self, start: Callable[[], None]) -> bool:
+        """fmi2ExitInitializationMode: run ``start``. A ValueError (a parameter against
+        its rules) is logged and refuses the call (False: fmi2Error under the native
+        layer), and every doStep is then refused for the same reason."""
+        try:
+            start()
+        except ValueError as error:
+            self.refused_start = str(error)
+            self.log_error(self.refused_start)
+            return False
+        finally:
+            self.initialized = True
+        return True
 
     def start(self, start_time: float) -> None:
         self.time = float(start_time)
 
     def refuse(self, t: float, h: float) -> str | None:
         """The reason the step (t, h) must not be taken, or None."""
+        if self.refused_start is not None:
+            return f"the start values were refused: {self.refused_start}"
         if not self.initialized:
             return "fmi2DoStep called before the initialization mode was left"
         if self.terminated:
@@ -164,12 +181,13 @@ class StepDiscipline:
 
     def state(self) -> dict:
         return {"time": self.time, "initialized": self.initialized,
-                "terminated": self.terminated}
+                "terminated": self.terminated, "refused_start": self.refused_start}
 
     def restore(self, state: dict) -> None:
         self.time = state["time"]
         self.initialized = state["initialized"]
         self.terminated = state["terminated"]
+        self.refused_start = state.get("refused_start")
 
 
 def save_lists(owner: object, names: Sequence[str]) -> dict:

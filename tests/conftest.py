@@ -10,7 +10,7 @@ import pytest
 
 from fmu_driver import Instance
 
-from cosim.building.shim import FMI2_HEADERS
+from puma_cosim.building.shim import FMI2_HEADERS
 
 TINY = Path(__file__).parent / "tiny_fmus"
 FAULT = Path(__file__).parent / "fault_fmus"
@@ -43,8 +43,8 @@ def tiny_fmus(tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def project_fmus(tmp_path_factory) -> dict[str, Path]:
-    """The project's four FMUs, built once per session by ``cosim.building.builder.build_all``."""
-    from cosim.building.builder import build_all
+    """The project's four FMUs, built once per session by ``puma_cosim.building.builder.build_all``."""
+    from puma_cosim.building.builder import build_all
 
     return build_all(tmp_path_factory.mktemp("project_fmus"))
 

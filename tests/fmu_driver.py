@@ -10,7 +10,7 @@ class Instance:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
-        from cosim.master import fmi_callbacks
+        from puma_cosim.master import fmi_callbacks
 
         self.md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}

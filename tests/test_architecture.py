@@ -1,13 +1,14 @@
 """The layout is the architecture: who may import whom, and documented public names.
 
-Layers, lowest first (docs/architecture.md)::
+Layers, lowest first (docs/architecture.md), by folder (installed as ``puma_cosim.*``)::
 
-    components          the model library: no FMI, no cosim (it travels inside the FMUs)
-    fmu_src             the slaves: components, pythonfmu and the shared FMI rules
-    cosim.master        the generic master: nothing of components, the study or the CLI
-    cosim.building      FMU building: the master's rules, not the study or the CLI
-    cosim.study         the paper's study: anything below, not the CLI
-    cosim.cli           the command line: anything
+    components       the model library: only itself, relatively (it travels inside the FMUs)
+    fmu_src          the slaves: components, pythonfmu and the shared FMI rules, as the FMU
+                     ships them (no puma_cosim import)
+    cosim/master     the generic master: nothing of components, the study or the CLI
+    cosim/building   FMU building: the master's rules, not the study or the CLI
+    cosim/study      the paper's study: anything below, not the CLI
+    cosim/cli        the command line: anything
 """
 import ast
 import importlib
@@ -20,17 +21,19 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 FORBIDDEN = {   # package folder -> module prefixes its code must not import
-    "components": ("cosim", "fmu_src", "fmpy", "pythonfmu"),
-    "fmu_src": ("cosim.study", "cosim.cli", "cosim.building", "fmpy"),
-    "cosim/master": ("components", "fmu_src", "cosim.study", "cosim.cli", "cosim.building"),
-    "cosim/building": ("cosim.study", "cosim.cli"),
-    "cosim/study": ("cosim.cli",),
+    "components": ("puma_cosim", "fmpy", "pythonfmu"),
+    "fmu_src": ("puma_cosim", "fmpy"),
+    "cosim/master": ("puma_cosim.components", "puma_cosim.fmu_src", "puma_cosim.study",
+                     "puma_cosim.cli", "puma_cosim.building"),
+    "cosim/building": ("puma_cosim.study", "puma_cosim.cli"),
+    "cosim/study": ("puma_cosim.cli",),
 }
 
 
 def imports(path: Path) -> list[tuple[int, str]]:
     """(line, absolute module) of every import in ``path`` (relative ones resolved)."""
-    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    parts = list(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    package = ".".join(["puma_cosim", *parts[1:]] if parts[:1] == ["cosim"] else parts)
     found = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -57,9 +60,9 @@ def test_imports_go_down_the_layers_only(folder):
 def test_the_check_can_fail(tmp_path, monkeypatch):
     """A master module importing the study is caught."""
     fake = ROOT / "cosim" / "master" / "_layer_probe.py"
-    fake.write_text("from cosim.study import scenarios\n")
+    fake.write_text("from puma_cosim.study import scenarios\n")
     try:
-        with pytest.raises(AssertionError, match="_layer_probe.py:1: imports cosim.study"):
+        with pytest.raises(AssertionError, match="_layer_probe.py:1: imports puma_cosim.study"):
             test_imports_go_down_the_layers_only("cosim/master")
     finally:
         fake.unlink()
@@ -84,8 +87,8 @@ def public_objects(package: str):
                             yield f"{module.__name__}.{name}.{attr}", member
 
 
-@pytest.mark.parametrize("package", ["cosim.master", "cosim.building", "cosim.study",
-                                     "cosim.cli", "components"])
+@pytest.mark.parametrize("package", ["puma_cosim.master", "puma_cosim.building", "puma_cosim.study",
+                                     "puma_cosim.cli", "puma_cosim.components"])
 def test_every_public_name_has_a_docstring(package):
     missing = [name for name, obj in public_objects(package)
                if not (inspect.getdoc(obj) or "").strip()]

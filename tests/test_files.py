@@ -1,4 +1,4 @@
-"""cosim.files: whole files or none, whatever kills the writer."""
+"""puma_cosim.files: whole files or none, whatever kills the writer."""
 import json
 import subprocess
 import sys
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.files import replacing, write_atomic
+from puma_cosim.files import replacing, write_atomic
 
 
 def test_failed_json_write_leaves_the_previous_file_and_no_part(tmp_path, monkeypatch):
@@ -33,7 +33,7 @@ from pathlib import Path
 kind, target = sys.argv[1], Path(sys.argv[2])
 if kind == "json":
     import json
-    from cosim.files import write_atomic
+    from puma_cosim.files import write_atomic
     n = 0
     while True:
         n += 1
@@ -41,7 +41,7 @@ if kind == "json":
         print(n, flush=True)
 else:
     import matplotlib.pyplot as plt
-    from cosim.study.plots import _save
+    from puma_cosim.study.plots import _save
     n = 0
     while True:
         n += 1

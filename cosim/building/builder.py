@@ -33,12 +33,13 @@ from xml.etree import ElementTree as ET
 
 from pythonfmu.builder import FmuBuilder
 
-from cosim.building.shim import install_shim
-from cosim.files import remove_stale, temporary, temporary_folder
+from puma_cosim import components, fmu_src
+from puma_cosim.building.shim import install_shim
+from puma_cosim.files import remove_stale, temporary, temporary_folder
+from puma_cosim.master import fmi_rules
 
-ROOT = Path(__file__).resolve().parents[2]
-FMU_SOURCES = ROOT / "fmu_src"
-COMPONENTS = ROOT / "components"
+FMU_SOURCES = Path(fmu_src.__file__).resolve().parent      # where the package is installed
+COMPONENTS = Path(components.__file__).resolve().parent
 
 #: model name -> slave script in fmu_src/
 FMUS = {
@@ -132,7 +133,7 @@ def complete_model_description(xml: bytes,
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-FMI_RULES = ROOT / "cosim" / "master" / "fmi_rules.py"
+FMI_RULES = Path(fmi_rules.__file__).resolve()
 """The FMI calling rules: the master follows them, the slaves' runtime enforces them."""
 
 
@@ -212,7 +213,7 @@ def stage_isolated(script: Path, helpers: Iterable[Path], model: str, tmp: Path
     root = Path(tmp) / package
     root.mkdir(parents=True)
     (root / "__init__.py").write_text(
-        f'"""Helpers of the {model} FMU, vendored by cosim.building.builder under a unique name."""\n')
+        f'"""Helpers of the {model} FMU, vendored by puma_cosim.building.builder under a unique name."""\n')
     for helper in helpers:
         if helper.is_dir():
             shutil.copytree(helper, root / helper.name,
@@ -349,12 +350,17 @@ def source_digest() -> str:
     import pythonfmu
 
     digest = hashlib.sha256(pythonfmu.__version__.encode())
-    native = Path(__file__).parent / "native"
-    for path in sorted([*COMPONENTS.rglob("*.py"), *COMPONENTS.rglob("*.json"),
-                        *FMU_SOURCES.glob("*.py"), *native.rglob("*.[ch]"), FMI_RULES,
-                        Path(__file__), Path(__file__).with_name("shim.py"),
-                        Path(__file__).with_name("runtime.py")]):
-        digest.update(str(path.relative_to(ROOT)).encode())
+    here = Path(__file__).resolve().parent
+    roots = {"components": COMPONENTS, "fmu_src": FMU_SOURCES, "building": here,
+             "master": FMI_RULES.parent}
+    files = [*COMPONENTS.rglob("*.py"), *COMPONENTS.rglob("*.json"), *FMU_SOURCES.glob("*.py"),
+             *(here / "native").rglob("*.[ch]"), FMI_RULES, here / "builder.py",
+             here / "shim.py", here / "runtime.py"]
+    labelled = sorted((f"{name}/{path.relative_to(root).as_posix()}", path) for path in files
+                      for name, root in roots.items() if path.is_relative_to(root)
+                      and (name != "master" or path == FMI_RULES))
+    for label, path in labelled:     # the same digest in a checkout and an installed wheel
+        digest.update(label.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
@@ -362,10 +368,10 @@ def source_digest() -> str:
 def cached_fmus(cache_dir: Path | None = None) -> Path:
     """The folder of FMUs built from the current sources, building them on first use.
 
-    The cache lives in :func:`cosim.cache.root` (or ``cache_dir``), one sub-folder
+    The cache lives in :func:`puma_cosim.cache.root` (or ``cache_dir``), one sub-folder
     per :func:`source_digest`, so an edited source never runs stale.
     """
-    from cosim import cache
+    from puma_cosim import cache
 
     root = Path(cache_dir) if cache_dir else cache.root()
     folder = root / f"fmus-{source_digest()}"

@@ -106,8 +106,8 @@ class Slave:
         self.slave.enter_initialization_mode()
 
     def exit_initialization_mode(self):
-        """fmi2ExitInitializationMode."""
-        self.slave.exit_initialization_mode()
+        """fmi2ExitInitializationMode; False: the slave refused its start values."""
+        return self.slave.exit_initialization_mode()
 
     def terminate(self):
         """fmi2Terminate."""

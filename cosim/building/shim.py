@@ -6,7 +6,7 @@ and rewrites the FMU in place: the compiled layer becomes ``binaries/linux64/<id
 ``resources/pumacosim_runtime_<digest>.py`` (``cosim/building/runtime.py``) is added.
 The layer loads the libpython this interpreter uses where the host has no Python, sets
 up the module search path of this environment, enforces the FMI 2.0 calling rules per
-instance (``cosim.master.fmi_rules``) and calls the Python slave (docs/native-hosts.md).
+instance (``puma_cosim.master.fmi_rules``) and calls the Python slave (docs/native-hosts.md).
 Every other member of the FMU (modelDescription.xml, resources, the win64 binary) keeps
 its content; ``resources/native_shim.json`` is added for inspection only.
 
@@ -28,9 +28,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from cosim.errors import CosimError
-from cosim.files import temporary
-from cosim.master import fmi_rules
+from puma_cosim.errors import CosimError
+from puma_cosim.files import temporary
+from puma_cosim.master import fmi_rules
 
 NATIVE = Path(__file__).parent / "native"
 FMI2_HEADERS = NATIVE / "fmi2"    # the standard FMI 2.0 headers (Modelica Association, BSD)
@@ -108,7 +108,7 @@ def config_header(model_identifier: str, guid: str, facts: dict) -> str:
         "SHIM_PY_STDLIB": os.pathsep.join(facts["stdlib"]),
         "SHIM_PY_SITE_DIRS": repr(list(facts["site_dirs"])),
     }
-    lines = ["/* shim_config.h -- written by cosim.building.shim.config_header(); do not edit. */",
+    lines = ["/* shim_config.h -- written by puma_cosim.building.shim.config_header(); do not edit. */",
              "#ifndef SHIM_CONFIG_H", "#define SHIM_CONFIG_H"]
     lines += [f"#define {k} {_c_string(v)}" for k, v in values.items()]
     return "\n".join(lines + ["#endif", ""])

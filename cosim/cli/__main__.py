@@ -1,6 +1,6 @@
-"""``python -m cosim.cli``: the command line."""
+"""``python -m puma_cosim.cli``: the command line."""
 import sys
 
-from cosim.cli.main import main
+from puma_cosim.cli.main import main
 
 sys.exit(main())

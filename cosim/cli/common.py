@@ -1,5 +1,5 @@
-"""What every command shares: exit codes, one-line errors, argument types, ``--set``,
-the progress line and the orderly stop on a signal."""
+"""What every command shares: exit codes, one-line errors and warnings, argument types,
+``--set``, the console log, the progress line and the orderly stop on a signal."""
 from __future__ import annotations
 
 import argparse
@@ -9,8 +9,8 @@ import sys
 import threading
 import time
 
-from cosim.errors import CosimError
-from cosim.master import Observer
+from puma_cosim.errors import CosimError
+from puma_cosim.master import Observer
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_TERMINATED = 143  # SIGTERM, after the same orderly stop as Ctrl-C
@@ -18,6 +18,43 @@ EXIT_TERMINATED = 143  # SIGTERM, after the same orderly stop as Ctrl-C
 
 class UsageError(CosimError):
     """Bad input from the user: reported in one line, exit code 2."""
+
+
+def warn(message: str) -> None:
+    """A one-line warning on stderr."""
+    print(f"puma-cosim: warning: {message}", file=sys.stderr)
+
+
+def seconds(t: float) -> str:
+    """A time [s] for a message: 12 significant digits (29.272, not 29.272000000000002)."""
+    return f"{t:.12g}"
+
+
+class ConsoleLog:
+    """The master's log callback for the terminal: the FMUs' and the master's messages
+    of status WARNING and worse to stderr, but the master's own report of a failed run
+    (the CLI's closing line says it). While ``holding`` (initialization) the lines are
+    kept back: a refusal of the start values then becomes one line."""
+
+    def __init__(self, stream=None):
+        self.stream = stream
+        self.holding = False
+        self.held: list[str] = []
+
+    def __call__(self, instance: str, status: str, category: str, message: str) -> None:
+        if status == "OK" or (instance == "master" and category == "master"):
+            return
+        line = f"[{status}] {instance}: {message}"
+        if self.holding:
+            self.held.append(line)
+        else:
+            print(line, file=self.stream or sys.stderr)
+
+    def release(self, show: bool = True) -> None:
+        """Stop holding; print the held lines (or drop them)."""
+        for line in self.held if show else ():
+            print(line, file=self.stream or sys.stderr)
+        self.held, self.holding = [], False
 
 
 class Parser(argparse.ArgumentParser):
@@ -83,7 +120,7 @@ def parse_set(items: list[str]) -> dict[str, float | int | bool | str]:
 
 def variant_help() -> str:
     """The ``--variant`` help: every parameter set, the chattering ones labelled."""
-    from cosim.study.scenarios import DEFAULT_VARIANT, VARIANTS
+    from puma_cosim.study.scenarios import DEFAULT_VARIANT, VARIANTS
 
     return ("fuzzy parameter set of a built-in scenario: " + "; ".join(
         f"{v.label}{' (default)' if v.name == DEFAULT_VARIANT else ''}"
@@ -91,29 +128,39 @@ def variant_help() -> str:
 
 
 class Progress(Observer):
-    """Draws a progress bar on a terminal once a run exceeds 1 s."""
+    """Progress of a run that takes more than a second: a bar on a terminal (every
+    0.1 s), a line every 5 s elsewhere (a log file, a batch job)."""
 
     interval = 256   # steps between calls
 
-    def __init__(self, total_steps: int, stream=sys.stderr):
+    def __init__(self, total_steps: int, label: str = "", stop: float | None = None,
+                 stream=sys.stderr):
         self.total = max(total_steps, 1)
+        self.label = f"{label}: " if label else ""
+        self.stop = stop
         self.stream = stream
+        self.tty = stream.isatty()
         self.started = time.perf_counter()
-        self.next_draw = self.started + 1.0
+        self.next_draw = self.started + (1.0 if self.tty else 5.0)
         self.shown = False
 
     def observe(self, sim, n: int, t: float) -> None:
-        if not self.stream.isatty():
-            return
         now = time.perf_counter()
-        if now >= self.next_draw:
+        if now < self.next_draw:
+            return
+        done, wall = n / self.total, now - self.started
+        if self.tty:
             self.next_draw = now + 0.1
             self.shown = True
-            done = n / self.total
             bar = "#" * int(30 * done)
             self.stream.write(f"\r[{bar:<30}] {100 * done:5.1f}%  t = {t:.4f} s  "
-                              f"{now - self.started:.1f} s wall")
-            self.stream.flush()
+                              f"{wall:.1f} s wall")
+        else:
+            self.next_draw = now + 5.0
+            of = f" of {seconds(self.stop)}" if self.stop is not None else ""
+            self.stream.write(f"{self.label}t = {seconds(t)} s{of} ({100 * done:.1f} %), "
+                              f"{wall:.0f} s wall\n")
+        self.stream.flush()
 
     def close(self) -> None:
         if self.shown:

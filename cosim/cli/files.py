@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError
+from puma_cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError
 
 
 def add_parsers(sub) -> None:
@@ -18,9 +18,9 @@ def add_parsers(sub) -> None:
 
 def build_main(args) -> int:
     """``puma-cosim build``: the FMUs and one SSP file per scenario into ``--out``."""
-    from cosim.building.builder import build_all
-    from cosim.master.ssp import write_ssp
-    from cosim.study import scenarios
+    from puma_cosim.building.builder import build_all
+    from puma_cosim.master.ssp import write_ssp
+    from puma_cosim.study import scenarios
 
     for path in build_all(args.out).values():
         print(path)
@@ -32,9 +32,9 @@ def build_main(args) -> int:
 
 def validate_main(args) -> int:
     """``puma-cosim validate``: every problem of an SSP file; exit 2 if one is an error."""
-    from cosim.errors import CosimError
-    from cosim.master.ssp import read_ssp
-    from cosim.master.validate import ERROR, validate
+    from puma_cosim.errors import CosimError
+    from puma_cosim.master.ssp import read_ssp
+    from puma_cosim.master.validate import ERROR, validate
 
     if not args.file.is_file():
         raise UsageError(f"{args.file}: no such file")

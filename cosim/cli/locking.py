@@ -16,7 +16,7 @@ import fcntl
 import os
 from pathlib import Path
 
-from cosim.errors import CosimError
+from puma_cosim.errors import CosimError
 
 LOCK_NAME = ".lock"
 
@@ -37,6 +37,7 @@ class OutLock:
         self.folder = Path(folder)
         self.path = self.folder / LOCK_NAME
         self._fd: int | None = None
+        self._made = False
 
     @property
     def held(self) -> bool:
@@ -47,6 +48,7 @@ class OutLock:
         """Take the lock; :class:`LockError` if another live process holds it."""
         if self._fd is not None:
             return self
+        self._made = not self.folder.exists()   # removed again if the command leaves it empty
         self.folder.mkdir(parents=True, exist_ok=True)
         for _ in range(100):  # each retry means the file was replaced under us
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -73,7 +75,8 @@ class OutLock:
         raise LockError(f"{self.path}: could not take the lock (the file keeps changing)")
 
     def release(self) -> None:
-        """Remove the lock file and release the lock (idempotent)."""
+        """Remove the lock file and release the lock (idempotent); a folder the lock made
+        is removed too if nothing else was written into it."""
         if self._fd is None:
             return
         try:
@@ -84,6 +87,11 @@ class OutLock:
         finally:
             os.close(self._fd)  # closing the descriptor releases the flock
             self._fd = None
+        if self._made:
+            try:
+                self.folder.rmdir()     # only if empty: a refused command leaves no folder
+            except OSError:
+                pass
 
     def _owner(self) -> str:
         try:
@@ -101,7 +109,7 @@ class OutLock:
 
 def lock_out(folder: Path) -> OutLock:
     """``folder`` locked for one command (acquired), or a one-line UsageError saying why not."""
-    from cosim.cli.common import UsageError
+    from puma_cosim.cli.common import UsageError
 
     try:
         return OutLock(folder).acquire()

@@ -16,8 +16,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim.cli import files, run, study
-from cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, UsageError
+from puma_cosim import __version__
+from puma_cosim.cli import files, run, study
+from puma_cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, UsageError
 
 EPILOG = """\
 examples:
@@ -46,11 +47,15 @@ def make_parser() -> argparse.ArgumentParser:
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.",
         epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="name", required=True, metavar="COMMAND")
     files.add_parsers(sub)
     run.add_parser(sub)
     study.add_parsers(sub)
+    for command in sub.choices.values():     # --debug before or after the command
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                             help="show tracebacks of errors")
     return parser
 
 

@@ -1,26 +1,37 @@
-"""``puma-cosim run``: one co-simulation of a built-in scenario or an SSP file."""
+"""``puma-cosim run``: one co-simulation of a built-in scenario or an SSP file.
+
+Outputs go to ``--out`` or to ``results/NAME[-...]``, a folder named by what differs from
+the system's defaults (controller, parameter set, algorithm, step, stop, and a short
+digest of ``--set``, ``--order`` and the recording options), so two configurations never
+share a default folder; a folder holding another configuration's results is refused
+unless ``--force`` (a rerun of the same configuration replaces its own results).
+"""
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import signal
 import sys
 import time
 from pathlib import Path
 
-from cosim.cli.common import (EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED, EXIT_TERMINATED,
-                              Progress, StopOnSignal, UsageError, count, number, parse_set,
-                              positive, variant_help)
-from cosim.cli.locking import lock_out
-from cosim.files import write_atomic
+from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED, EXIT_TERMINATED,
+                                   ConsoleLog, Progress, StopOnSignal, UsageError, number,
+                                   parse_set, positive, seconds, variant_help, warn)
+from puma_cosim.cli.locking import lock_out
+from puma_cosim.files import write_atomic
 
 FIGURE_NAMES = ("path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
-                "scaling_joint3.png", "voltages.png")  # cosim.study.plots.write_figures
+                "scaling_joint3.png", "voltages.png")  # puma_cosim.study.plots.write_figures
+CONFIGURATION = ("system", "controller", "variant", "algorithm", "order", "step_s", "stop_s",
+                 "overrides", "output_interval_s", "output_variables", "results")
+"""The summary fields that say which configuration a results folder holds."""
 
 
 def add_parser(sub) -> None:
     """The ``run`` sub-command."""
-    from cosim.study.scenarios import CONTROLLERS, SCENARIOS, VARIANTS
+    from puma_cosim.study.scenarios import CONTROLLERS, SCENARIOS, VARIANTS
 
     run = sub.add_parser(
         "run", help="run a scenario or an SSP file",
@@ -41,9 +52,17 @@ def add_parser(sub) -> None:
     run.add_argument("--variant", choices=tuple(VARIANTS), help=variant_help())
     run.add_argument("--set", action="append", default=[], metavar="INST.VAR=VALUE",
                      help="start value or parameter, repeatable")
-    run.add_argument("--out", type=Path, help="output folder (default: results/NAME)")
-    run.add_argument("--output-interval", type=count, default=None, metavar="K",
-                     help="record every K-th step (default: every 1 ms of simulated time)")
+    run.add_argument("--out", type=Path, help="output folder (default: results/NAME, with "
+                     "what differs from the defaults appended)")
+    run.add_argument("--force", action="store_true",
+                     help="replace the results of another configuration in --out")
+    run.add_argument("--output-interval", type=positive, default=None, metavar="SECONDS",
+                     help="record every SECONDS of simulated time, a whole multiple of the "
+                     "step (default: 1 ms, or every step if the step is longer)")
+    run.add_argument("--output-variables", nargs="+", metavar="INST.VAR",
+                     help="outputs to record (default: every exchanged output)")
+    run.add_argument("--output-file", default="results.csv", metavar="NAME",
+                     help="name of the results file in OUT (default: results.csv)")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--no-workspace-check", action="store_true",
                      help="run even if the reference leaves the plant's workspace")
@@ -52,9 +71,9 @@ def add_parser(sub) -> None:
 
 def load_system(args: argparse.Namespace):
     """The system to run, its display name and the controller (None for a file)."""
-    from cosim.building.builder import cached_fmus
-    from cosim.master.ssp import SspError, read_ssp
-    from cosim.study import scenarios
+    from puma_cosim.building.builder import cached_fmus
+    from puma_cosim.master.ssp import SspError, read_ssp
+    from puma_cosim.study import scenarios
 
     if args.system in scenarios.SCENARIOS:
         controller = args.controller or "fuzzy"
@@ -81,19 +100,23 @@ def load_system(args: argparse.Namespace):
 
 def main(args: argparse.Namespace) -> int:
     """``puma-cosim run``: check, lock ``--out``, run, write results, summary and figures."""
-    from cosim.errors import CosimError
-    from cosim.master import Simulation
-    from cosim.study import workspace
+    from puma_cosim.errors import CosimError
+    from puma_cosim.master import Simulation
+    from puma_cosim.study import workspace
 
     system, name, controller = load_system(args)
     overrides = parse_set(args.set)
-    suffix = "".join(f"-{word}" for word in (controller, args.variant)
-                     if word not in (None, "fuzzy"))
-    out = args.out or Path("results") / f"{name}{suffix}"
-    order = [s.strip() for s in args.order.split(",")] if args.order else None
+    if args.order and args.algorithm != "gauss-seidel":
+        warn("--order applies to --algorithm gauss-seidel; it is ignored under jacobi")
+    if args.variant and controller == "pd":
+        warn("--variant sets the fuzzy controllers' parameters; it is ignored with "
+             "--controller pd")
+    order = ([s.strip() for s in args.order.split(",")]
+             if args.order and args.algorithm == "gauss-seidel" else None)
+    console = ConsoleLog()
     try:
         sim = Simulation(system, step=args.step, stop=args.stop, algorithm=args.algorithm,
-                         order=order, overrides=overrides)
+                         order=order, overrides=overrides, log=console)
     except CosimError as error:
         hint = {"no communication step": "; give one with --step H",
                 "no stop time": "; give one with --stop T"}
@@ -108,17 +131,107 @@ def main(args: argparse.Namespace) -> int:
         if violation is not None:
             raise UsageError(f"{violation}; refused before the run "
                              "(--no-workspace-check runs it anyway)")
+    recording = recording_options(args, sim)
+    config = configuration(args, name, controller, sim, overrides, recording)
+    out = args.out or default_out(name, controller, args, sim, config)
     with lock_out(out):
-        clear_previous_results(out)
-        return run_locked(args, sim, out, name, controller, overrides)
+        refuse_other_configuration(out, config, args.force)
+        return run_locked(args, sim, out, name, controller, overrides, console, recording)
+
+
+def recording_options(args, sim) -> dict:
+    """The recorder's interval [steps], variables and file, checked (UsageError)."""
+    from puma_cosim.master import SimulationError, steps_between
+    from puma_cosim.master.recorders import RECORD_PERIOD, interval_for
+    from puma_cosim.master.validate import EXCHANGE_TYPES
+
+    if args.output_interval is None:
+        interval = interval_for(sim.step, RECORD_PERIOD)
+        period = interval * sim.step
+    else:
+        try:
+            interval = steps_between(0.0, args.output_interval, sim.step)
+        except SimulationError:
+            interval = 0
+        if interval < 1:
+            below = max(1, int(args.output_interval / sim.step))
+            near = " or ".join(f"{k * sim.step:.12g}" for k in (below, below + 1))
+            raise UsageError(f"--output-interval {args.output_interval!r} s is not a whole "
+                             f"multiple of the step {sim.step!r} s (e.g. {near})")
+        period = args.output_interval
+    variables = args.output_variables
+    if variables:
+        outputs = {f"{name}.{v.name}" for name, md in sim.model_descriptions.items()
+                   for v in md.modelVariables
+                   if v.causality == "output" and v.type in EXCHANGE_TYPES}
+        unknown = [v for v in variables if v not in outputs]
+        if unknown:
+            raise UsageError(f"--output-variables: {', '.join(unknown)} "
+                             f"{'is not an' if len(unknown) == 1 else 'are not'} exchanged "
+                             f"output{'' if len(unknown) == 1 else 's'} of the system")
+    file = args.output_file
+    if not file or "/" in file or file.startswith(".") or not file.endswith(".csv"):
+        raise UsageError(f"--output-file '{file}': a file name ending in .csv, in --out")
+    return {"interval": interval, "period": period, "variables": variables, "file": file}
+
+
+def configuration(args, name, controller, sim, overrides, recording) -> dict:
+    """What the results depend on, as the summary records it (:data:`CONFIGURATION`)."""
+    from puma_cosim.study.scenarios import DEFAULT_VARIANT
+
+    fuzzy = controller in ("fuzzy", "fuzzy-fixed")
+    return {"system": name, "controller": controller,
+            "variant": (args.variant or DEFAULT_VARIANT) if fuzzy else None,
+            "algorithm": sim.algorithm,
+            "order": sim.order if sim.algorithm == "gauss-seidel" else None,
+            "step_s": sim.step, "stop_s": sim.stop, "overrides": overrides,
+            "output_interval_s": recording["period"],
+            "output_variables": recording["variables"], "results": recording["file"]}
+
+
+def default_out(name, controller, args, sim, config) -> Path:
+    """``results/NAME`` plus what differs from the system's defaults (module docstring)."""
+    de = sim.system.default_experiment
+    words = [w for w in (controller, args.variant) if w not in (None, "fuzzy")]
+    if sim.algorithm == "gauss-seidel":
+        words.append("gs")
+    if args.step is not None and sim.step != de.step:
+        words.append(f"h{sim.step:g}")
+    if args.stop is not None and sim.stop != de.stop:
+        words.append(f"t{sim.stop:g}")
+    rest = {k: config[k] for k in ("overrides", "order", "output_interval_s",
+                                    "output_variables", "results")}
+    if args.set or args.order or args.output_interval or args.output_variables \
+            or args.output_file != "results.csv":
+        digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode())
+        words.append(digest.hexdigest()[:6])
+    return Path("results") / "-".join([name, *words])
+
+
+def refuse_other_configuration(out: Path, config: dict, force: bool) -> None:
+    """UsageError if ``out`` holds the results of another configuration (unless ``force``);
+    the fields an older summary lacks are not compared."""
+    try:
+        previous = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return
+    if not isinstance(previous, dict) or force:
+        return
+    differ = [k for k in CONFIGURATION if k in previous and previous[k] != config[k]]
+    if differ:
+        raise UsageError(f"--out {out} holds the results of another configuration "
+                         f"({', '.join(f'{k}: {previous[k]!r}' for k in differ)}); choose "
+                         "another --out, or --force to replace them")
 
 
 def clear_previous_results(out: Path) -> None:
     """Remove what an earlier run wrote into ``out``, so no stale file mixes with this run."""
     names = ["results.csv", "results.units.json", "summary.json", *FIGURE_NAMES]
     try:
-        names += [str(f) for f in json.loads((out / "summary.json").read_text())
-                  .get("figures", [])]
+        previous = json.loads((out / "summary.json").read_text())
+        names += [str(f) for f in previous.get("figures", [])]
+        if isinstance(previous.get("results"), str):
+            names += [previous["results"], Path(previous["results"]).stem + ".units.json"]
     except (OSError, ValueError, AttributeError, TypeError):
         pass
     for item in names:
@@ -128,87 +241,94 @@ def clear_previous_results(out: Path) -> None:
             path.unlink(missing_ok=True)
 
 
-def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
-    """Run ``sim`` into ``out`` (locked): results, summary, figures, the closing line."""
-    from cosim.master import RunStatus
-    from cosim.master.recorders import (Recorder, RecordingError, StepEnvelope, interval_for,
-                                        read_results)
-    from cosim.study import metrics, plots
-    from cosim.study.scenarios import DEFAULT_VARIANT, VARIANTS
+def run_locked(args, sim, out: Path, name: str, controller, overrides, console: ConsoleLog,
+               recording: dict) -> int:
+    """Run ``sim`` into ``out`` (locked): initialize (a refusal of the start values is bad
+    input, and nothing in ``out`` is touched), then results, summary, figures, the
+    closing line."""
+    from puma_cosim.master import RunStatus
+    from puma_cosim.master.recorders import Recorder, RecordingError, StepEnvelope, read_results
+    from puma_cosim.study import metrics, plots
+    from puma_cosim.study.scenarios import VARIANTS
 
-    interval = args.output_interval or interval_for(sim.step)
+    interval = recording["interval"]
     stop_on_signal = StopOnSignal(interval)
     tracking = metrics.TrackingMetrics()
     envelope = StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
-    sim.observers += (Recorder(out / "results.csv", interval=interval), tracking, envelope,
-                      Progress(sim.n_steps), stop_on_signal)
-    variant = ((args.variant or DEFAULT_VARIANT) if controller in ("fuzzy", "fuzzy-fixed")
-               else None)
+    path = out / recording["file"]
+    sim.observers += (Recorder(path, recording["variables"], interval=interval), tracking,
+                      envelope, Progress(sim.n_steps, name, sim.stop), stop_on_signal)
+    config = configuration(args, name, controller, sim, overrides, recording)
+    variant = config["variant"]
     started = time.perf_counter()
-    recording = None                  # a RecordingError: the disk is full, say
+    failure = None                    # a RecordingError: the disk is full, say
+    result = None
     with stop_on_signal:
         try:
-            result = sim.run()
+            console.holding = True
+            first = sim.initialize()
+            if not first.ok:          # nothing recorded, nothing in out touched: bad input
+                raise UsageError(first.message)
+            console.release()
+            clear_previous_results(out)
+            result = sim.step_to(sim.stop)
         except KeyboardInterrupt:     # a second signal: at once
             result = None
         except RecordingError as error:
-            result, recording = None, error
+            failure = error
         finally:
+            console.release(show=result is not None or failure is not None)
             try:
                 sim.close()
             except RecordingError as error:
-                recording = recording or error
-        interrupted = recording is None and (result is None or result.status is RunStatus.STOPPED
-                                             or stop_on_signal.signum is not None)
+                failure = failure or error
+        interrupted = failure is None and (result is None or result.status is RunStatus.STOPPED
+                                           or stop_on_signal.signum is not None)
         wall = time.perf_counter() - started
-        where = f"t = {sim.time!r} s after {sim.n} of {sim.n_steps} steps"
+        where = f"t = {seconds(sim.time)} s after {sim.n} of {sim.n_steps} steps"
         summary = {
-            "system": name, "controller": controller, "variant": variant,
+            **config,
             "variant_chatters": VARIANTS[variant].chatters if variant else None,
-            "algorithm": sim.algorithm,
-            "order": sim.order if sim.algorithm == "gauss-seidel" else None,
-            "step_s": sim.step, "start_s": sim.start, "stop_s": sim.stop,
-            "steps": sim.n, "time_reached_s": sim.time, "wall_time_s": wall,
+            "start_s": sim.start, "steps": sim.n, "time_reached_s": sim.time,
+            "wall_time_s": wall,
             "real_time_factor": (sim.time - sim.start) / wall if wall > 0 else None,
-            "status": ("recording failed" if recording else "interrupted" if interrupted
+            "status": ("recording failed" if failure else "interrupted" if interrupted
                        else str(result.status)),
-            "message": (f"{recording}; the run stopped at {where}" if recording
+            "message": (f"{failure}; the run stopped at {where}" if failure
                         else f"interrupted by {stop_on_signal.name} at {where}" if interrupted
                         else result.message),
-            "ended_by": None if interrupted or recording else result.ended_by,
-            "overrides": overrides, "results": "results.csv", "output_interval": interval,
-            "metrics_from": "every communication step",
+            "ended_by": None if interrupted or failure else result.ended_by,
+            "output_interval": interval, "metrics_from": "every communication step",
         }
         summary.update(tracking.result())
-        path = out / "results.csv"
         data = read_results(path) if path.is_file() else None
         if data is None:
             summary["results"] = None
-        elif len(data) > 1 and not args.no_figures and not recording:
-            summary["figures"] = [p.name for p in plots.write_figures(data, out, name,
+        elif len(data) > 1 and not args.no_figures and not failure:
+            title = " ".join(str(w) for w in (name, controller, variant) if w)
+            summary["figures"] = [p.name for p in plots.write_figures(data, out, title,
                                                                      envelope=envelope)]
         try:
             write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         except OSError as error:
-            if not recording:
+            if not failure:
                 raise
             summary_lost = f"; no summary.json ({error.strerror or error})"
         else:
             summary_lost = ""
 
-    if recording:
-        print(f"puma-cosim: error: {recording}; the run stopped at {where}{summary_lost}",
+    if failure:
+        print(f"puma-cosim: error: {failure}; the run stopped at {where}{summary_lost}",
               file=sys.stderr)
         return EXIT_RUN_FAILED
-
     if interrupted:
         print(f"interrupted by {stop_on_signal.name} at {where}; results so far in {out}",
               file=sys.stderr)
         return (EXIT_TERMINATED if stop_on_signal.signum == signal.SIGTERM
                 else EXIT_INTERRUPTED)
     if not result.ok:
-        print(f"run stopped at t = {result.time} s ({result.status}): {result.message}; "
-              f"results so far in {out}", file=sys.stderr)
+        print(f"run stopped at t = {seconds(result.time)} s ({result.status}): "
+              f"{result.message}; results so far in {out}", file=sys.stderr)
         return EXIT_RUN_FAILED
     line = f"{name}: {sim.n} steps of {sim.step} s in {wall:.2f} s wall"
     if result.status is RunStatus.ENDED:
@@ -219,5 +339,8 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides) -> int:
     if summary.get("voltage_step_rms_V"):
         steps = ", ".join(f"{x:.3g}" for x in summary["voltage_step_rms_V"])
         line += f"\nvoltages: {summary['voltage_verdict']} (RMS change per step {steps} V)"
-    print(f"{line}\nresults: {out / 'results.csv'}, {out / 'summary.json'}")
+    line += f"\nresults: {path}, {out / 'summary.json'}"
+    if summary.get("figures"):
+        line += "\nfigures: " + ", ".join(str(out / f) for f in summary["figures"])
+    print(line)
     return EXIT_OK

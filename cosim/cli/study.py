@@ -7,14 +7,14 @@ import os
 import sys
 from pathlib import Path
 
-from cosim.cli.common import EXIT_OK, UsageError, count, parse_set, positive, variant_help
-from cosim.cli.locking import lock_out
-from cosim.files import write_atomic
+from puma_cosim.cli.common import EXIT_OK, UsageError, count, parse_set, positive, variant_help
+from puma_cosim.cli.locking import lock_out
+from puma_cosim.files import write_atomic
 
 
 def add_parsers(sub) -> None:
     """The study's sub-commands."""
-    from cosim.study.scenarios import CONTROLLERS, VARIANTS
+    from puma_cosim.study.scenarios import CONTROLLERS, VARIANTS
 
     design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
                             "largest stable gain against h, Bode and step figures")
@@ -53,8 +53,10 @@ def add_parsers(sub) -> None:
         "sweep", help="grid or Monte Carlo sweep of a scenario on Dask",
         description="Run a scenario many times with parameters varied (docs/user-guide.md, "
         "'Sweeps'); one CSV row per run, a figure of the error distribution.")
-    sweep.add_argument("system", metavar="SCENARIO", help="built-in scenario name")
-    sweep.add_argument("--controller", choices=tuple(CONTROLLERS), default="fuzzy")
+    sweep.add_argument("system", metavar="SCENARIO|FILE.ssp",
+                       help="built-in scenario name or .ssp file")
+    sweep.add_argument("--controller", choices=tuple(CONTROLLERS),
+                       help="controller of a built-in scenario (default: fuzzy)")
     sweep.add_argument("--variant", choices=tuple(VARIANTS), help=variant_help())
     sweep.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi")
     sweep.add_argument("--step", type=positive, help="communication step h [s]")
@@ -78,7 +80,7 @@ def add_parsers(sub) -> None:
 
 def design_pd(args) -> int:
     """``puma-cosim design-pd``: gains, margins, figures."""
-    from cosim.study import pd_design
+    from puma_cosim.study import pd_design
 
     text, _ = pd_design.run(args.out, zeta=args.zeta, h=args.step, figures=not args.no_figures)
     print(text)
@@ -88,7 +90,7 @@ def design_pd(args) -> int:
 
 def design_fuzzy(args) -> int:
     """``puma-cosim design-fuzzy``: the derivation of the calm and extended sets."""
-    from cosim.study import fuzzy_design
+    from puma_cosim.study import fuzzy_design
 
     design = fuzzy_design.design()
     text = fuzzy_design.report(design)
@@ -108,7 +110,7 @@ def design_fuzzy(args) -> int:
 
 def compare_main(args) -> int:
     """``puma-cosim compare``: the reproduction (optionally rewriting docs/reproduction.md)."""
-    from cosim.study import compare
+    from puma_cosim.study import compare
 
     variants = tuple(v.strip() for v in args.variants.split(",")) if args.variants else None
     if args.docs and args.quick:
@@ -127,7 +129,7 @@ def compare_main(args) -> int:
 
 def fuzzy_figures(args) -> int:
     """``puma-cosim fuzzy-figures``: the paper's Figures 4 and 5."""
-    from cosim.study.fuzzy_figures import write_fuzzy_figures
+    from puma_cosim.study.fuzzy_figures import write_fuzzy_figures
 
     for path in write_fuzzy_figures(args.out):
         print(path)
@@ -136,18 +138,30 @@ def fuzzy_figures(args) -> int:
 
 def sweep_main(args) -> int:
     """``puma-cosim sweep``: a grid or Monte Carlo sweep on Dask."""
-    from cosim.building.builder import cached_fmus
-    from cosim.study import scenarios
-    from cosim.study.sweep import SweepError, plan_sweep, run_sweep
+    from puma_cosim.building.builder import cached_fmus
+    from puma_cosim.study import scenarios
+    from puma_cosim.errors import CosimError
+    from puma_cosim.study.sweep import check_runs, plan_sweep, run_sweep
 
+    name = args.system
     if args.system not in scenarios.SCENARIOS:
-        raise UsageError(f"unknown scenario '{args.system}' (built-in: "
-                         f"{', '.join(scenarios.SCENARIOS)})")
+        path = Path(args.system)
+        if path.suffix.lower() not in (".ssp", ".ssd"):
+            raise UsageError(f"unknown scenario '{args.system}' (built-in: "
+                             f"{', '.join(scenarios.SCENARIOS)}) and not an .ssp file")
+        if not path.is_file():
+            raise UsageError(f"{path}: no such file")
+        if args.controller or args.variant:
+            raise UsageError("--controller and --variant apply to the built-in scenarios only")
+        args.system, name = str(path.resolve()), path.stem
+    args.controller = args.controller or "fuzzy"
     fixed = parse_set(args.set)
+    fmu_dir = cached_fmus()
     try:
-        runs = plan_sweep(args, fixed)      # before anything is written
-    except SweepError as error:
+        runs = plan_sweep(args, fixed)      # before anything is written or started
+        check_runs(runs, fmu_dir)
+    except CosimError as error:
         raise UsageError(str(error)) from error
-    out = args.out or Path("results") / f"sweep-{args.system}"  # as run_sweep's default
+    out = args.out or Path("results") / f"sweep-{name}"  # as run_sweep's default
     with lock_out(out):                     # one sweep per folder, like run
-        return run_sweep(args, runs, cached_fmus(), fixed)
+        return run_sweep(args, runs, fmu_dir, fixed, name)

@@ -15,13 +15,13 @@ Roles, one module each (docs/architecture.md):
 * ``recorders``: observers that write or keep results;
 * ``execution``: :class:`Simulation`, the lifecycle, hooks, failure policy, stop requests.
 """
-from cosim.master.execution import (RunResult, RunStatus, Simulation, SimulationError,
+from puma_cosim.master.execution import (RunResult, RunStatus, Simulation, SimulationError,
                                     steps_between)
-from cosim.master.fmi import (FmiCallError, FmiStatus, FmuFileError, FmuFiles, fmi_callbacks,
+from puma_cosim.master.fmi import (FmiCallError, FmiStatus, FmuFileError, FmuFiles, fmi_callbacks,
                               print_log)
-from cosim.master.hooks import Manipulator, Observer, StepObserver
-from cosim.master.ordering import default_order, order_notes
-from cosim.master.system import Connection, DefaultExperiment, System
+from puma_cosim.master.hooks import Manipulator, Observer, StepObserver
+from puma_cosim.master.ordering import default_order, order_notes
+from puma_cosim.master.system import Connection, DefaultExperiment, System
 
 __all__ = ["Connection", "DefaultExperiment", "FmiCallError", "FmiStatus", "FmuFileError",
            "FmuFiles", "Manipulator", "Observer", "RunResult", "RunStatus", "Simulation",

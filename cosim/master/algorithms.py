@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from typing import Protocol, Sequence
 
-from cosim.master.fmi import Instance
-from cosim.master.stepping import GET, SET, STEP, Call
-from cosim.master.wiring import Wiring
+from puma_cosim.master.fmi import Instance
+from puma_cosim.master.stepping import GET, SET, STEP, Call
+from puma_cosim.master.wiring import Wiring
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 

@@ -5,16 +5,16 @@ never accumulated. ``doStep(t_n, h)`` of an FMU reads the inputs it holds and yi
 outputs at ``t_{n+1}``. Under Jacobi every input holds, during the step from ``t_n``, the
 connected output at ``t_n``; under Gauss-Seidel it holds the newest value, i.e. the output
 at ``t_{n+1}`` when its source steps earlier in the order, else at ``t_n``
-(``cosim.master.algorithms``).
+(``puma_cosim.master.algorithms``).
 
 One step, in roles (as libcosim's ``execution::step``)::
 
     manipulators (write)  ->  the algorithm's step plan  ->  observers (read)
 
 :class:`Simulation` keeps the lifecycle (load, instantiate, initialize, step, close),
-the hooks (``cosim.master.hooks``), the failure policy (:meth:`Simulation._fail`) and
+the hooks (``puma_cosim.master.hooks``), the failure policy (:meth:`Simulation._fail`) and
 stop requests; the algorithm's plan of FMI calls is repeated by the compiled stepping
-loop (``cosim.master.stepping``) between hook calls.
+loop (``puma_cosim.master.stepping``) between hook calls.
 """
 from __future__ import annotations
 
@@ -26,17 +26,17 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError
-from cosim.master import hooks, stepping
-from cosim.master.algorithms import ALGORITHMS, algorithm as make_algorithm, propagation_calls
-from cosim.master.fmi import (KIND_OF, Backend, FmiCallError, FmiStatus, FmuFiles, Instance,
+from puma_cosim.errors import CosimError
+from puma_cosim.master import hooks, stepping
+from puma_cosim.master.algorithms import ALGORITHMS, algorithm as make_algorithm, propagation_calls
+from puma_cosim.master.fmi import (KIND_OF, Backend, FmiCallError, FmiStatus, FmuFiles, Instance,
                               LogCallback, fmi_callbacks, print_log)
-from cosim.master.fmi_rules import TIME_TOLERANCE, State, same_time
-from cosim.master.ordering import default_order, order_notes
-from cosim.master.stepping import Plan
-from cosim.master.system import System, Value
-from cosim.master.validate import ERROR, enumeration_items, read_model_descriptions, validate
-from cosim.master.wiring import Wiring
+from puma_cosim.master.fmi_rules import TIME_TOLERANCE, State, same_time
+from puma_cosim.master.ordering import default_order, order_notes
+from puma_cosim.master.stepping import Plan
+from puma_cosim.master.system import System, Value
+from puma_cosim.master.validate import ERROR, enumeration_items, read_model_descriptions, validate
+from puma_cosim.master.wiring import Wiring
 
 _MESSAGES_KEPT = 50
 _STEPS_PER_CALL = 256   # steps per native call at most: signals are seen between calls
@@ -160,17 +160,17 @@ class Simulation:
     start : start time t0 [s]; None takes ``system.default_experiment.start``
     algorithm : ``"jacobi"`` or ``"gauss-seidel"``
     order : Gauss-Seidel stepping order (all instance names); default
-        :func:`cosim.master.ordering.default_order`
+        :func:`puma_cosim.master.ordering.default_order`
     overrides : start values ``{"instance.variable": value}`` applied after the SSP bindings
-    observers : :class:`~cosim.master.hooks.Observer` or
-        :class:`~cosim.master.hooks.StepObserver` objects, or functions ``f(sim, n, t)``;
+    observers : :class:`~puma_cosim.master.hooks.Observer` or
+        :class:`~puma_cosim.master.hooks.StepObserver` objects, or functions ``f(sim, n, t)``;
         more may be added to :attr:`observers` before :meth:`initialize`
-    manipulators : :class:`~cosim.master.hooks.Manipulator` objects or functions
-    log : FMU log callback, see :data:`cosim.master.fmi.LogCallback`
+    manipulators : :class:`~puma_cosim.master.hooks.Manipulator` objects or functions
+    log : FMU log callback, see :data:`puma_cosim.master.fmi.LogCallback`
     runner : how a step's plan is repeated, :func:`stepping.run_native` (default, where a
         C compiler is available) or :func:`stepping.run_python`; the samples are the same
     backend : where model descriptions and instances come from; default the FMU files
-        (:class:`cosim.master.fmi.FmuFiles`)
+        (:class:`puma_cosim.master.fmi.FmuFiles`)
 
     Raises
     ------

@@ -2,7 +2,7 @@
 
 :class:`Instance` is one FMU instance seen through its raw FMI 2.0 functions (typed
 ctypes functions, as FMPy's ``fmpy.fmi2`` binds them). It knows its state
-(:mod:`cosim.master.fmi_rules`) from the answers of the calls made through it, and
+(:mod:`puma_cosim.master.fmi_rules`) from the answers of the calls made through it, and
 refuses to make a call the rules forbid in that state. Where instances come from is a
 :class:`Backend`: :class:`FmuFiles` extracts FMU archives and loads their binaries;
 the master's tests give the master in-memory instances instead.
@@ -22,10 +22,10 @@ from fmpy import calloc, extract, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from cosim.errors import CosimError
-from cosim.files import temporary_folder
-from cosim.master import fmi_rules
-from cosim.master.fmi_rules import State
+from puma_cosim.errors import CosimError
+from puma_cosim.files import temporary_folder
+from puma_cosim.master import fmi_rules
+from puma_cosim.master.fmi_rules import State
 
 LogCallback = Callable[[str, str, str, str], None]
 """``log(instance, status, category, message)``; status is ``OK``, ``WARNING``, ..."""
@@ -217,7 +217,7 @@ class Backend(Protocol):
 
 
 def extract_for_here(fmu) -> str:
-    """Extract ``fmu`` into a new temporary folder (:func:`cosim.files.temporary_folder`),
+    """Extract ``fmu`` into a new temporary folder (:func:`puma_cosim.files.temporary_folder`),
     without other platforms' binaries and the documentation (a third less to write for
     our FMUs); the folder is removed again if extracting fails."""
     mine = f"binaries/{fmpy.platform}/"

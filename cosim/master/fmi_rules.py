@@ -1,6 +1,6 @@
 """The FMI 2.0 co-simulation calling rules, once, for both sides of the interface.
 
-The master follows them when it calls an FMU (``cosim.master.fmi``), the project's FMUs
+The master follows them when it calls an FMU (``puma_cosim.master.fmi``), the project's FMUs
 enforce them when they are called: the native shim through the C header
 :func:`c_header` writes from this table at build time
 (``cosim/building/native/fmi_rules.h``), the slaves' Python runtime by importing a
@@ -121,7 +121,7 @@ def same_time(t: float, own: float) -> bool:
 def c_header() -> str:
     """This table as C: the states, one ``ALLOWED_<function>`` bit mask per function and
     ``FMI_TIME_TOLERANCE`` (the native shim includes it)."""
-    lines = ["/* fmi_rules.h -- written by cosim.master.fmi_rules.c_header(); do not edit. */",
+    lines = ["/* fmi_rules.h -- written by puma_cosim.master.fmi_rules.c_header(); do not edit. */",
              "#ifndef FMI_RULES_H", "#define FMI_RULES_H", "",
              "enum fmi_state {"]
     lines += [f"    S_{s.name} = {s.value}," for s in State]

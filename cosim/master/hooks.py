@@ -1,7 +1,7 @@
 """The three hook roles of a run (libcosim's observer and manipulator, and a step
 observer), as declared base classes.
 
-Per communication step, :class:`cosim.master.Simulation` calls, in this order:
+Per communication step, :class:`puma_cosim.master.Simulation` calls, in this order:
 
 1. every :class:`Manipulator` whose ``interval`` divides ``n``: ``manipulate(sim, n, t_n)``
    before the step from ``t_n`` (write only: ``sim.set`` on parameters and unconnected

@@ -5,8 +5,8 @@ import heapq
 from collections import defaultdict
 from typing import Mapping, Sequence
 
-from cosim.master.system import System
-from cosim.errors import one_line
+from puma_cosim.master.system import System
+from puma_cosim.errors import one_line
 
 
 def default_order(system: System) -> list[str]:

@@ -1,4 +1,4 @@
-"""Stream results to CSV: an observer for :class:`cosim.master.Simulation`.
+"""Stream results to CSV: an observer for :class:`puma_cosim.master.Simulation`.
 
 Format: ``results.csv`` has one header line, ``time`` then ``instance.variable`` per
 recorded variable, and one row per recorded communication point; every value is written
@@ -16,9 +16,9 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError
-from cosim.files import write_atomic
-from cosim.master.hooks import Observer, StepObserver
+from puma_cosim.errors import CosimError
+from puma_cosim.files import write_atomic
+from puma_cosim.master.hooks import Observer, StepObserver
 
 RECORD_PERIOD = 1e-3
 """s: the default spacing of recorded rows (every 1 ms of simulated time)."""
@@ -43,7 +43,8 @@ class RecordingError(CosimError):
 class Recorder(Observer):
     """Observer writing every ``interval``-th communication point (n = 0 included) to CSV.
 
-    Rows are kept in memory and written in blocks; a block that cannot be written whole
+    Rows are kept in memory and written in blocks, the first one (with the file and its
+    units sidecar) at the first write; a block that cannot be written whole
     (disk full) is cut off again, so the file always ends at a whole row, and
     :class:`RecordingError` says so.
 
@@ -68,6 +69,7 @@ class Recorder(Observer):
         self.flush_rows = flush_rows
         self._fd = None
         self._read = None
+        self._units: dict[str, str] = {}
         self._rows: list[str] = []
         self._written = 0              # bytes of whole rows on disk
         self._written_t = None         # time of the last of them
@@ -80,7 +82,7 @@ class Recorder(Observer):
         return self.path.with_name(self.path.stem + ".units.json")
 
     def observe(self, sim, n: int, t: float) -> None:
-        if self._fd is None:
+        if self._read is None:
             self._open(sim)
         values = self._read()
         self._rows.append(",".join([repr(t), *map(repr, values.tolist())]) + "\n")
@@ -92,21 +94,27 @@ class Recorder(Observer):
     def _open(self, sim) -> None:
         names = sim.output_names if self.variables is None else self.variables
         self._read = sim.reader(names)
-        units = {"time": "s", **{name: sim.unit(name) for name in names}}
+        self._units = {"time": "s", **{name: sim.unit(name) for name in names}}
+        self._rows.append(",".join(["time", *names]) + "\n")
+        self._last_flush = _time.monotonic()  # nothing on disk before the first write
+
+    def _create(self) -> None:
+        """The units sidecar and the CSV file, at the first write."""
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            write_atomic(self.units_path, json.dumps(units, indent=1) + "\n")
+            write_atomic(self.units_path, json.dumps(self._units, indent=1) + "\n")
             self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         except OSError as error:
+            self._rows = []
             raise RecordingError(Path(error.filename or self.path), error, None, False) from None
-        self._rows.append(",".join(["time", *names]) + "\n")
-        self.flush()
 
     def flush(self, now: float | None = None) -> None:
         """Write the kept rows to disk; RecordingError if they do not fit."""
         self._last_flush = _time.monotonic() if now is None else now
-        if self._fd is None or not self._rows:
+        if not self._rows:
             return
+        if self._fd is None:
+            self._create()
         data = "".join(self._rows).encode()
         try:
             view = memoryview(data)
@@ -126,13 +134,12 @@ class Recorder(Observer):
     def close(self) -> None:
         """Write what is kept and close the file (called by ``Simulation.close``);
         idempotent."""
-        if self._fd is None:
-            return
         try:
             self.flush()
         finally:
             fd, self._fd = self._fd, None
-            os.close(fd)
+            if fd is not None:
+                os.close(fd)
 
 
 def read_results(path: str | Path) -> np.ndarray:

@@ -1,6 +1,6 @@
 """SSP 1.0 system descriptions: read and write ``.ssp`` archives (``SystemStructure.ssd``).
 
-The in-memory model is :class:`cosim.master.system.System`: named FMU instances, connections between their
+The in-memory model is :class:`puma_cosim.master.system.System`: named FMU instances, connections between their
 variables, start values per instance and the default experiment. Supported subset of
 SSP 1.0: one flat ``ssd:System`` of FMU components, connections between component
 connectors (optionally with ``ssc:LinearTransformation``), inline or ``source``-referenced
@@ -16,9 +16,9 @@ from pathlib import Path
 
 from lxml import etree
 
-from cosim.errors import CosimError, one_line
-from cosim.files import temporary_folder
-from cosim.master.system import Connection, DefaultExperiment, System, Unpacked, Value
+from puma_cosim.errors import CosimError, one_line
+from puma_cosim.files import temporary_folder
+from puma_cosim.master.system import Connection, DefaultExperiment, System, Unpacked, Value
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -52,7 +52,7 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
     path : the ``.ssp`` zip (FMUs under ``resources/``) or an ``.ssd`` whose component
         sources are relative to its folder
     unpack_dir : where the archive's FMUs are extracted; if None, a new temporary folder
-        that lives as long as the returned system (:class:`cosim.master.system.Unpacked`)
+        that lives as long as the returned system (:class:`puma_cosim.master.system.Unpacked`)
 
     Raises
     ------

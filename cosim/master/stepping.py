@@ -8,7 +8,7 @@ the same in Python and is used where no C compiler is available. Both give the s
 samples bit for bit (tests/master/test_stepping.py).
 
 The library is compiled on first use with the machine's ``cc`` into the cache folder
-(:func:`cosim.cache.root`), one file per source digest; a failure to compile or load it
+(:func:`puma_cosim.cache.root`), one file per source digest; a failure to compile or load it
 is remembered for the rest of the process.
 """
 from __future__ import annotations
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import cache
-from cosim.master.fmi import FmiCallError
+from puma_cosim import cache
+from puma_cosim.master.fmi import FmiCallError
 
 SET, STEP, GET = 0, 1, 2
 DONE, FAILED, NONFINITE = 0, 1, 2

@@ -1,6 +1,6 @@
 """The system model: instances, connections, start values, default experiment.
 
-What an SSP file (``cosim.master.ssp``) describes, and all the master needs to know
+What an SSP file (``puma_cosim.master.ssp``) describes, and all the master needs to know
 about a system besides its FMUs' model descriptions.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Check a :class:`~cosim.master.ssp.System` against its FMUs' model descriptions, reporting every problem."""
+"""Check a :class:`~puma_cosim.master.ssp.System` against its FMUs' model descriptions, reporting every problem."""
 from __future__ import annotations
 
 import difflib
@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping
 
-from cosim.errors import one_line
-from cosim.master.fmi import Backend, FmuFiles, FmuFileError
-from cosim.master.system import System, Value
+from puma_cosim.errors import one_line
+from puma_cosim.master.fmi import Backend, FmuFiles, FmuFileError
+from puma_cosim.master.system import System, Value
 
 ERROR = "error"
 WARNING = "warning"
@@ -105,7 +105,14 @@ def _misfit(var, value: Value) -> str | None:
         fits = isinstance(value, bool)
     else:
         fits = isinstance(value, str)
-    return None if fits else f"{value!r} does not fit type {kind}"
+    if not fits:
+        return f"{value!r} does not fit type {kind}"
+    if kind in ("Real", "Integer"):               # FMI 2.0.5 2.2.7: min <= value <= max
+        for bound, below, word in ((var.min, True, "minimum"), (var.max, False, "maximum")):
+            if bound not in (None, "") and (value < float(bound) if below else value > float(bound)):
+                return (f"{value!r} is {'below' if below else 'above'} its {word} {bound} "
+                        "(declared by the FMU)")
+    return None
 
 
 def validate(system: System, model_descriptions: Mapping | None = None,
@@ -202,4 +209,8 @@ def validate(system: System, model_descriptions: Mapping | None = None,
                 "cannot be set")
         elif (why := _misfit(var, value)) is not None:
             err(f"{role} for {inst}.{var_name}: {why}")
+        elif f"{inst}.{var_name}" in drivers:
+            problems.append(Problem(WARNING, f"{role} for {inst}.{var_name}: a connected input; "
+                                             f"{drivers[f'{inst}.{var_name}'][0]} sets it at "
+                                             "initialization, so this value has no effect"))
     return problems

@@ -17,8 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.master.fmi import KIND_OF, KINDS, Instance
-from cosim.master.system import Connection
+from puma_cosim.master.fmi import KIND_OF, KINDS, Instance
+from puma_cosim.master.system import Connection
 
 _DTYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 

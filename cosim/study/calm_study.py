@@ -1,12 +1,12 @@
 """Is the loop calm? The scan behind the trade-off figure, and the sensitivity study.
 
-Both run in process (``cosim.study.reference.simulate``: the samples of an FMU run, every
+Both run in process (``puma_cosim.study.reference.simulate``: the samples of an FMU run, every
 step recorded) at the scenarios' step h = 0.1 ms under Jacobi, on two worker processes.
 
 * :func:`scan`: families of parameter sets, each judged in A and B by its steady-state
-  error and its chattering (``cosim.study.metrics``): the paper's structure (A1 = A2; the
+  error and its chattering (``puma_cosim.study.metrics``): the paper's structure (A1 = A2; the
   universe, rate, thresholds and bound varied), the calm family (A2/A1 of
-  ``cosim.study.fuzzy_design``, the bound varied) and the extended controller (bound and
+  ``puma_cosim.study.fuzzy_design``, the bound varied) and the extended controller (bound and
   integral gain varied). :func:`tradeoff_figure` plots error against the RMS voltage
   change per step.
 * :func:`sensitivity`: the same run with the communication points computed (t_n = n h)
@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from components.scaling import PAPER_THRESHOLD
+from puma_cosim.components.scaling import PAPER_THRESHOLD
 
-from cosim.study import metrics, scenarios
+from puma_cosim.study import metrics, scenarios
 
 STEP = 1e-4
 SCENARIOS = ("paper-a", "paper-b")
@@ -72,7 +72,7 @@ def scan_sets() -> list[tuple[str, str, str, dict]]:
 
 def evaluate(case: Case) -> dict:
     """Metrics of one case (every step)."""
-    from cosim.study import reference
+    from puma_cosim.study import reference
 
     lp = reference.loop(case.scenario, "fuzzy", dict(case.overrides), case.variant)
     data = reference.simulate(lp, step=case.step, algorithm=case.algorithm, interval=1,
@@ -157,7 +157,7 @@ def sensitivity(workers: int | None = None, step: float = STEP) -> list[dict]:
 
 
 def _samples(case: Case) -> dict:
-    from cosim.study import reference
+    from puma_cosim.study import reference
 
     lp = reference.loop(case.scenario, "fuzzy", dict(case.overrides), case.variant)
     data = reference.simulate(lp, step=case.step, algorithm=case.algorithm, interval=1,

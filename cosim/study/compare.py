@@ -2,25 +2,25 @@
 
 What it runs:
 
-1. **Scenarios A and B** through the real FMUs (``cosim.master``), one co-simulation per
+1. **Scenarios A and B** through the real FMUs (``puma_cosim.master``), one co-simulation per
    controller variant (:data:`VARIANTS`): the adaptive fuzzy controller with the calm
    default set, the extended controller beyond the paper, the paper-literal and the
    former tuned (chattering) sets, the fuzzy controller with fixed scaling factors, and
-   the designed PD. Per run, from every step (``cosim.study.metrics``): RMS, maximum and
+   the designed PD. Per run, from every step (``puma_cosim.study.metrics``): RMS, maximum and
    steady-state task-space error, the RMS voltage change per step and its verdict
    (calm, settling, limit cycle), peak voltage, electric energy, and in B the recovery
    time after the pulse (last time after the pulse's end with an error above 1 mm);
    the run's figures (the paper's Figs. 7-15) in a subfolder, and the voltages of every
    step (the paper's voltage figures) for A and B.
-2. **Convergence** against the monolithic reference (``cosim.study.reference.monolithic``): the
+2. **Convergence** against the monolithic reference (``puma_cosim.study.reference.monolithic``): the
    largest wrist-centre distance over the 1 ms samples, for h = 1e-3 ... 5e-5 s, Jacobi and
    Gauss-Seidel, FMU co-simulations of the fixed controllers, with the observed orders.
-3. **Study** (in process, ``cosim.study.reference.simulate``, identical samples to the FMU path):
+3. **Study** (in process, ``puma_cosim.study.reference.simulate``, identical samples to the FMU path):
    one-at-a-time variations of the calm and the extended sets in A and B.
-4. **Calm study** (``cosim.study.calm_study``): the scan behind the trade-off figure of error
+4. **Calm study** (``puma_cosim.study.calm_study``): the scan behind the trade-off figure of error
    against chattering, and the sensitivity to the time grid and the algorithm.
-5. **Designs**: the fuzzy sets' derivation (``cosim.study.fuzzy_design``) and the PD design
-   (``cosim.study.pd_design``).
+5. **Designs**: the fuzzy sets' derivation (``puma_cosim.study.fuzzy_design``) and the PD design
+   (``puma_cosim.study.pd_design``).
 
 Writes ``OUT/compare.json``, ``OUT/tables.md``, comparison figures ``OUT/*.png`` and the
 runs under ``OUT/<scenario>-<variant>/``. With ``docs=True`` it also rewrites the tables
@@ -39,9 +39,9 @@ from pathlib import Path
 
 import numpy as np
 
-from components.scaling import PAPER_THRESHOLD
+from puma_cosim.components.scaling import PAPER_THRESHOLD
 
-from cosim.study import metrics, scenarios
+from puma_cosim.study import metrics, scenarios
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "reproduction.md"
@@ -81,7 +81,7 @@ _FMU_DIR: list[Path] = []
 def fmu_dir() -> Path:
     """The built FMUs, resolved once per process (a concurrent edit of the sources must
     not rebuild them in the middle of a comparison)."""
-    from cosim.building.builder import cached_fmus
+    from puma_cosim.building.builder import cached_fmus
 
     if not _FMU_DIR:
         _FMU_DIR.append(cached_fmus())
@@ -97,8 +97,8 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
 
     With ``out`` the samples are also written to ``out/results.csv``.
     """
-    from cosim.master import Simulation
-    from cosim.master.recorders import MemoryRecorder, Recorder, StepEnvelope, interval_for
+    from puma_cosim.master import Simulation
+    from puma_cosim.master.recorders import MemoryRecorder, Recorder, StepEnvelope, interval_for
 
     spec = scenarios.scenario(scenario, controller, variant)
     system = scenarios.system(spec, fmu_dir())
@@ -168,7 +168,7 @@ def convergence(steps=CONVERGENCE_STEPS, controllers=("pd", "fuzzy-fixed"),
                 scenario: str = "paper-a", stop: float | None = None,
                 rtol: float = 1e-10, atol: float = 1e-12) -> dict:
     """Co-simulation error against the monolithic reference as a function of h."""
-    from cosim.study import reference
+    from puma_cosim.study import reference
 
     out = {}
     for ctrl in controllers:
@@ -233,7 +233,7 @@ STUDY = (
 
 def study(stop: float | None = None) -> list[dict]:
     """In-process variations of the sets in A and B, every step measured."""
-    from cosim.study import reference
+    from puma_cosim.study import reference
 
     rows = []
     for label, variant, overrides, h, alg in STUDY:
@@ -426,7 +426,7 @@ def voltage_figures(envelopes: dict, runs: dict, out: Path, step: float,
                     dpi: int = 80) -> list[Path]:
     """The paper's voltage figures: per scenario, the voltages of the calm, extended and
     chattering sets, each step's range shaded between the 1 ms samples."""
-    from cosim.study.plots import voltage_axes
+    from puma_cosim.study.plots import voltage_axes
 
     plt = _plt()
     written = []
@@ -495,7 +495,7 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
             step: float | None = None, variants=None, docs: bool = False,
             log=print) -> dict:
     """Run everything (module docstring); returns the data written to compare.json."""
-    from cosim.study import calm_study, fuzzy_design, pd_design, plots
+    from puma_cosim.study import calm_study, fuzzy_design, pd_design, plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,7 @@
 """Limits of the fuzzy controller from the linear joint models, with python-control.
 
 The ``calm`` and ``extended`` parameter sets of the built-in scenarios
-(``cosim.study.scenarios.VARIANTS``) come from here, not from trial runs.
+(``puma_cosim.study.scenarios.VARIANTS``) come from here, not from trial runs.
 
 Small-signal law. Near zero error Table 2's surface is the plane
 f = c1 z1 + c2 z2 with c1 = 9 + 9/w, c2 = 1 + 3/w (docs/controller.md). With
@@ -14,7 +14,7 @@ the integral only in the extended controller (``components.controllers.integral_
 forward Euler, the state of t_n+1 grows by Ki h e(t_n)). The feed-forward does not
 enter the loop: it is a function of the reference.
 
-Sampled loop. Joint k alone at the circle's operating point (``cosim.study.linearize``:
+Sampled loop. Joint k alone at the circle's operating point (``puma_cosim.study.linearize``:
 the inertia, friction and gravity stiffness of that pose; D(q) does not depend on q1,
 so one model holds along the whole circle), G_k(s) = q_k / v_k. The controller
 samples q and dq at t_n and its voltage is held over the step, so
@@ -56,11 +56,11 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from components.fuzzy import TSFuzzySystem, default_rules
-from components.params import PlantParams
+from puma_cosim.components.fuzzy import TSFuzzySystem, default_rules
+from puma_cosim.components.params import PlantParams
 
-from cosim.study import linearize
-from cosim.study.pd_design import DESIGN_TIME
+from puma_cosim.study import linearize
+from puma_cosim.study.pd_design import DESIGN_TIME
 
 H_MAX = 1e-3                 # s, the largest communication step the sets must carry
 GAIN_MARGIN = 2.0            # loop gain factor kept at H_MAX under Jacobi (6 dB)
@@ -76,7 +76,7 @@ def slopes(w: float) -> tuple[float, float]:
 
 
 def joint_plant(c: dict) -> control.StateSpace:
-    """Joint constants ``c`` (``cosim.study.linearize.joint_constants``) as a state-space
+    """Joint constants ``c`` (``puma_cosim.study.linearize.joint_constants``) as a state-space
     model: states q [rad], dq [rad/s], i [A]; input v [V]; outputs q, dq."""
     a = [[0.0, 1.0, 0.0],
          [-c["kg"] / c["J"], -c["b"] / c["J"], c["rkm"] / c["J"]],

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from components.fuzzy import RuleBase, TSFuzzySystem, default_rules, memberships  # noqa: E402
+from puma_cosim.components.fuzzy import RuleBase, TSFuzzySystem, default_rules, memberships  # noqa: E402
 
 
 def _surface(fs: TSFuzzySystem, span: float, n: int):

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from components import dynamics, kinematics, plant, trajectory
-from components.params import PlantParams
+from puma_cosim.components import dynamics, kinematics, plant, trajectory
+from puma_cosim.components.params import PlantParams
 
 STATES = ["q[1]", "q[2]", "q[3]", "dq[1]", "dq[2]", "dq[3]", "i[1]", "i[2]", "i[3]"]
 INPUTS = ["v[1]", "v[2]", "v[3]"]

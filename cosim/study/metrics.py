@@ -1,6 +1,6 @@
 """Tracking and chattering metrics, from every communication step.
 
-:class:`TrackingMetrics` is a step observer of :class:`cosim.master.Simulation`: the
+:class:`TrackingMetrics` is a step observer of :class:`puma_cosim.master.Simulation`: the
 master hands it the values of every step (``step_variables`` / ``on_steps``), so the
 metrics do not depend on what the recorder keeps (``--output-interval``).
 :func:`tracking_metrics` feeds a table whose rows are consecutive steps (the
@@ -35,8 +35,8 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.master import StepObserver
-from cosim.master.fmi_rules import TIME_TOLERANCE
+from puma_cosim.master import StepObserver
+from puma_cosim.master.fmi_rules import TIME_TOLERANCE
 
 AXES = (1, 2, 3)
 STEADY_STATE_WINDOW = 0.5   # s, the last part of the run that counts as steady state
@@ -91,7 +91,7 @@ class TrackingMetrics(StepObserver):
         self._scale: dict | None = None
         self._t0 = self._h = None
 
-    # -- the step-observer protocol of cosim.master.Simulation ------------------
+    # -- the step-observer protocol of puma_cosim.master.Simulation ------------------
     def step_variables(self, sim) -> list[str]:
         """The metric columns ``sim`` exchanges (none without wrist centre and reference)."""
         if self.window is None:

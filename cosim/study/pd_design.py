@@ -1,6 +1,6 @@
 """PD designs per joint (decoupled) with python-control: gains, margins, sampled-loop limits.
 
-Model: each joint alone (``cosim.study.linearize.joint_model``) at the circle's operating point
+Model: each joint alone (``puma_cosim.study.linearize.joint_model``) at the circle's operating point
 (only q1 moves along the circle and D(q) does not depend on q1, so one model holds for
 the whole circle):
 
@@ -40,9 +40,9 @@ from pathlib import Path
 import control
 import numpy as np
 
-from components.params import PlantParams
+from puma_cosim.components.params import PlantParams
 
-from cosim.study import linearize
+from puma_cosim.study import linearize
 
 DEFAULT_ZETA = 0.7
 DESIGN_STEP = 1e-4           # s, the scenarios' communication step
@@ -198,7 +198,7 @@ def coupling_report(p: PlantParams | None = None, designs=None) -> dict:
     |G_ij / G_ii| and the RGA at the joints' crossover frequencies, and the poles of the
     full 3-joint linear model closed with the designed decoupled PD against the
     decoupled prediction."""
-    from cosim.study.scenarios import start_angles
+    from puma_cosim.study.scenarios import start_angles
 
     p = p or PlantParams()
     designs = designs or design(p=p)

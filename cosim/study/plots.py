@@ -21,8 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cosim.files import replacing  # noqa: E402
-from cosim.study.metrics import AXES, task_space_error  # noqa: E402
+from puma_cosim.files import replacing  # noqa: E402
+from puma_cosim.study.metrics import AXES, task_space_error  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
@@ -47,7 +47,7 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
                   controller: str = "controller", envelope=None) -> list[Path]:
     """Write every figure the recorded columns allow; returns their paths.
 
-    ``envelope``: a :class:`cosim.master.recorders.StepEnvelope` of the voltages; the voltage
+    ``envelope``: a :class:`puma_cosim.master.recorders.StepEnvelope` of the voltages; the voltage
     figure then shades, between recorded rows, the range every step covered.
     """
     out_dir = Path(out_dir)
@@ -111,7 +111,7 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
 def voltage_axes(ax, t: np.ndarray, voltages: dict, envelope=None,
                  name: str = "controller.v[{}]") -> None:
     """Draw joint voltages ``{k: v}`` over ``t``; with ``envelope`` (the table of a
-    :class:`cosim.master.recorders.StepEnvelope`) shade each joint's every-step range."""
+    :class:`puma_cosim.master.recorders.StepEnvelope`) shade each joint's every-step range."""
     for k, v in voltages.items():
         line, = ax.plot(t, v, lw=1, label=f"v[{k}]")
         if envelope is not None and name.format(k) in envelope[1]:

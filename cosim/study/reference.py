@@ -39,15 +39,15 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError
+from puma_cosim.errors import CosimError
 
-from components import controllers, integrators, kinematics, plant, trajectory
-from components.params import DHParams, MotorParams, PlantParams
-from components.kinematics import jacobian
-from components.task_space import apply, inverse_map
+from puma_cosim.components import controllers, integrators, kinematics, plant, trajectory
+from puma_cosim.components.params import DHParams, MotorParams, PlantParams
+from puma_cosim.components.kinematics import jacobian
+from puma_cosim.components.task_space import apply, inverse_map
 
-from cosim.study import scenarios
-from cosim.master.recorders import interval_for, structured
+from puma_cosim.study import scenarios
+from puma_cosim.master.recorders import interval_for, structured
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max", "A2_ratio")
@@ -116,7 +116,7 @@ def loop(name: str = "paper-a", controller: str = "fuzzy",
 
     ``overrides`` uses the FMI names of a co-simulation run (``--set``), e.g.
     ``{"controller.rate": 20, "controller.threshold[1]": 0.01, "plant.Kb[2]": 0.1}``
-    (applied after the scenario's parameter ``variant``, cosim.study.scenarios.VARIANTS):
+    (applied after the scenario's parameter ``variant``, puma_cosim.study.scenarios.VARIANTS):
     controller ``A0 Ku rate scale_max mf_width threshold[k] Kp[k] Kd[k] a2 a3 d3 d4``,
     plant ``q_start[k]`` and the motor values ``Ra La Jm Bm Km Kb gear [k]``,
     trajectory ``radius rate dist_amplitude dist_start dist_duration``.
@@ -201,7 +201,7 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     -------
     numpy structured array
         Columns named as a co-simulation's results.csv (``time``, ``plant.pos[1]``, ...),
-        so ``cosim.study.metrics`` and ``cosim.study.plots`` take it unchanged. A run whose state
+        so ``puma_cosim.study.metrics`` and ``puma_cosim.study.plots`` take it unchanged. A run whose state
         turns non-finite ends at the last finite sample.
     """
     if algorithm not in ALGORITHMS:

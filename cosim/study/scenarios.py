@@ -15,11 +15,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from components.kinematics import inverse_kinematics
-from components.params import DHParams
-from components.scaling import PAPER_THRESHOLD
+from puma_cosim.components.kinematics import inverse_kinematics
+from puma_cosim.components.params import DHParams
+from puma_cosim.components.scaling import PAPER_THRESHOLD
 
-from cosim.master.ssp import Connection, DefaultExperiment, System
+from puma_cosim.master.ssp import Connection, DefaultExperiment, System
 
 START_POSITION = (0.0097, 0.15, 0.42)      # m, paper section 5
 START_BRANCH = ("left", "up")
@@ -53,7 +53,7 @@ class ParameterSet:
         return self.name + (f" (chattering {self.chatters})" if self.chatters else "")
 
 
-# The derived values of cosim.study.fuzzy_design (tests/study/test_fuzzy_design.py keeps them equal):
+# The derived values of puma_cosim.study.fuzzy_design (tests/study/test_fuzzy_design.py keeps them equal):
 # A2/A1 = 33 ms (E12) maximises the scaling range that keeps 6 dB and 30 deg of margin at
 # h = 1 ms under Jacobi; the bound is that range's end; Ki puts the integral corner at
 # a quarter of each joint's crossover at A0; the calm set's thresholds are twice the
@@ -66,7 +66,7 @@ DESIGN_THRESHOLD = (0.128, 0.00259, 0.00226)   # rad
 VARIANTS: dict[str, ParameterSet] = {s.name: s for s in (
     ParameterSet(
         "calm", "the paper's control law with A2/A1, bound and thresholds derived from "
-        "the sampled loops' margins (cosim.study.fuzzy_design)",
+        "the sampled loops' margins (puma_cosim.study.fuzzy_design)",
         {"A2_ratio": DESIGN_RATIO, "scale_max": DESIGN_SCALE_MAX,
          **_per_joint("threshold", DESIGN_THRESHOLD)}),
     ParameterSet(

@@ -1,6 +1,7 @@
-"""Parameter sweeps of a scenario on Dask: a grid, a Monte Carlo sample, or both.
+"""Parameter sweeps of a scenario or an SSP file on Dask: a grid, a Monte Carlo sample,
+or both.
 
-A sweep is a list of runs; each run is the scenario with some start values changed
+A sweep is a list of runs; each run is the system with some start values changed
 (``instance.variable``, as ``--set`` takes them) and optionally its own communication
 step or stop time (the pseudo-parameters ``step`` and ``stop``). The spec:
 
@@ -11,13 +12,15 @@ step or stop time (the pseudo-parameters ``step`` and ``stop``). The spec:
 
 Runs are executed on a Dask cluster: by default a local cluster of ``--workers``
 worker processes (one thread each); ``--scheduler ADDRESS`` uses an existing cluster.
-Every worker process extracts each FMU once (:class:`cosim.master.FmuFiles` kept) and
+Every worker process extracts each FMU once (:class:`puma_cosim.master.FmuFiles` kept) and
 re-instantiates it per run, so the FMUs' Python modules are imported once per worker.
-A run that fails (an FMU error, a non-finite value, an invalid parameter) is recorded
-with its status and message; the sweep goes on.
+Every run's start values are checked against the FMUs' model descriptions before the
+cluster starts (names, types, declared ranges: :func:`check_runs`); a run that then
+fails (an FMU error or refusal, a non-finite value) is recorded with its status and
+message, and the sweep goes on.
 
 Outputs in ``--out``: ``sweep.csv`` (one row per run: index, parameters, status,
-message, wall time and the tracking metrics of :mod:`cosim.study.metrics`),
+message, wall time and the tracking metrics of :mod:`puma_cosim.study.metrics`),
 ``sweep.json`` (the spec and a summary) and ``error_distribution.png``.
 """
 from __future__ import annotations
@@ -33,8 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from cosim.errors import CosimError
-from cosim.study.scenarios import DEFAULT_VARIANT
+from puma_cosim.errors import CosimError
+from puma_cosim.study.scenarios import DEFAULT_VARIANT
 
 PSEUDO = ("step", "stop")           # run settings that --grid/--uniform may vary
 METRICS = ("rms_error_m", "max_error_m", "steady_state_max_error_m",
@@ -52,7 +55,7 @@ class Run:
     """One run of a sweep: the scenario and its settings."""
 
     index: int
-    scenario: str
+    scenario: str                  # a built-in scenario's name, or the path of an SSP file
     controller: str
     variant: str
     algorithm: str
@@ -159,7 +162,7 @@ _WORKER: dict = {}      # per worker process: the extracted FMUs, built once
 
 def _backend():
     """This worker's FMU files, extracted once and kept for its later runs."""
-    from cosim.master import FmuFiles
+    from puma_cosim.master import FmuFiles
 
     files = _WORKER.get("files")
     if files is None:
@@ -167,18 +170,50 @@ def _backend():
     return files
 
 
+def run_system(run: Run, fmu_dir: str):
+    """The system of ``run``: its built-in scenario, or its SSP file (read once per
+    process)."""
+    from puma_cosim.master.ssp import read_ssp
+    from puma_cosim.study import scenarios
+
+    if run.scenario in scenarios.SCENARIOS:
+        return scenarios.system(scenarios.scenario(run.scenario, run.controller, run.variant),
+                                Path(fmu_dir))
+    systems = _WORKER.setdefault("systems", {})
+    if run.scenario not in systems:
+        systems[run.scenario] = read_ssp(run.scenario)
+    return systems[run.scenario]
+
+
+def check_runs(runs: Sequence[Run], fmu_dir: str) -> None:
+    """SweepError naming the first run whose start values its system refuses (an unknown
+    name, a wrong type, a value outside the FMU's declared range), before any run."""
+    from puma_cosim.master.validate import ERROR, read_model_descriptions, validate
+
+    seen: dict = {}
+    for run in runs:
+        system = run_system(run, fmu_dir)
+        key = (run.scenario, run.controller, run.variant)
+        if key not in seen:
+            seen[key] = read_model_descriptions(system, _backend())
+        errors = [p for p in validate(system, seen[key], run.overrides) if p.severity == ERROR]
+        if errors:
+            varied = ", ".join(f"{k}={v!r}" for k, v in run.varied.items())
+            raise SweepError(f"run {run.index}{f' ({varied})' if varied else ''}: "
+                             f"{errors[0].message}")
+
+
 def run_one(run: Run, fmu_dir: str) -> dict:
     """Execute one run; a row for the CSV. Never raises for a failed run."""
-    from cosim import master
-    from cosim.study import metrics, scenarios
+    from puma_cosim import master
+    from puma_cosim.study import metrics
 
     row = {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()},
            "status": "", "message": "", "steps": 0, "wall_time_s": math.nan,
            "worker_pid": os.getpid()}
     started = time.perf_counter()
     try:
-        system = scenarios.system(scenarios.scenario(run.scenario, run.controller,
-                                                     run.variant), Path(fmu_dir))
+        system = run_system(run, fmu_dir)
         tracking = metrics.TrackingMetrics()
         sim = master.Simulation(system, step=run.step, stop=run.stop, algorithm=run.algorithm,
                                 overrides=run.overrides, observers=[tracking],
@@ -295,14 +330,15 @@ def plan_sweep(args, fixed: dict) -> list[Run]:
                      samples=args.monte_carlo, seed=args.seed, fixed=fixed)
 
 
-def run_sweep(args, runs: list[Run], fmu_dir: Path, fixed: dict) -> int:
-    """``puma-cosim sweep``: run ``runs`` (:func:`plan_sweep`), write the outputs."""
+def run_sweep(args, runs: list[Run], fmu_dir: Path, fixed: dict, name: str) -> int:
+    """``puma-cosim sweep``: run ``runs`` (:func:`plan_sweep`, checked by
+    :func:`check_runs`) of the system ``name``, write the outputs."""
     import json
 
-    out = args.out or Path("results") / f"sweep-{args.system}"
+    out = args.out or Path("results") / f"sweep-{name}"
     out.mkdir(parents=True, exist_ok=True)
     where = args.scheduler or f"a local cluster of {args.workers} worker processes"
-    print(f"{len(runs)} runs of {args.system} on {where}", file=sys.stderr)
+    print(f"{len(runs)} runs of {name} on {where}", file=sys.stderr)
     started = time.perf_counter()
     rows = execute(runs, fmu_dir, workers=args.workers, scheduler=args.scheduler,
                    progress=ProgressBar(len(runs)))
@@ -311,7 +347,7 @@ def run_sweep(args, runs: list[Run], fmu_dir: Path, fixed: dict) -> int:
     figure = error_figure(rows, out / "error_distribution.png")
     ok = [r for r in rows if r.get("status") == "ok"]
     errors = [r["steady_state_max_error_m"] for r in ok if "steady_state_max_error_m" in r]
-    summary = {"scenario": args.system, "controller": args.controller,
+    summary = {"scenario": name, "system": args.system, "controller": args.controller,
                "variant": args.variant or DEFAULT_VARIANT,
                "algorithm": args.algorithm, "step_s": args.step, "stop_s": args.stop,
                "grid": args.grid, "monte_carlo": args.monte_carlo, "uniform": args.uniform,

@@ -26,7 +26,7 @@ from typing import Mapping
 
 import numpy as np
 
-from components.params import DHParams
+from puma_cosim.components.params import DHParams
 
 SHOULDER_MARGIN = 1e-3
 """Smallest accepted |r| [m], the reach of the arm plane (r = 0: shoulder singularity)."""

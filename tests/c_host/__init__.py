@@ -2,7 +2,7 @@
 import subprocess
 from pathlib import Path
 
-from cosim.building.shim import FMI2_HEADERS
+from puma_cosim.building.shim import FMI2_HEADERS
 
 HERE = Path(__file__).parent
 

@@ -7,8 +7,8 @@ import zipfile
 
 import pytest
 
-from cosim import cli
-from cosim.master.recorders import read_results
+from puma_cosim import cli
+from puma_cosim.master.recorders import read_results
 
 FIGURES = {"path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
            "scaling_joint3.png", "voltages.png"}
@@ -42,7 +42,7 @@ def test_build_writes_fmus_and_scenario_ssp_files(built):
 def test_run_scenario_writes_results_summary_and_figures(tmp_path, controller, capsys):
     out = tmp_path / "run"
     code = cli.main(["run", "paper-b", "--controller", controller, "--stop", "0.02",
-                     "--step", "4e-4", "--output-interval", "1", "--out", str(out)])
+                     "--step", "4e-4", "--output-interval", "4e-4", "--out", str(out)])
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["steps"] == 50
@@ -96,9 +96,9 @@ def test_validate_reports_and_exit_codes(built, tmp_path, capsys):
     (["run", "paper-a", "--algorithm", "gs"], "invalid choice: 'gs'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, words, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", *args, "--out",
+    proc = subprocess.run([sys.executable, "-m", "puma_cosim.cli", *args, "--out",
                            str(tmp_path / "o")] if args[0] == "run" and "--out" not in args
-                          else [sys.executable, "-m", "cosim.cli", *args],
+                          else [sys.executable, "-m", "puma_cosim.cli", *args],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert words in proc.stderr
@@ -122,7 +122,7 @@ def test_help_names_every_command_and_the_exit_codes():
 
 def test_metrics_come_from_every_step_whatever_is_recorded(tmp_path, capsys):
     summaries = []
-    for interval in ("1", "7", "30000"):
+    for interval in ("1e-4", "7e-4", "3"):
         out = tmp_path / f"every-{interval}"
         assert cli.main(["run", "paper-a", "--stop", "0.05", "--output-interval", interval,
                          "--no-figures", "--out", str(out)]) == 0
@@ -146,6 +146,6 @@ def test_a_chattering_set_is_labelled_where_it_is_chosen(tmp_path, capsys):
     assert "'tuned' drives the voltages into a limit cycle" in capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["variant"] == "tuned" and summary["variant_chatters"]
-    help_text = " ".join(subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--help"],
+    help_text = " ".join(subprocess.run([sys.executable, "-m", "puma_cosim.cli", "run", "--help"],
                                         capture_output=True, text=True).stdout.split())
     assert "tuned (chattering at every step" in help_text and "calm (default)" in help_text

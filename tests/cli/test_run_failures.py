@@ -21,18 +21,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from components.kinematics import WorkspaceError, inverse_kinematics, shoulder_radius
-from components.params import DHParams
-from components.trajectory import CircleTrajectoryParams, reference
-from cosim import cli
-from cosim.study import workspace
-from cosim.cli.locking import LockError, OutLock
-from cosim.master import RunStatus, Simulation
-from cosim.master.recorders import Recorder, read_results
-from cosim.master.ssp import Connection, System, write_ssp
+from puma_cosim.components.kinematics import WorkspaceError, inverse_kinematics, shoulder_radius
+from puma_cosim.components.params import DHParams
+from puma_cosim.components.trajectory import CircleTrajectoryParams, reference
+from puma_cosim import cli
+from puma_cosim.study import workspace
+from puma_cosim.cli.locking import LockError, OutLock
+from puma_cosim.master import RunStatus, Simulation
+from puma_cosim.master.recorders import Recorder, read_results
+from puma_cosim.master.ssp import Connection, System, write_ssp
 
-CLI = [sys.executable, "-m", "cosim.cli"]
-LONG = ["--step", "1e-3", "--stop", "1e5", "--output-interval", "1", "--no-figures"]
+CLI = [sys.executable, "-m", "puma_cosim.cli"]
+LONG = ["--step", "1e-3", "--stop", "1e5", "--output-interval", "1e-3", "--no-figures"]
 
 
 @pytest.fixture(autouse=True)
@@ -134,7 +134,7 @@ def test_interrupt_writes_summary_saying_where_the_run_stopped(chain_ssp, tmp_pa
 def test_fmu_exception_mid_run_keeps_results_up_to_the_fault(faulty_ssp, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(CLI + ["run", str(faulty_ssp), "--step", "1e-3", "--stop", "2",
-                                 "--set", "f.error_at=0.5", "--output-interval", "1",
+                                 "--set", "f.error_at=0.5", "--output-interval", "1e-3",
                                  "--out", str(out)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1, proc.stderr
     assert "exploded at t=0.5" in proc.stderr and "Traceback (most recent" not in proc.stderr
@@ -149,7 +149,7 @@ def test_fmu_exception_mid_run_keeps_results_up_to_the_fault(faulty_ssp, tmp_pat
 def test_nan_exchanged_value_stops_naming_instance_variable_and_time(faulty_ssp, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(CLI + ["run", str(faulty_ssp), "--step", "1e-3", "--stop", "2",
-                                 "--set", "f.nan_at=0.25", "--output-interval", "1",
+                                 "--set", "f.nan_at=0.25", "--output-interval", "1e-3",
                                  "--out", str(out)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1, proc.stderr
     assert "non-finite value at t=0.251: f.y = nan" in proc.stderr
@@ -255,7 +255,20 @@ def test_check_circle_agrees_with_inverse_kinematics(radius, cx, cy, cz):
     (["--step", "5"], "the step 5.0 s is longer than the run from 0.0 s to 2.0 s"),
     (["--step", "3e-4", "--stop", "0.001"], "is not a whole number of 0.0003 s steps"),
     (["--controller", "lqr"], "invalid choice: 'lqr'"),
-    (["--output-interval", "0"], "'0' must be >= 1"),
+    (["--output-interval", "0"], "'0' must be > 0"),
+    (["--output-interval", "1.5e-4"], "--output-interval 0.00015 s is not a whole multiple of "
+                                      "the step 0.0001 s (e.g. 0.0001 or 0.0002)"),
+    (["--output-variables", "plant.q[1]", "plant.nope"],
+     "--output-variables: plant.nope is not an exchanged output of the system"),
+    (["--output-file", "../x.csv"], "--output-file '../x.csv': a file name ending in .csv"),
+    (["--set", "controller.rate=-5"], "override for controller.rate: -5 is below its minimum 0 "
+                                      "(declared by the FMU)"),
+    (["--set", "controller.mf_width=0"], "instance 'controller': fmi2ExitInitializationMode "
+                                         "returned fmi2Error during initialization: "
+                                         "universe half-widths must be finite and > 0, got 0.0"),
+    (["--set", "controller.scale_max=5"], "fmi2ExitInitializationMode returned fmi2Error during "
+                                          "initialization: scale_max (5.0) must be >= A0 (10.0)"),
+    (["--set", "plant.substeps=0"], "override for plant.substeps: 0 is below its minimum 1"),
     (["--set", "controller.Ku"], "--set 'controller.Ku': expected instance.variable=value"),
     (["--set", "=3"], "--set '=3': expected instance.variable=value"),
     (["--set", "Ku=3"], "--set 'Ku=3': expected instance.variable=value"),
@@ -263,7 +276,8 @@ def test_check_circle_agrees_with_inverse_kinematics(radius, cx, cy, cz):
     (["--set", "controller.Ku=nan"], "--set 'controller.Ku=nan': the value must be finite"),
     (["--set", "controller.Ku=abc"], "override for controller.Ku: 'abc' does not fit type Real"),
     (["--set", "ctrl.Ku=3"], "unknown instance 'ctrl'"),
-    (["--order", "plant,controller"], "must name each instance once"),
+    (["--order", "plant,controller", "--algorithm", "gauss-seidel"],
+     "must name each instance once"),
 ])
 def test_bad_numbers_and_names_exit_2_with_one_line(args, words, tmp_path, capsys):
     out = tmp_path / "o"
@@ -350,7 +364,8 @@ def test_a_finished_run_leaves_no_part_files(tmp_path, capsys):
     assert not [n for n in names if n.endswith(".part") or n == ".lock"]
     # a second run into the same folder first removes what the first one wrote
     (out / "path_3d.png.part").write_bytes(b"half")
-    assert cli.main(["run", "paper-a", "--stop", "0.005", "--no-figures", "--out", str(out)]) == 0
+    assert cli.main(["run", "paper-a", "--stop", "0.005", "--no-figures", "--out", str(out),
+                     "--force"]) == 0      # another configuration: replaced on request
     assert {p.name for p in out.iterdir()} == {"results.csv", "summary.json",
                                                 "results.units.json"}
     assert json.loads((out / "summary.json").read_text())["steps"] == 50

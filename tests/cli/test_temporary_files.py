@@ -12,11 +12,11 @@ import zipfile
 
 import pytest
 
-from cosim.building.builder import cached_fmus
-from cosim.files import remove_stale, temporary_folder
-from cosim.master.ssp import Connection, System, write_ssp
+from puma_cosim.building.builder import cached_fmus
+from puma_cosim.files import remove_stale, temporary_folder
+from puma_cosim.master.ssp import Connection, System, write_ssp
 
-CLI = [sys.executable, "-m", "cosim.cli"]
+CLI = [sys.executable, "-m", "puma_cosim.cli"]
 DEAD_PID = 2 ** 22 + 12345          # above the kernel's pid_max: never a live process
 
 
@@ -62,7 +62,7 @@ def test_a_failed_fmu_load_leaves_nothing(tiny_fmus, tmpdir_env, tmp_path):
     tmp, env = tmpdir_env
     proc = cli(["run", ssp, "--step", "0.1", "--stop", "1", "--no-figures",
                 "--out", tmp_path / "o"], env)
-    assert proc.returncode == 1 and "cannot load the FMU" in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and "cannot load the FMU" in proc.stderr, proc.stderr
     assert list(tmp.iterdir()) == []
 
 

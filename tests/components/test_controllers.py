@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from components.controllers import (FuzzyController, FuzzyControllerParams, PDController,
+from puma_cosim.components.controllers import (FuzzyController, FuzzyControllerParams, PDController,
                                     PDControllerParams, find_bad_input)
-from components.kinematics import inverse_kinematics, jacobian, wrist_position
-from components.params import DHParams
+from puma_cosim.components.kinematics import inverse_kinematics, jacobian, wrist_position
+from puma_cosim.components.params import DHParams
 
 DH = DHParams()
 Q = (0.3, 0.5, 0.2)
@@ -200,7 +200,7 @@ def test_rate_input_scaled_by_A2_ratio():
 
 
 def test_feed_forward_adds_the_standing_voltage_of_the_reference_rate():
-    from components.params import MotorParams
+    from puma_cosim.components.params import MotorParams
 
     motor = MotorParams()
     base = FuzzyController().output(*inputs())

@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
-from components import dynamics as dyn
-from components.params import ArmParams, DHParams, LinkInertia
+from puma_cosim.components import dynamics as dyn
+from puma_cosim.components.params import ArmParams, DHParams, LinkInertia
 
 ARM = ArmParams()
 _REFERENCE_FILES = [Path(__file__).parents[1] / "data" / "puma560_arm_terms.json"]

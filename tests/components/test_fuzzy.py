@@ -6,7 +6,7 @@ import time
 import pytest
 from hypothesis import given, strategies as st
 
-from components.fuzzy import (DEFAULT_RULES_FILE, Rule, RuleBase, TSFuzzySystem,
+from puma_cosim.components.fuzzy import (DEFAULT_RULES_FILE, Rule, RuleBase, TSFuzzySystem,
                               check_stability_conditions, default_rules, load_rules,
                               memberships, paper_table2, save_rules, stability_report)
 

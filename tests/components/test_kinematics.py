@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from components import kinematics as kin
-from components.params import DHParams
+from puma_cosim.components import kinematics as kin
+from puma_cosim.components.params import DHParams
 
 DH = DHParams()
 _REFERENCE_FILES = [Path(__file__).parents[1] / "data" / "puma560_arm_terms.json"]

@@ -6,9 +6,9 @@ from dataclasses import replace
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from components import dynamics as dyn
-from components import integrators, kinematics, plant
-from components.params import MotorParams, PlantParams
+from puma_cosim.components import dynamics as dyn
+from puma_cosim.components import integrators, kinematics, plant
+from puma_cosim.components.params import MotorParams, PlantParams
 
 P = PlantParams()
 X0 = [0.2, 0.5, -0.4, 0.5, -0.3, 0.8, 0.0, 0.0, 0.0]

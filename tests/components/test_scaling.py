@@ -2,7 +2,7 @@
 
 import pytest
 
-from components.scaling import ScalingParams, initial_scale, scale_next, scale_used
+from puma_cosim.components.scaling import ScalingParams, initial_scale, scale_next, scale_used
 
 # Binary-exact numbers: A0 = 8, rho = 0.5 1/s, h = 0.25 s -> increment 1 per step.
 P = ScalingParams(A0=8.0, threshold=(0.5, 0.25, 1.0), rate=0.5, scale_max=11.0)

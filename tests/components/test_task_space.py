@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from components.kinematics import jacobian, shoulder_radius
-from components.params import DHParams
-from components.task_space import (SingularityParams, inverse_map, joint_errors,
+from puma_cosim.components.kinematics import jacobian, shoulder_radius
+from puma_cosim.components.params import DHParams
+from puma_cosim.components.task_space import (SingularityParams, inverse_map, joint_errors,
                                    sigma_min_estimate)
 
 DH = DHParams()
@@ -101,7 +101,7 @@ def test_damping_continuous_at_onset_and_exact_zero_jacobian():
 
 
 def test_start_pose_not_damped():
-    from components.kinematics import inverse_kinematics
+    from puma_cosim.components.kinematics import inverse_kinematics
     q = inverse_kinematics((0.0097, 0.15, 0.42), DH, "left", "up")
     _, damped, _ = inverse_map(jacobian(q, DH))
     assert not damped

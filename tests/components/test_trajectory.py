@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from components.trajectory import (SCENARIO_A, SCENARIO_B, CircleTrajectoryParams,
+from puma_cosim.components.trajectory import (SCENARIO_A, SCENARIO_B, CircleTrajectoryParams,
                                    disturbance, pulse_active, reference)
 
 

@@ -19,9 +19,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
 
-from components import controllers, integrators, kinematics, plant, trajectory
-from components.params import DHParams, PlantParams
-from cosim.study.scenarios import start_angles
+from puma_cosim.components import controllers, integrators, kinematics, plant, trajectory
+from puma_cosim.components.params import DHParams, PlantParams
+from puma_cosim.study.scenarios import start_angles
 
 MODELS = ("PumaPlant", "FuzzyController", "PDController", "CircleTrajectory")
 V3 = lambda name: [f"{name}[{k}]" for k in (1, 2, 3)]  # noqa: E731
@@ -99,7 +99,7 @@ def test_controller_equals_the_in_process_component(instance, model):
         start = {"feedforward": True, "integral": True, "Ki[1]": 500.0, "Ki[3]": 2000.0,
                  "A2_ratio": 0.05, "ff_Kb[2]": 0.15, "ff_gear[1]": 60.0, "v_max": 40.0,
                  "threshold[1]": 0.2, "threshold[2]": 0.2, "threshold[3]": 0.2}
-        from components.params import MotorParams
+        from puma_cosim.components.params import MotorParams
         motor = MotorParams()
         params = controllers.FuzzyControllerParams(
             feedforward=True, integral=True, Ki=(500.0, 0.0, 2000.0), A2_ratio=0.05,

@@ -1,7 +1,7 @@
 """The project's four FMUs in a plain C host, and the native shim's FMI call discipline.
 
 * ``tests/c_host/fmi2_host.c`` (compiled here) loads each FMU built by
-  ``cosim.building.builder.build_all``, with an environment stripped of every Python hint,
+  ``puma_cosim.building.builder.build_all``, with an environment stripped of every Python hint,
   sets a few inputs and parameters given on its command line, steps it and prints
   the outputs with ``%.17g``; fmpy, running the same FMU the same way in this
   process, must print the identical text.
@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 from c_host import compile_c_host
 
-from cosim.study.scenarios import start_angles
+from puma_cosim.study.scenarios import start_angles
 
 HERE = Path(__file__).parents[1]
 H, N_STEPS = 1e-3, 40
@@ -282,7 +282,7 @@ def shimmed_faulty(tmp_path_factory) -> Path:
     """tests/tiny_fmus/faulty.py (raises in doStep on request) with the native shim."""
     from pythonfmu.builder import FmuBuilder
 
-    from cosim.building.shim import install_shim
+    from puma_cosim.building.shim import install_shim
 
     fmu = FmuBuilder.build_FMU(HERE / "tiny_fmus" / "faulty.py",
                                dest=tmp_path_factory.mktemp("faulty"))
@@ -302,8 +302,8 @@ def test_after_a_fatal_error_nothing_reaches_the_slave(shimmed_faulty, c_calls, 
     statuses = [s.split()[0] for _, s, _ in results[1:]]
     assert statuses == ["OK"] * 6 + ["Fatal"] * 6 + ["done"]
     fatal_logs = results[7][2]
-    assert any("[Fatal]" in ln and "failed with fmi2Fatal for instance 'calls'" in ln
-               and "raised an exception, RuntimeError: exploded at t=0.1" in ln
+    assert any("[Fatal]" in ln and "RuntimeError: exploded at t=0.1 (raised by the Python "
+               "slave in fmi2DoStep" in ln and "fmi2Fatal for instance 'calls'" in ln
                for ln in fatal_logs), fatal_logs
     for call, _, logs_of_call in results[8:12]:
         assert any("fatal state" in ln and "only fmi2FreeInstance" in ln for ln in logs_of_call), call
@@ -347,11 +347,11 @@ def test_fmpy_teardown_after_a_fatal_error_does_not_crash(shimmed_faulty, tmp_pa
 
 @pytest.mark.parametrize("model", list(SETTINGS))
 def test_model_description_ranges(project_fmus, model):
-    """Every Integer has a real ``min``; the ranges of cosim.building.builder.RANGES are declared and
+    """Every Integer has a real ``min``; the ranges of puma_cosim.building.builder.RANGES are declared and
     every start value lies in its range (fmpy validate, checked in test_fmus.py, is silent)."""
     import fmpy
 
-    from cosim.building.builder import RANGES
+    from puma_cosim.building.builder import RANGES
 
     md = fmpy.read_model_description(str(project_fmus[model]))
     for v in md.modelVariables:

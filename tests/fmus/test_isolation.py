@@ -1,7 +1,7 @@
 """Several FMUs in one interpreter: what one FMU ships never shadows another's, nor the host's.
 
 pythonfmu puts every FMU's ``resources/`` first on the host's ``sys.path`` and the
-module cache is shared, so ``cosim.building.builder`` vendors each FMU's helpers under a unique
+module cache is shared, so ``puma_cosim.building.builder`` vendors each FMU's helpers under a unique
 package (``pumacosim_<model>_<digest>``) and the native shim drops modules of another
 extraction of the same FMU before each fmi2Instantiate (docs/native-hosts.md).
 """
@@ -16,10 +16,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim.building.shim import runtime_module
-
-from cosim.building.builder import build_isolated_fmu, rewrite_imports
-from cosim.study.scenarios import start_angles
+from puma_cosim.building.builder import build_isolated_fmu, rewrite_imports
+from puma_cosim.building.shim import runtime_module
+from puma_cosim.study.scenarios import start_angles
 
 HERE = Path(__file__).parents[1]
 
@@ -226,8 +225,8 @@ def test_fmus_ignore_host_packages_of_the_same_name(project_fmus, tmp_path):
 
 
 def test_in_this_process_fmus_use_their_own_components(project_fmus, tmp_path):
-    """Here the repository's ``components`` is imported; the FMU must not use it."""
-    import components
+    """Here the package's ``puma_cosim.components`` is imported; the FMU must not use it."""
+    from puma_cosim import components
 
     from fmu_driver import Instance
 
@@ -238,7 +237,7 @@ def test_in_this_process_fmus_use_their_own_components(project_fmus, tmp_path):
                 if name.endswith("components.plant")}
     finally:
         fmu.close()
-    assert sys.modules["components"] is components
+    assert sys.modules["puma_cosim.components"] is components
     assert any(name.startswith("pumacosim_pumaplant_") for name in used), used
 
 
@@ -247,7 +246,7 @@ def test_building_after_running_the_same_fmu_in_this_process(project_fmus, tmp_p
     modules (the builder instantiates the slave, which reads its rule table from disk)."""
     import fmpy
 
-    from cosim.building.builder import build_fmu
+    from puma_cosim.building.builder import build_fmu
 
     fmpy.simulate_fmu(str(project_fmus["FuzzyController"]), stop_time=2e-3, step_size=1e-3)
     rebuilt = build_fmu("FuzzyController", tmp_path)

@@ -18,9 +18,9 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.building.builder import FMI_RULES, FMU_SOURCES, build_isolated_fmu
-from cosim.master import fmi_callbacks
-from cosim.building.shim import install_shim
+from puma_cosim.building.builder import FMI_RULES, FMU_SOURCES, build_isolated_fmu
+from puma_cosim.master import fmi_callbacks
+from puma_cosim.building.shim import install_shim
 
 HERE = Path(__file__).parents[1]
 H = 0.01

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from c_host import compile_c_host
 
-from cosim.building.shim import build_facts, compile_shim, install_shim, runtime_module
+from puma_cosim.building.shim import build_facts, compile_shim, install_shim, runtime_module
 
 HERE = Path(__file__).parents[1]
 SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"

@@ -30,7 +30,7 @@ from pathlib import Path
 from fmpy.model_description import (CoSimulation, DefaultExperiment, ModelDescription,
                                      ScalarVariable)
 
-from cosim.master.fmi import Instance
+from puma_cosim.master.fmi import Instance
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
@@ -245,7 +245,7 @@ class FakeInstance(Instance):
 
 
 class FakeBackend:
-    """A :class:`cosim.master.fmi.Backend` of fake FMUs: a component's "FMU file" is the
+    """A :class:`puma_cosim.master.fmi.Backend` of fake FMUs: a component's "FMU file" is the
     name of its model (``Path("Counter")``). ``instances`` keeps every instance made."""
 
     def __init__(self, models: dict | None = None):

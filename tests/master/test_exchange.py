@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from cosim.master import (Connection, Manipulator, Observer, RunStatus, Simulation,
+from puma_cosim.master import (Connection, Manipulator, Observer, RunStatus, Simulation,
                           SimulationError, StepObserver, System, default_order)
-from cosim.master import stepping
+from puma_cosim.master import stepping
 from fake_fmu import FakeBackend
 
 RUNNERS = {"native": stepping.run_native, "python": stepping.run_python}

@@ -3,7 +3,7 @@ experiment, else the FMUs' own DefaultExperiment (said in the log); a clear erro
 none gives one. FMI 2.0.5 section 2.2.5 (DefaultExperiment), SSP 1.0 section 5.3.1."""
 import pytest
 
-from cosim.master import Connection, Simulation, SimulationError, System
+from puma_cosim.master import Connection, Simulation, SimulationError, System
 from fake_fmu import MODELS, Affine, Counter, FakeBackend
 
 

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim.master import RunStatus, Simulation
-from cosim.master.recorders import Recorder, read_results
-from cosim.master.ssp import Connection, System, write_ssp
+from puma_cosim.master import RunStatus, Simulation
+from puma_cosim.master.recorders import Recorder, read_results
+from puma_cosim.master.ssp import Connection, System, write_ssp
 
 STATUS = {"discard": 2, "error": 3, "fatal": 4}
 FMI_NAME = {"discard": "fmi2Discard", "error": "fmi2Error", "fatal": "fmi2Fatal"}
@@ -105,8 +105,8 @@ def test_cli_shows_the_fmu_message_and_keeps_results(tiny_fmus, status_fmu, tmp_
     sys_, logs = system(tiny_fmus, status_fmu, tmp_path, status)
     path = write_ssp(sys_, tmp_path / "status.ssp")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(path), "--step", "0.1",
-                           "--stop", "1", "--output-interval", "1", "--no-figures",
+    proc = subprocess.run([sys.executable, "-m", "puma_cosim.cli", "run", str(path), "--step", "0.1",
+                           "--stop", "1", "--output-interval", "0.1", "--no-figures",
                            "--out", str(out)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr

@@ -3,8 +3,8 @@ FMUs, the same as libcosim, and the FMUs' own messages in the result."""
 import numpy as np
 import pytest
 
-from cosim.master import Connection, Observer, RunStatus, Simulation, System
-from cosim.master.ssp import write_ssp
+from puma_cosim.master import Connection, Observer, RunStatus, Simulation, System
+from puma_cosim.master.ssp import write_ssp
 from fake_fmu import FakeBackend
 
 QUIET = dict(log=lambda *args: None)

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.master import Connection, Manipulator, Observer, Simulation, System
-from cosim.master.recorders import Recorder, StepEnvelope, interval_for, read_results
+from puma_cosim.master import Connection, Manipulator, Observer, Simulation, System
+from puma_cosim.master.recorders import Recorder, StepEnvelope, interval_for, read_results
 from fake_fmu import FakeBackend
 
 QUIET = dict(log=lambda *args: None)

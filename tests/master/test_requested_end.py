@@ -16,10 +16,10 @@ import fmpy
 import numpy as np
 import pytest
 
-from cosim.master import RunStatus, Simulation, System
-from cosim.master.recorders import Recorder, read_results
-from cosim.master.ssp import read_ssp, write_ssp
-from cosim.master.validate import validate
+from puma_cosim.master import RunStatus, Simulation, System
+from puma_cosim.master.recorders import Recorder, read_results
+from puma_cosim.master.ssp import read_ssp, write_ssp
+from puma_cosim.master.validate import validate
 
 QUIET = dict(log=lambda *args: None)
 
@@ -55,8 +55,8 @@ def test_the_cli_ends_with_exit_0_and_says_who_ended_the_run(status_fmu, tmp_pat
     ssp = write_ssp(System({"st": status_fmu}, parameters={"st": {"end_at": 0.9}}),
                     tmp_path / "stair.ssp")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(ssp), "--step", "0.2",
-                           "--stop", "2", "--output-interval", "1", "--no-figures",
+    proc = subprocess.run([sys.executable, "-m", "puma_cosim.cli", "run", str(ssp), "--step", "0.2",
+                           "--stop", "2", "--output-interval", "0.2", "--no-figures",
                            "--out", str(out)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert "instance 'st' ended the simulation at t=1.2" in proc.stdout

@@ -30,10 +30,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-from cosim.master import (FmuFileError, FmuFiles, Simulation, SimulationError, default_order,
+from puma_cosim.master import (FmuFileError, FmuFiles, Simulation, SimulationError, default_order,
                           order_notes)
-from cosim.master.ssp import NS_SSC, NS_SSD, NS_SSV, SSD_NAME, SspError, read_ssp
-from cosim.master.validate import read_model_descriptions, validate
+from puma_cosim.master.ssp import NS_SSC, NS_SSD, NS_SSV, SSD_NAME, SspError, read_ssp
+from puma_cosim.master.validate import read_model_descriptions, validate
 
 MODELS = ("Counter", "Affine", "Faulty")
 NAMES = ("src", "A", "B", "C", "a.b", "", "src ", "A\nB")

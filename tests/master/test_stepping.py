@@ -7,10 +7,10 @@ failures, NaN, hooks), this file on the paper's scenarios through the real FMUs.
 """
 import pytest
 
-from cosim.master import stepping
-from cosim.study import scenarios
-from cosim.master import Simulation
-from cosim.master.recorders import MemoryRecorder
+from puma_cosim.master import stepping
+from puma_cosim.study import scenarios
+from puma_cosim.master import Simulation
+from puma_cosim.master.recorders import MemoryRecorder
 
 QUIET = dict(log=lambda *args: None)
 RUNNERS = (stepping.run_native, stepping.run_python)

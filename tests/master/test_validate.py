@@ -1,9 +1,9 @@
 """Validation reports every problem of a system at once, each naming instance.variable."""
 import pytest
 
-from cosim.master import Simulation, SimulationError
-from cosim.master.ssp import Connection, System
-from cosim.master.validate import ERROR, WARNING, validate
+from puma_cosim.master import Simulation, SimulationError
+from puma_cosim.master.ssp import Connection, System
+from puma_cosim.master.validate import ERROR, WARNING, validate
 
 
 def test_a_valid_chain_has_no_errors_and_no_warnings(tiny_fmus):

@@ -1,12 +1,12 @@
 """The built-in sets are calm and the extended controller meets its goals.
 
-Whole 2 s runs of scenarios A and B in process (``cosim.study.reference.simulate``: the
+Whole 2 s runs of scenarios A and B in process (``puma_cosim.study.reference.simulate``: the
 samples of the FMU co-simulation bit for bit, tests/study/test_equivalence.py),
-every step measured by ``cosim.study.metrics``, at h = 0.1 ms and 1 ms under both algorithms.
+every step measured by ``puma_cosim.study.metrics``, at h = 0.1 ms and 1 ms under both algorithms.
 """
 import pytest
 
-from cosim.study import metrics, reference
+from puma_cosim.study import metrics, reference
 
 CORNERS = [(1e-4, "jacobi"), (1e-4, "gauss-seidel"), (1e-3, "jacobi"), (1e-3, "gauss-seidel")]
 PULSE_END = 1.3
@@ -46,7 +46,7 @@ def test_extended_meets_its_goals_in_b(step, algorithm):
 
 def test_the_former_default_is_a_limit_cycle():
     """The check can fail: the tuned set chatters (and is labelled so)."""
-    from cosim.study.scenarios import VARIANTS
+    from puma_cosim.study.scenarios import VARIANTS
 
     m = run("paper-a", "tuned", 1e-4, "jacobi")
     assert m["voltage_verdict"] == "limit cycle" and min(m["voltage_step_rms_V"]) > 1.0

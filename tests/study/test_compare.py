@@ -1,11 +1,11 @@
-"""cosim.study.compare and ``puma-cosim compare``: the short version writes the tables."""
+"""puma_cosim.study.compare and ``puma-cosim compare``: the short version writes the tables."""
 
 import json
 
 import numpy as np
 
-from cosim import cli
-from cosim.study import compare
+from puma_cosim import cli
+from puma_cosim.study import compare
 
 
 def test_compare_quick_writes_tables(tmp_path, capsys):

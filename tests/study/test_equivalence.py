@@ -2,7 +2,7 @@
 
 * an FMI run of paper-a (Jacobi, h = 1e-4 s) and of paper-b (Gauss-Seidel, h = 1e-3 s,
   through the disturbance pulse) under our master equals the closed loop stepped
-  in-process from ``components`` (``cosim.study.reference.simulate``), every exchanged sample,
+  in-process from ``components`` (``puma_cosim.study.reference.simulate``), every exchanged sample,
   to 1e-12 (it is in fact bit-equal).
 
 The native layer's fast path against pythonfmu's own binary: tests/fmus/test_served_calls.py.
@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master
-from cosim.study import reference, scenarios
-from cosim.master.recorders import MemoryRecorder
+from puma_cosim import master
+from puma_cosim.study import reference, scenarios
+from puma_cosim.master.recorders import MemoryRecorder
 
 
 TOL = 1e-12

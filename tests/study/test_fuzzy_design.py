@@ -1,4 +1,4 @@
-"""cosim.study.fuzzy_design: the sampled loops against independent derivations, and the
+"""puma_cosim.study.fuzzy_design: the sampled loops against independent derivations, and the
 scenario sets' values against the derivation."""
 import math
 
@@ -6,9 +6,9 @@ import control
 import numpy as np
 import pytest
 
-from cosim.study import fuzzy_design as fd
-from cosim.study import linearize, pd_design, scenarios
-from components.fuzzy import TSFuzzySystem, default_rules
+from puma_cosim.study import fuzzy_design as fd
+from puma_cosim.study import linearize, pd_design, scenarios
+from puma_cosim.components.fuzzy import TSFuzzySystem, default_rules
 
 CONSTANTS = linearize.joint_constants(linearize.circle_point(0.5))
 

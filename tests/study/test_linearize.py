@@ -1,13 +1,13 @@
-"""cosim.study.linearize: the linear plant about the circle against finite differences and by hand."""
+"""puma_cosim.study.linearize: the linear plant about the circle against finite differences and by hand."""
 
 import control
 import numpy as np
 import pytest
 
-from components import dynamics, kinematics, plant, trajectory
-from components.params import PlantParams
-from cosim.study import linearize
-from cosim.study.scenarios import start_angles
+from puma_cosim.components import dynamics, kinematics, plant, trajectory
+from puma_cosim.components.params import PlantParams
+from puma_cosim.study import linearize
+from puma_cosim.study.scenarios import start_angles
 
 P = PlantParams()
 

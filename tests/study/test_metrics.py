@@ -1,11 +1,11 @@
-"""cosim.study.metrics: every-step tracking and chattering metrics against hand-made signals."""
+"""puma_cosim.study.metrics: every-step tracking and chattering metrics against hand-made signals."""
 import math
 
 import numpy as np
 import pytest
 
-from cosim.study import metrics
-from cosim.master.recorders import structured
+from puma_cosim.study import metrics
+from puma_cosim.master.recorders import structured
 
 H = 1e-4
 

@@ -1,4 +1,4 @@
-"""cosim.study.pd_design: the per-joint PD design, its margins by hand, the sampled-loop limits."""
+"""puma_cosim.study.pd_design: the per-joint PD design, its margins by hand, the sampled-loop limits."""
 
 import math
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from components.controllers import PDControllerParams
-from cosim.study import pd_design
+from puma_cosim.components.controllers import PDControllerParams
+from puma_cosim.study import pd_design
 
 
 @pytest.fixture(scope="module")

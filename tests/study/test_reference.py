@@ -1,10 +1,10 @@
-"""cosim.study.reference: the in-process sampled loop equals the FMUs; the co-simulation converges
+"""puma_cosim.study.reference: the in-process sampled loop equals the FMUs; the co-simulation converges
 to the monolithic reference at order about 1."""
 
 import numpy as np
 import pytest
 
-from cosim.study import compare, reference
+from puma_cosim.study import compare, reference
 
 
 @pytest.mark.parametrize("algorithm,variant", [("jacobi", "calm"),

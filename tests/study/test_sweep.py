@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.study import sweep
+from puma_cosim.study import sweep
 
 
 def test_grid_and_monte_carlo_cross_and_are_reproducible():
@@ -45,17 +45,17 @@ def test_bad_pairs_are_refused():
 
 def test_sweep_on_a_local_cluster_records_a_failed_run_and_goes_on(project_fmus, tmp_path):
     fmu_dir = Path(project_fmus["PumaPlant"]).parent
-    runs = sweep.make_runs("paper-a", stop=0.02, grid={"plant.substeps": [1, 0, 2]})
+    runs = sweep.make_runs("paper-a", stop=0.02, grid={"controller.mf_width": [1, 0, 2]})
     rows = sweep.execute(runs, fmu_dir, workers=2)
     assert [r["index"] for r in rows] == [0, 1, 2]
-    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
-    assert "substeps" in rows[1]["message"]
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]      # refused at initialization
+    assert "universe half-widths" in rows[1]["message"]
     assert rows[0]["steps"] == 200 and rows[0]["rms_error_m"] > 0
     path = sweep.write_csv(rows, tmp_path / "sweep.csv")
     with open(path) as f:
         table = list(csv.DictReader(f))
     assert [t["status"] for t in table] == ["ok", "error", "ok"]
-    assert float(table[2]["param:plant.substeps"]) == 2
+    assert float(table[2]["param:controller.mf_width"]) == 2
     # the chattering columns, from every step (0.02 s: the window is its second half)
     assert table[0]["voltage_verdict"] in ("calm", "settling", "limit cycle")
     assert all(float(table[0][f"voltage_step_rms_V[{k}]"]) >= 0 for k in (1, 2, 3))
@@ -63,7 +63,7 @@ def test_sweep_on_a_local_cluster_records_a_failed_run_and_goes_on(project_fmus,
 
 
 def test_cli_sweep_writes_csv_summary_and_figure(tmp_path, monkeypatch, capsys):
-    from cosim import cli
+    from puma_cosim import cli
 
     code = cli.main(["sweep", "paper-a", "--stop", "0.01", "--grid", "controller.rate=0,5",
                      "--workers", "1", "--out", str(tmp_path)])

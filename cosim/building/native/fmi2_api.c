@@ -113,9 +113,8 @@ static fmi2Status answered(shim_instance *s, const char *func, fmi2Status st, co
 {
     if (st == fmi2Fatal) {
         s->mode = S_FATAL;
-        shim_log(s, fmi2Fatal, "%s failed with fmi2Fatal for instance '%s' (" SHIM_MODEL_ID "): the Python "
-                 "slave raised an exception, %s; the instance is unusable, only fmi2FreeInstance may be called",
-                 func, s->name, why);
+        shim_log(s, fmi2Fatal, "%s (raised by the Python slave in %s: fmi2Fatal for instance '%s' ("
+                 SHIM_MODEL_ID "), only fmi2FreeInstance may be called now)", why, func, s->name);
     } else if (st == fmi2Error && s->mode != S_FATAL) {
         s->mode = S_ERROR;
     }

@@ -58,7 +58,8 @@ static void forward_log(shim_instance *s)
     if (py.ErrOccurred()) py.ErrClear();
 }
 
-/* After a Python call: fmi2OK, or fmi2Fatal with the exception's text (GIL held). */
+/* After a Python call: fmi2OK, the slave's refusal status if it returned False (it
+ * logged why), or fmi2Fatal with the exception's text (GIL held). */
 static fmi2Status outcome(shim_instance *s, PyObj *result, char *why, size_t whylen)
 {
     fmi2Status st = fmi2OK;
@@ -66,6 +67,7 @@ static fmi2Status outcome(shim_instance *s, PyObj *result, char *why, size_t why
         python_error_text(why, whylen);
         st = fmi2Fatal;
     } else {
+        if (result == py.False) st = s->refusal;
         py.DecRef(result);
     }
     forward_log(s);
