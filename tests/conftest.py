@@ -85,3 +85,25 @@ def status_fmu(tmp_path_factory) -> Path:
         archive.write(FAULT / "StatusFmu.xml", "modelDescription.xml")
         archive.write(binaries / "StatusFmu.so", "binaries/linux64/StatusFmu.so")
     return fmu
+
+
+def _tmpfs(mount: Path, options: str):
+    mount.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mount)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    return mount
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 96 KiB tmpfs (root only): a disk that fills up during a run."""
+    yield _tmpfs(tmp_path / "disk", "size=96k")
+    subprocess.run(["umount", str(tmp_path / "disk")], check=True)
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    """A read-only tmpfs (root only; root ignores file permissions, not a read-only mount)."""
+    yield _tmpfs(tmp_path / "ro", "ro,size=64k")
+    subprocess.run(["umount", str(tmp_path / "ro")], check=True)

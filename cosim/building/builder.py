@@ -34,7 +34,7 @@ from xml.etree import ElementTree as ET
 from pythonfmu.builder import FmuBuilder
 
 from puma_cosim import components, fmu_src
-from puma_cosim.building.shim import install_shim
+from puma_cosim.building.shim import BuildError, install_shim
 from puma_cosim.files import remove_stale, temporary, temporary_folder
 from puma_cosim.master import fmi_rules
 
@@ -375,18 +375,23 @@ def cached_fmus(cache_dir: Path | None = None) -> Path:
 
     root = Path(cache_dir) if cache_dir else cache.root()
     folder = root / f"fmus-{source_digest()}"
-    remove_stale(root, "building")                 # builds killed before they finished
-    if not all((folder / f"{model}.fmu").is_file() for model in FMUS):
+    remove_stale(root, "building")                  # builds killed before they finished
+    if all((folder / f"{model}.fmu").is_file() for model in FMUS):
+        return folder
+    try:
         root.mkdir(parents=True, exist_ok=True)
-        staging = temporary_folder("building", root)    # also removes dead builds' folders
-        try:
-            build_all(staging)
-            staging.rename(folder)
-        except OSError:
-            shutil.rmtree(staging, ignore_errors=True)
-            if not folder.is_dir():
-                raise
-        except BaseException:
-            shutil.rmtree(staging, ignore_errors=True)
+        staging = temporary_folder("building", root)
+    except OSError as error:
+        raise BuildError(f"cannot write the FMU cache {root}: {error.strerror or error}; "
+                         "set PUMA_COSIM_CACHE to a writable folder") from None
+    try:
+        build_all(staging)
+        staging.rename(folder)
+    except OSError:
+        shutil.rmtree(staging, ignore_errors=True)
+        if not folder.is_dir():
             raise
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     return folder

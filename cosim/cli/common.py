@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 import threading
@@ -23,6 +24,22 @@ class UsageError(CosimError):
 def warn(message: str) -> None:
     """A one-line warning on stderr."""
     print(f"puma-cosim: warning: {message}", file=sys.stderr)
+
+
+def writable_folder(folder, option: str = "--out"):
+    """``folder``, created if need be and checked writable (a probe file), before a
+    command computes anything for it; a one-line UsageError if it is not."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".puma-cosim-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as error:
+        raise UsageError(f"{option} {folder}: {error.strerror or error}") from None
+    return folder
 
 
 def seconds(t: float) -> str:
@@ -157,9 +174,9 @@ class Progress(Observer):
                               f"{wall:.1f} s wall")
         else:
             self.next_draw = now + 5.0
-            of = f" of {seconds(self.stop)}" if self.stop is not None else ""
-            self.stream.write(f"{self.label}t = {seconds(t)} s{of} ({100 * done:.1f} %), "
-                              f"{wall:.0f} s wall\n")
+            where = f"t = {seconds(t)} s" + (f" of {seconds(self.stop)} s"
+                                             if self.stop is not None else "")
+            self.stream.write(f"{self.label}{where} ({100 * done:.1f} %), {wall:.0f} s wall\n")
         self.stream.flush()
 
     def close(self) -> None:

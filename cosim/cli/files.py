@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from puma_cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError
+from puma_cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError, writable_folder
 
 
 def add_parsers(sub) -> None:
@@ -22,6 +22,7 @@ def build_main(args) -> int:
     from puma_cosim.master.ssp import write_ssp
     from puma_cosim.study import scenarios
 
+    writable_folder(args.out)
     for path in build_all(args.out).values():
         print(path)
     for name in scenarios.SCENARIOS:

@@ -17,8 +17,9 @@ import argparse
 import sys
 
 from puma_cosim import __version__
+from puma_cosim.errors import CosimError, one_line
 from puma_cosim.cli import files, run, study
-from puma_cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, UsageError
+from puma_cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser
 
 EPILOG = """\
 examples:
@@ -64,10 +65,12 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.command(args)
-    except UsageError as error:
+    except (CosimError, OSError) as error:    # bad input, a file that cannot be read or written
         if args.debug:
             raise
-        print(f"puma-cosim: error: {error}", file=sys.stderr)
+        text = (f"{error.filename}: {error.strerror}" if isinstance(error, OSError)
+                and error.filename and error.strerror else one_line(str(error)))
+        print(f"puma-cosim: error: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED

@@ -305,7 +305,8 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides, console: 
         if data is None:
             summary["results"] = None
         elif len(data) > 1 and not args.no_figures and not failure:
-            title = " ".join(str(w) for w in (name, controller, variant) if w)
+            title = ", ".join(str(w) for w in (name, controller) if w) + (
+                f" ({variant})" if variant else "")
             summary["figures"] = [p.name for p in plots.write_figures(data, out, title,
                                                                      envelope=envelope)]
         try:

@@ -7,7 +7,8 @@ import os
 import sys
 from pathlib import Path
 
-from puma_cosim.cli.common import EXIT_OK, UsageError, count, parse_set, positive, variant_help
+from puma_cosim.cli.common import (EXIT_OK, UsageError, count, parse_set, positive, variant_help,
+                                   writable_folder)
 from puma_cosim.cli.locking import lock_out
 from puma_cosim.files import write_atomic
 
@@ -82,6 +83,7 @@ def design_pd(args) -> int:
     """``puma-cosim design-pd``: gains, margins, figures."""
     from puma_cosim.study import pd_design
 
+    writable_folder(args.out)
     text, _ = pd_design.run(args.out, zeta=args.zeta, h=args.step, figures=not args.no_figures)
     print(text)
     print(f"written: {args.out}")
@@ -92,6 +94,7 @@ def design_fuzzy(args) -> int:
     """``puma-cosim design-fuzzy``: the derivation of the calm and extended sets."""
     from puma_cosim.study import fuzzy_design
 
+    writable_folder(args.out)
     design = fuzzy_design.design()
     text = fuzzy_design.report(design)
     print(text)
@@ -115,6 +118,10 @@ def compare_main(args) -> int:
     variants = tuple(v.strip() for v in args.variants.split(",")) if args.variants else None
     if args.docs and args.quick:
         raise UsageError("--docs needs the full comparison, not --quick")
+    if args.docs and not compare.DOC.is_file():
+        raise UsageError(f"--docs rewrites {compare.DOC}, which only a checkout of the "
+                         "repository has (this is an installed package)")
+    writable_folder(args.out)
     try:
         result = compare.compare(args.out, quick=args.quick, stop=args.stop, step=args.step,
                                  variants=variants, docs=args.docs,
@@ -131,6 +138,7 @@ def fuzzy_figures(args) -> int:
     """``puma-cosim fuzzy-figures``: the paper's Figures 4 and 5."""
     from puma_cosim.study.fuzzy_figures import write_fuzzy_figures
 
+    writable_folder(args.out)
     for path in write_fuzzy_figures(args.out):
         print(path)
     return EXIT_OK

@@ -34,6 +34,7 @@ first reaches the unit circle (bisection on the roots of its characteristic poly
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -94,8 +95,17 @@ def design_joint(c: dict, zeta: float = DEFAULT_ZETA) -> tuple[float, float, flo
 
 
 def margins(sys) -> dict:
-    """Gain margin (factor and dB), phase margin [deg] and their frequencies [rad/s]."""
-    gm, pm, wcg, wcp = control.margin(sys)
+    """Gain margin (factor and dB), phase margin [deg] and their frequencies [rad/s].
+
+    A gain margin below 1 (negative in dB) is a lower limit: an open loop with an
+    unstable pole stays stable down to that factor of its gain, and above it.
+    """
+    with warnings.catch_warnings():
+        # python-control says, each time, that it falls back to its frequency-response
+        # method where the polynomial one may be inaccurate: the values are what we want
+        # (tests/study/test_fuzzy_design.py compares them with an independent computation)
+        warnings.filterwarnings("ignore", message="stability_margins: Falling back")
+        gm, pm, wcg, wcp = control.margin(sys)
     return {"gm": float(gm), "gm_db": float(20 * np.log10(gm)) if np.isfinite(gm) and gm > 0
             else float("inf"), "pm_deg": float(pm), "w_gm": float(wcg), "w_pm": float(wcp)}
 
@@ -253,6 +263,19 @@ def report(designs: list[JointDesign], h: float = DESIGN_STEP, coupling: dict | 
     for d in designs:
         lines.append(f"| {d.joint} | {fmt(d.continuous)} | {fmt(d.sampled['gauss-seidel'])} "
                      f"| {fmt(d.sampled['jacobi'])} |")
+    lower = [d for d in designs if np.isfinite(d.continuous["gm_db"])
+             and d.continuous["gm_db"] < 0]
+    if lower:
+        names = " and ".join(str(d.joint) for d in lower)
+        worst = min(lower, key=lambda d: d.continuous["gm_db"])
+        lines += ["", f"A negative continuous gain margin is a lower limit: gravity makes "
+                  f"kg < 0 for joint{'s' if len(lower) > 1 else ''} {names} (the arm falls "
+                  "away from the operating point), so the open loop has an unstable pole and "
+                  "the loop stays stable down to 10^(GM/20) times the design gain "
+                  f"({worst.continuous['gm_db']:.1f} dB: 1/{1 / worst.continuous['gm']:.0f} "
+                  "of it for joint "
+                  f"{worst.joint}) and for any larger gain; sampling adds the upper limit "
+                  "of the next table."]
     steps = [hh for hh, _ in designs[0].kmax["jacobi"]]
     lines += ["", "Largest stable gain factor k on (Kp, Kd) against the step h "
               "(Gauss-Seidel / Jacobi):", "",
@@ -288,6 +311,12 @@ def report(designs: list[JointDesign], h: float = DESIGN_STEP, coupling: dict | 
     return "\n".join(lines) + "\n"
 
 
+# joints 2 and 3 have nearly the same loops: wide under narrow lines, so each stays visible
+_JOINT_STYLE = {1: dict(color="C0", lw=2.8, zorder=1), 2: dict(color="C1", lw=1.9, zorder=2),
+                3: dict(color="C2", lw=1.0, zorder=3)}
+_JOINT_MARKER = {1: "o", 2: "s", 3: "^"}
+
+
 def write_figures(designs: list[JointDesign], out_dir: Path, h: float = DESIGN_STEP,
                   dpi: int = 90) -> list[Path]:
     """Bode plots of the loops and closed-loop step responses (continuous and sampled)."""
@@ -301,14 +330,14 @@ def write_figures(designs: list[JointDesign], out_dir: Path, h: float = DESIGN_S
     w = np.logspace(0, math.log10(math.pi / h * 0.999), 600)
     fig, (mag, ph) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     for d in designs:
-        loop = d.loop()
+        loop, style = d.loop(), _JOINT_STYLE[d.joint]
         for kind, sys, ls in (("continuous", loop, "-"),
                               ("Jacobi", sampled_loop(loop, h, True), ":")):
             resp = control.frequency_response(sys, w)
             g = np.squeeze(resp.complex)
-            mag.semilogx(w, 20 * np.log10(np.abs(g)), ls, color=f"C{d.joint - 1}",
-                         label=f"joint {d.joint} {kind}")
-            ph.semilogx(w, np.degrees(np.unwrap(np.angle(g))), ls, color=f"C{d.joint - 1}")
+            mag.semilogx(w, 20 * np.log10(np.abs(g)), ls, label=f"joint {d.joint} {kind}",
+                         **style)
+            ph.semilogx(w, np.degrees(np.unwrap(np.angle(g))), ls, **style)
     mag.axhline(0, color="k", lw=0.6)
     ph.axhline(-180, color="k", lw=0.6)
     mag.set(ylabel="|L| [dB]", title=f"PD loops L = (Kp + Kd s) G, sampled at h = {h:g} s")
@@ -344,8 +373,8 @@ def write_figures(designs: list[JointDesign], out_dir: Path, h: float = DESIGN_S
     for d in designs:
         for alg, ls in (("gauss-seidel", "-"), ("jacobi", "--")):
             hs, ks = zip(*d.kmax[alg])
-            ax.loglog(hs, ks, ls, marker="o", ms=3, color=f"C{d.joint - 1}",
-                      label=f"joint {d.joint} {alg}")
+            ax.loglog(hs, ks, ls, marker=_JOINT_MARKER[d.joint], ms=4,
+                      label=f"joint {d.joint} {alg}", **_JOINT_STYLE[d.joint])
     ax.axhline(1.0, color="k", lw=0.6)
     ax.set(xlabel="communication step h [s]", ylabel="largest stable gain factor",
            title="sampled PD loop: largest stable k on (Kp, Kd)")

@@ -20,6 +20,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from puma_cosim.files import replacing  # noqa: E402
 from puma_cosim.study.metrics import AXES, task_space_error  # noqa: E402
@@ -42,6 +43,27 @@ def _stack(results: np.ndarray, pattern: str) -> np.ndarray:
     return np.column_stack([results[pattern.format(k)] for k in AXES])
 
 
+def _title(run: str, what: str) -> str:
+    return f"{run}: {what}" if run else what
+
+
+def _clip_start(ax, t: np.ndarray, error: np.ndarray) -> None:
+    """Scale the error axis to the run after its first tenth when the start is far
+    larger (J⁻¹e is large near the shoulder singularity the scenarios start next to),
+    saying so on the axes."""
+    later = error[t >= t[0] + 0.1 * (t[-1] - t[0])]
+    if len(later) < 2 or not np.all(np.isfinite(error)):
+        return
+    span = max(np.ptp(later), 1e-12)
+    low, high = later.min() - 0.15 * span, later.max() + 0.15 * span
+    if error.max() > high + 2 * span or error.min() < low - 2 * span:
+        ax.set_ylim(low, high)
+        peak = error[np.argmax(np.abs(error))]
+        ax.text(0.99, 0.04, f"off scale at the start (up to {peak:.3g} rad): J⁻¹e is "
+                "large next to the shoulder singularity", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=7, color="C0")
+
+
 def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
                   plant: str = "plant", trajectory: str = "trajectory",
                   controller: str = "controller", envelope=None) -> list[Path]:
@@ -57,21 +79,31 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
 
     if _has(results, pos_name) and _has(results, ref_name):
         pos, ref = _stack(results, pos_name), _stack(results, ref_name)
-        fig = plt.figure(figsize=(6, 5))
+        fig = plt.figure(figsize=(6.5, 5.5), layout="constrained")
         ax = fig.add_subplot(projection="3d")
         ax.plot(*ref.T, "k--", lw=1, label="reference")
         ax.plot(*pos.T, "C0", lw=1.2, label="wrist centre")
         ax.scatter(*pos[0], color="C3", s=12, label="start")
-        ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
-               title=f"{title} path in task space".strip())
+        ax.set_title(_title(title, "path in task space"))
+        ax.set_xlabel("x [m]", labelpad=12)
+        ax.set_ylabel("y [m]", labelpad=12)
+        spans = [np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+        ax.set_box_aspect(spans, zoom=0.9)   # metres alike on every axis: no false plunge
+        ax.view_init(elev=28, azim=-60)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(MaxNLocator(4))
+        z = np.concatenate([pos[:, 2], ref[:, 2]])
+        ax.set_zticks([round(float(z.mean()), 2)])      # its few cm would crowd ticks
+        ax.set_zlabel(f"z [m] ({z.min():.3f} to {z.max():.3f})", labelpad=2)
         ax.legend(loc="upper left", fontsize=8)
         written.append(_save(fig, out_dir / "path_3d.png"))
 
         error = task_space_error(results, plant, trajectory)
-        fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
+                                          layout="constrained")
         for k, axis in zip(range(3), "xyz"):
             top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
-        top.set(ylabel="error [mm]", title=f"{title} task-space error".strip())
+        top.set(ylabel="error [mm]", title=_title(title, "task-space error"))
         top.legend(fontsize=8)
         bottom.semilogy(t, np.maximum(error, 1e-9) * 1e3, "k", lw=1)
         bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
@@ -88,22 +120,23 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
     scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
     if _has(results, scale_name) and _has(results, err_name):
         for k in AXES:
-            fig, ax = plt.subplots(figsize=(7, 3.5))
-            ax.plot(t, results[err_name.format(k)], "C0", lw=1)
-            ax.set(xlabel="time [s]", ylabel=f"joint {k} error [rad]",
-                   title=f"{title} scaling factor and error, joint {k}".strip())
+            fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+            error = results[err_name.format(k)]
+            ax.plot(t, error, "C0", lw=1)
+            _clip_start(ax, t, error)
+            ax.set(xlabel="time [s]", ylabel=f"joint {k} error J⁻¹e [rad]",
+                   title=_title(title, f"scaling factor and error, joint {k}"))
             right = ax.twinx()
             right.plot(t, results[scale_name.format(k)], "C3", lw=1.2)
-            right.set_ylabel("input scaling factor", color="C3")
+            right.set_ylabel("input scaling factor A [1/rad]", color="C3")
             written.append(_save(fig, out_dir / f"scaling_joint{k}.png"))
 
     v_name = controller + ".v[{}]"
     if _has(results, v_name):
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
         voltage_axes(ax, t, {k: results[v_name.format(k)] for k in AXES},
                      None if envelope is None else envelope.table(), v_name)
-        ax.set(xlabel="time [s]", ylabel="voltage [V]",
-               title=f"{title} motor voltages".strip())
+        ax.set(xlabel="time [s]", ylabel="voltage [V]", title=_title(title, "motor voltages"))
         written.append(_save(fig, out_dir / "voltages.png"))
     return written
 

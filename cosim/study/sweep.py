@@ -310,7 +310,7 @@ def error_figure(rows: Sequence[dict], path: Path, metric: str = "steady_state_m
 
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.hist(values, bins=min(30, max(5, len(values) // 3)), color="tab:blue", alpha=0.8)
-    ax.set_xlabel(f"{metric.replace('_m', '').replace('_', ' ')} [mm]")
+    ax.set_xlabel(f"{metric.removesuffix('_m').replace('_', ' ')} [mm]")
     ax.set_ylabel("runs")
     failed = sum(r.get("status") != "ok" for r in rows)
     ax.set_title(f"{len(values)} runs ok, {failed} failed")

@@ -149,3 +149,114 @@ def test_a_chattering_set_is_labelled_where_it_is_chosen(tmp_path, capsys):
     help_text = " ".join(subprocess.run([sys.executable, "-m", "puma_cosim.cli", "run", "--help"],
                                         capture_output=True, text=True).stdout.split())
     assert "tuned (chattering at every step" in help_text and "calm (default)" in help_text
+
+
+# ------------------------------------------------------------------- everyday use
+def test_version_and_debug_after_the_command(tmp_path, capsys):
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.startswith("puma-cosim ")
+    with pytest.raises(Exception, match="shorter than one step"):   # --debug: the traceback
+        cli.main(["run", "paper-a", "--stop", "0", "--debug", "--out", str(tmp_path / "o")])
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--order", "plant,controller,trajectory"],
+     "--order applies to --algorithm gauss-seidel; it is ignored under jacobi"),
+    (["--controller", "pd", "--variant", "extended"],
+     "--variant sets the fuzzy controllers' parameters; it is ignored with --controller pd"),
+    (["--set", "controller.pos[1]=0.1"],
+     "override for controller.pos[1]: a connected input; plant.pos[1] sets it at "
+     "initialization, so this value has no effect"),
+])
+def test_what_has_no_effect_is_said(args, words, tmp_path, capsys):
+    assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures", *args,
+                     "--out", str(tmp_path / "o")]) == 0
+    assert words in capsys.readouterr().err
+
+
+def test_default_folders_are_named_by_what_differs(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    runs = {(): "paper-a-t0.002",
+            ("--algorithm", "gauss-seidel", "--step", "1e-3"): "paper-a-gs-h0.001-t0.002",
+            ("--controller", "pd"): "paper-a-pd-t0.002",
+            ("--variant", "extended"): "paper-a-extended-t0.002"}
+    for args, folder in runs.items():
+        assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures", *args]) == 0
+        assert (tmp_path / "results" / folder / "summary.json").is_file(), folder
+    assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures",
+                     "--set", "controller.rate=20"]) == 0
+    hashed = [p.name for p in (tmp_path / "results").iterdir()
+              if p.name.startswith("paper-a-t0.002-")]
+    assert len(hashed) == 1 and len(hashed[0]) == len("paper-a-t0.002-") + 6
+    assert len(list((tmp_path / "results").iterdir())) == 5      # nothing shared a folder
+
+
+def test_another_configurations_results_are_refused_without_force(tmp_path, capsys):
+    out = tmp_path / "o"
+    base = ["run", "paper-a", "--stop", "0.002", "--no-figures", "--out", str(out)]
+    assert cli.main(base) == 0
+    first = (out / "results.csv").read_bytes()
+    assert cli.main(base) == 0                                     # a rerun replaces its own
+    capsys.readouterr()
+    assert cli.main(base + ["--set", "controller.rate=20"]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out} holds the results of another configuration (overrides: {{}})" in err
+    assert "--force" in err and (out / "results.csv").read_bytes() == first
+    assert cli.main(base + ["--set", "controller.rate=20", "--force"]) == 0
+    assert json.loads((out / "summary.json").read_text())["overrides"] == {
+        "controller.rate": 20}
+
+
+def test_fmpy_like_recording_options(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["run", "paper-a", "--stop", "0.01", "--output-interval", "0.002",
+                     "--output-variables", "plant.q[1]", "controller.v[1]",
+                     "--output-file", "a.csv", "--out", str(out)]) == 0
+    data = read_results(out / "a.csv")
+    assert data.dtype.names == ("time", "plant.q[1]", "controller.v[1]")
+    assert list(data["time"]) == pytest.approx([0, 0.002, 0.004, 0.006, 0.008, 0.01])
+    assert (out / "a.units.json").is_file() and not (out / "results.csv").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["results"] == "a.csv" and summary["output_interval_s"] == 0.002
+    assert not summary.get("figures")          # the recorded columns make none
+    assert f"results: {out / 'a.csv'}" in capsys.readouterr().out
+
+
+def test_the_closing_line_names_the_figures_and_they_say_what_ran(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["run", "paper-b", "--controller", "fuzzy-fixed", "--stop", "0.02",
+                     "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"figures: {out / 'path_3d.png'}, {out / 'task_error.png'}" in text
+
+
+def test_a_run_off_a_terminal_prints_progress_lines(tmp_path):
+    from puma_cosim.cli.common import Progress
+
+    class Pipe:
+        def __init__(self):
+            self.text = ""
+
+        def isatty(self):
+            return False
+
+        def write(self, text):
+            self.text += text
+
+        def flush(self):
+            pass
+
+    pipe = Pipe()
+    progress = Progress(1000, "paper-a", 2.0, stream=pipe)
+    progress.next_draw = 0.0                    # as 5 s into the run
+    progress.observe(None, 500, 1.0000000000000002)
+    assert pipe.text.startswith("paper-a: t = 1 s of 2 s (50.0 %), ") and pipe.text.endswith("\n")
+
+
+def test_design_pd_prints_no_library_warning(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "puma_cosim.cli", "design-pd", "--no-figures",
+                           "--out", str(tmp_path / "pd")], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0 and "Warning" not in proc.stderr, proc.stderr
+    assert "A negative continuous gain margin is a lower limit" in proc.stdout

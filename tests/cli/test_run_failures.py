@@ -371,18 +371,6 @@ def test_a_finished_run_leaves_no_part_files(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["steps"] == 50
 
 
-@pytest.fixture
-def small_disk(tmp_path):
-    """A 96 KiB tmpfs (root only): a disk that fills up during a run."""
-    mount = tmp_path / "disk"
-    mount.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mount)],
-                      capture_output=True).returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
-    yield mount
-    subprocess.run(["umount", str(mount)], check=True)
-
-
 def test_a_full_disk_while_recording_is_one_line_and_the_file_ends_at_a_whole_row(
         chain_ssp, small_disk):
     out = small_disk / "out"
@@ -425,3 +413,22 @@ def test_an_fmu_without_a_binary_for_this_platform_is_found_by_validate_and_run(
     assert cli.main(["run", str(ssp), "--step", "0.1", "--stop", "1",
                      "--out", str(tmp_path / "o")]) == 2
     one_line_error(capsys.readouterr().err, words)
+
+
+@pytest.mark.parametrize("command", [["build"], ["fuzzy-figures"], ["design-pd"],
+                                     ["design-fuzzy"], ["compare", "--quick"],
+                                     ["run", "paper-a"]])
+def test_a_read_only_out_is_one_line_before_any_work(read_only, command):
+    proc = subprocess.run(CLI + command + ["--out", str(read_only / "x")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stdout == ""
+    one_line_error(proc.stderr, f"--out {read_only / 'x'}: Read-only file system")
+
+
+def test_a_read_only_fmu_cache_is_one_line(read_only, tmp_path):
+    proc = subprocess.run(CLI + ["run", "paper-a", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PUMA_COSIM_CACHE": str(read_only / "cache")})
+    assert proc.returncode == 2
+    one_line_error(proc.stderr, f"cannot write the FMU cache {read_only / 'cache'}: Read-only "
+                   "file system; set PUMA_COSIM_CACHE to a writable folder")
