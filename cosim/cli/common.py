@@ -42,6 +42,24 @@ def writable_folder(folder, option: str = "--out"):
     return folder
 
 
+def system_file(args):
+    """``args.system`` as an SSP file (not a built-in scenario): its Path, checked; a
+    one-line UsageError for an unknown name, a missing file or scenario-only options."""
+    from pathlib import Path
+
+    from puma_cosim.study.scenarios import SCENARIOS
+
+    path = Path(args.system)
+    if path.suffix.lower() not in (".ssp", ".ssd"):
+        raise UsageError(f"unknown scenario '{args.system}' (built-in: "
+                         f"{', '.join(SCENARIOS)}) and not an .ssp file")
+    if not path.is_file():
+        raise UsageError(f"{path}: no such file")
+    if args.controller or args.variant:
+        raise UsageError("--controller and --variant apply to the built-in scenarios only")
+    return path
+
+
 def seconds(t: float) -> str:
     """A time [s] for a message: 12 significant digits (29.272, not 29.272000000000002)."""
     return f"{t:.12g}"

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED, EXIT_TERMINATED,
                                    ConsoleLog, Progress, StopOnSignal, UsageError, number,
-                                   parse_set, positive, seconds, variant_help, warn)
+                                   parse_set, positive, seconds, system_file, variant_help,
+                                   warn)
 from puma_cosim.cli.locking import lock_out
 from puma_cosim.files import write_atomic
 
@@ -84,14 +85,7 @@ def load_system(args: argparse.Namespace):
                   "see docs/reproduction.md", file=sys.stderr)
         spec = scenarios.scenario(args.system, controller, variant.name)
         return scenarios.system(spec, cached_fmus()), args.system, controller
-    path = Path(args.system)
-    if path.suffix.lower() not in (".ssp", ".ssd"):
-        raise UsageError(f"unknown scenario '{args.system}' (built-in: "
-                         f"{', '.join(scenarios.SCENARIOS)}) and not an .ssp file")
-    if not path.is_file():
-        raise UsageError(f"{path}: no such file")
-    if args.controller or args.variant:
-        raise UsageError("--controller and --variant apply to the built-in scenarios only")
+    path = system_file(args)
     try:
         return read_ssp(path), path.stem, None
     except SspError as error:

@@ -7,8 +7,8 @@ import os
 import sys
 from pathlib import Path
 
-from puma_cosim.cli.common import (EXIT_OK, UsageError, count, parse_set, positive, variant_help,
-                                   writable_folder)
+from puma_cosim.cli.common import (EXIT_OK, UsageError, count, parse_set, positive,
+                                   system_file, variant_help, writable_folder)
 from puma_cosim.cli.locking import lock_out
 from puma_cosim.files import write_atomic
 
@@ -153,14 +153,7 @@ def sweep_main(args) -> int:
 
     name = args.system
     if args.system not in scenarios.SCENARIOS:
-        path = Path(args.system)
-        if path.suffix.lower() not in (".ssp", ".ssd"):
-            raise UsageError(f"unknown scenario '{args.system}' (built-in: "
-                             f"{', '.join(scenarios.SCENARIOS)}) and not an .ssp file")
-        if not path.is_file():
-            raise UsageError(f"{path}: no such file")
-        if args.controller or args.variant:
-            raise UsageError("--controller and --variant apply to the built-in scenarios only")
+        path = system_file(args)
         args.system, name = str(path.resolve()), path.stem
     args.controller = args.controller or "fuzzy"
     fixed = parse_set(args.set)

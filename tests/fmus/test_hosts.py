@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -23,7 +22,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from c_host import compile_c_host
+from c_host import clean_env, compile_c_host
 
 from puma_cosim.study.scenarios import start_angles
 
@@ -63,16 +62,6 @@ def c_host(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def c_calls(tmp_path_factory) -> Path:
     return compile_c_host("fmi2_calls", tmp_path_factory.mktemp("c_calls") / "fmi2_calls")
-
-
-def clean_env() -> dict[str, str]:
-    """The environment minus every hint of Python or of this venv."""
-    drop = {"PYTHONPATH", "PYTHONHOME", "LD_PRELOAD", "LD_LIBRARY_PATH", "VIRTUAL_ENV"}
-    env = {k: v for k, v in os.environ.items() if k not in drop}
-    prefix = os.path.realpath(sys.prefix)
-    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "/usr/bin:/bin").split(os.pathsep)
-                                  if p and not os.path.realpath(p).startswith(prefix))
-    return env
 
 
 def unzip(fmu: Path, dest: Path):

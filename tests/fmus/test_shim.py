@@ -7,7 +7,6 @@ Python hint, must print exactly (``%.17g``) what fmpy computes with the unshimme
 from __future__ import annotations
 
 import ctypes
-import os
 import shutil
 import subprocess
 import sys
@@ -16,7 +15,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from c_host import compile_c_host
+from c_host import clean_env, compile_c_host
 
 from puma_cosim.building.shim import build_facts, compile_shim, install_shim, runtime_module
 
@@ -67,16 +66,6 @@ def unzip(fmu: Path, dest: Path) -> tuple[Path, str, dict[str, tuple[int, str]]]
         z.extractall(dest)
     md = read_model_description(str(dest))
     return dest, md.guid, {v.name: (v.valueReference, v.type) for v in md.modelVariables}
-
-
-def clean_env() -> dict[str, str]:
-    """The environment minus every hint of Python or of this venv."""
-    drop = {"PYTHONPATH", "PYTHONHOME", "LD_PRELOAD", "LD_LIBRARY_PATH", "VIRTUAL_ENV"}
-    env = {k: v for k, v in os.environ.items() if k not in drop}
-    prefix = os.path.realpath(sys.prefix)
-    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "/usr/bin:/bin").split(os.pathsep)
-                                  if p and not os.path.realpath(p).startswith(prefix))
-    return env
 
 
 def run_host(host: Path, unzipped: Path, guid: str, variables, n=N_STEPS, names=OUTPUTS, env=None):

@@ -99,7 +99,7 @@ def test_a_binding_prefix_is_prepended_to_the_parameter_names(status_fmu, tmp_pa
     ssd = tmp_path / "SystemStructure.ssd"
     (tmp_path / "resources").mkdir()
     (tmp_path / "resources" / "StatusFmu.fmu").write_bytes(status_fmu.read_bytes())
-    ssd.write_text(f"""<?xml version="1.0" encoding="UTF-8"?>
+    ssd.write_text("""<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
     xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" name="p" version="1.0">
   <ssd:System name="p">
