@@ -80,9 +80,8 @@ def load_system(args: argparse.Namespace):
         controller = args.controller or "fuzzy"
         variant = scenarios.VARIANTS[args.variant or scenarios.DEFAULT_VARIANT]
         if variant.chatters and controller == "fuzzy":
-            print(f"puma-cosim: warning: the parameter set '{variant.name}' drives the "
-                  f"voltages into a limit cycle ({variant.chatters}); "
-                  "see docs/reproduction.md", file=sys.stderr)
+            warn(f"the parameter set '{variant.name}' drives the voltages into a limit "
+                 f"cycle ({variant.chatters}); see docs/reproduction.md")
         spec = scenarios.scenario(args.system, controller, variant.name)
         return scenarios.system(spec, cached_fmus()), args.system, controller
     path = system_file(args)
@@ -130,7 +129,7 @@ def main(args: argparse.Namespace) -> int:
     out = args.out or default_out(name, controller, args, sim, config)
     with lock_out(out):
         refuse_other_configuration(out, config, args.force)
-        return run_locked(args, sim, out, name, controller, overrides, console, recording)
+        return run_locked(args, sim, out, name, controller, console, recording, config)
 
 
 def recording_options(args, sim) -> dict:
@@ -235,8 +234,8 @@ def clear_previous_results(out: Path) -> None:
             path.unlink(missing_ok=True)
 
 
-def run_locked(args, sim, out: Path, name: str, controller, overrides, console: ConsoleLog,
-               recording: dict) -> int:
+def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
+               recording: dict, config: dict) -> int:
     """Run ``sim`` into ``out`` (locked): initialize (a refusal of the start values is bad
     input, and nothing in ``out`` is touched), then results, summary, figures, the
     closing line."""
@@ -252,7 +251,6 @@ def run_locked(args, sim, out: Path, name: str, controller, overrides, console: 
     path = out / recording["file"]
     sim.observers += (Recorder(path, recording["variables"], interval=interval), tracking,
                       envelope, Progress(sim.n_steps, name, sim.stop), stop_on_signal)
-    config = configuration(args, name, controller, sim, overrides, recording)
     variant = config["variant"]
     started = time.perf_counter()
     failure = None                    # a RecordingError: the disk is full, say
