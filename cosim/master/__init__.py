@@ -16,9 +16,9 @@ Roles, one module each (docs/architecture.md):
 * ``execution``: :class:`Simulation`, the lifecycle, hooks, failure policy, stop requests.
 """
 from puma_cosim.master.execution import (RunResult, RunStatus, Simulation, SimulationError,
-                                    steps_between)
+                                         steps_between)
 from puma_cosim.master.fmi import (FmiCallError, FmiStatus, FmuFileError, FmuFiles, fmi_callbacks,
-                              print_log)
+                                   print_log)
 from puma_cosim.master.hooks import Manipulator, Observer, StepObserver
 from puma_cosim.master.ordering import default_order, order_notes
 from puma_cosim.master.system import Connection, DefaultExperiment, System

@@ -30,7 +30,7 @@ from puma_cosim.errors import CosimError
 from puma_cosim.master import hooks, stepping
 from puma_cosim.master.algorithms import ALGORITHMS, algorithm as make_algorithm, propagation_calls
 from puma_cosim.master.fmi import (KIND_OF, Backend, FmiCallError, FmiStatus, FmuFiles, Instance,
-                              LogCallback, fmi_callbacks, print_log)
+                                   LogCallback, fmi_callbacks, print_log)
 from puma_cosim.master.fmi_rules import TIME_TOLERANCE, State, same_time
 from puma_cosim.master.ordering import default_order, order_notes
 from puma_cosim.master.stepping import Plan

@@ -15,7 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from puma_cosim.components.fuzzy import RuleBase, TSFuzzySystem, default_rules, memberships  # noqa: E402
+from puma_cosim.components.fuzzy import (RuleBase, TSFuzzySystem, default_rules,  # noqa: E402
+                                         memberships)
 
 
 def _surface(fs: TSFuzzySystem, span: float, n: int):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from puma_cosim.components.controllers import (FuzzyController, FuzzyControllerParams, PDController,
-                                    PDControllerParams, find_bad_input)
+                                               PDControllerParams, find_bad_input)
 from puma_cosim.components.kinematics import inverse_kinematics, jacobian, wrist_position
 from puma_cosim.components.params import DHParams
 

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from puma_cosim.components.fuzzy import (DEFAULT_RULES_FILE, Rule, RuleBase, TSFuzzySystem,
-                              check_stability_conditions, default_rules, load_rules,
-                              memberships, paper_table2, save_rules, stability_report)
+                                         check_stability_conditions, default_rules, load_rules,
+                                         memberships, paper_table2, save_rules, stability_report)
 
 CENTRE = {"N": -1.0, "Z": 0.0, "P": 1.0}
 # Table 2 (rows z1, columns z2) as printed; None = centre rule 9 z1 + z2.

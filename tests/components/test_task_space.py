@@ -8,7 +8,7 @@ import pytest
 from puma_cosim.components.kinematics import jacobian, shoulder_radius
 from puma_cosim.components.params import DHParams
 from puma_cosim.components.task_space import (SingularityParams, inverse_map, joint_errors,
-                                   sigma_min_estimate)
+                                              sigma_min_estimate)
 
 DH = DHParams()
 DH_B = DHParams(a2=0.5 * 0.4318, a3=0.8 * 0.0203, d3=1.4 * 0.15005)

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from puma_cosim.components.trajectory import (SCENARIO_A, SCENARIO_B, CircleTrajectoryParams,
-                                   disturbance, pulse_active, reference)
+                                              disturbance, pulse_active, reference)
 
 
 def test_reference_values():

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from puma_cosim.master import (Connection, Manipulator, Observer, RunStatus, Simulation,
-                          SimulationError, StepObserver, System, default_order)
+                               SimulationError, StepObserver, System, default_order)
 from puma_cosim.master import stepping
 from fake_fmu import FakeBackend
 

@@ -4,7 +4,8 @@ import zipfile
 import pytest
 from lxml import etree
 
-from puma_cosim.master.ssp import NS_SSC, NS_SSD, NS_SSV, Connection, DefaultExperiment, SspError, System, read_ssp, write_ssp
+from puma_cosim.master.ssp import (NS_SSC, NS_SSD, NS_SSV, Connection, DefaultExperiment,
+                                   SspError, System, read_ssp, write_ssp)
 
 NS = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
 

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from lxml import etree
 
 from puma_cosim.master import (FmuFileError, FmuFiles, Simulation, SimulationError, default_order,
-                          order_notes)
+                               order_notes)
 from puma_cosim.master.ssp import NS_SSC, NS_SSD, NS_SSV, SSD_NAME, SspError, read_ssp
 from puma_cosim.master.validate import read_model_descriptions, validate
 
