@@ -357,8 +357,7 @@ def source_digest() -> str:
              *(here / "native").rglob("*.[ch]"), FMI_RULES, here / "builder.py",
              here / "shim.py", here / "runtime.py"]
     labelled = sorted((f"{name}/{path.relative_to(root).as_posix()}", path) for path in files
-                      for name, root in roots.items() if path.is_relative_to(root)
-                      and (name != "master" or path == FMI_RULES))
+                      for name, root in roots.items() if path.is_relative_to(root))
     for label, path in labelled:     # the same digest in a checkout and an installed wheel
         digest.update(label.encode())
         digest.update(path.read_bytes())

@@ -135,11 +135,11 @@ def main(args: argparse.Namespace) -> int:
 def recording_options(args, sim) -> dict:
     """The recorder's interval [steps], variables and file, checked (UsageError)."""
     from puma_cosim.master import SimulationError, steps_between
-    from puma_cosim.master.recorders import RECORD_PERIOD, interval_for
+    from puma_cosim.master.recorders import interval_for
     from puma_cosim.master.validate import EXCHANGE_TYPES
 
     if args.output_interval is None:
-        interval = interval_for(sim.step, RECORD_PERIOD)
+        interval = interval_for(sim.step)
         period = interval * sim.step
     else:
         try:

@@ -111,12 +111,6 @@ def sampled_loop(c: dict, A: float, T: float, h: float, delay: bool, ki: float =
     return control.ss(a, b, out, [[0.0]], h)
 
 
-def spectral_radius(loop: control.StateSpace) -> float:
-    """Largest |pole| of the unity-feedback closed loop of ``loop``."""
-    a, b, c = (np.asarray(x) for x in (loop.A, loop.B, loop.C))
-    return float(np.max(np.abs(np.linalg.eigvals(a - b @ c))))
-
-
 def gain_margin(loop: control.StateSpace, k_hi: float = 1e4, tol: float = 1e-3) -> float:
     """Largest factor k >= 1 on the whole loop with the closed loop stable (bisection on
     the spectral radius); 0 if unstable at k = 1, ``k_hi`` if stable up to it."""
