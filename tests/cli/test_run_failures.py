@@ -126,8 +126,8 @@ def test_interrupt_writes_summary_saying_where_the_run_stopped(chain_ssp, tmp_pa
     # the summary says where: the time and step of the last recorded row
     assert summary["time_reached_s"] == data["time"][-1]
     assert summary["steps"] == len(data) - 1
-    assert summary["message"] == (f"interrupted by {name} at t = {float(data['time'][-1])!r} s "
-                                  f"after {len(data) - 1} of 100000000 steps")
+    assert summary["message"] == (f"interrupted by {name} at t = {data['time'][-1]:.12g} s "
+                                  f"after {len(data) - 1} of 100000000 steps")  # 12 digits
     assert not (out / ".lock").exists()
 
 
