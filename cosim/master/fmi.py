@@ -10,8 +10,11 @@ the master's tests give the master in-memory instances instead.
 from __future__ import annotations
 
 import ctypes
+import json
+import os
 import shutil
 import sys
+import zipfile
 from ctypes import byref, c_double, c_int, c_uint
 from enum import IntEnum
 from pathlib import Path
@@ -216,15 +219,36 @@ class Backend(Protocol):
         binaries stay loaded, so their folders stay too)."""
 
 
+def _served_here(fmu) -> str | None:
+    """The folder of the Python an FMU of the project's layer carries, if this process
+    runs its slaves in its own Python instead (the same major.minor, no child asked for):
+    then it need not be extracted (docs/native-hosts.md)."""
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            facts = json.loads(archive.read("resources/native_shim.json"))
+    except (KeyError, OSError, ValueError, zipfile.BadZipFile):
+        return None
+    here = "%d.%d" % sys.version_info[:2]
+    if facts.get("python_version") != here or os.environ.get("PUMA_COSIM_FMU_PROCESS") == "child":
+        return None
+    return facts.get("bundle")
+
+
 def extract_for_here(fmu) -> str:
     """Extract ``fmu`` into a new temporary folder (:func:`puma_cosim.files.temporary_folder`),
-    without other platforms' binaries and the documentation (a third less to write for
-    our FMUs); the folder is removed again if extracting fails."""
-    mine = f"binaries/{fmpy.platform}/"
+    without other platforms' binaries, the documentation (a third less to write for our
+    FMUs) and the Python it carries where this one serves; the folder is removed again if
+    extracting fails."""
+    mine, carried = f"binaries/{fmpy.platform}/", _served_here(fmu)
+
+    def include(name: str) -> bool:
+        if name.startswith("binaries/"):
+            return name.startswith(mine) and not (carried and name.startswith(carried + "/"))
+        return not name.startswith("documentation/")
+
     folder = temporary_folder("pumacosim-fmu")
     try:
-        return extract(str(fmu), unzipdir=str(folder), include=lambda name: name.startswith(mine)
-                       or not (name.startswith("binaries/") or name.startswith("documentation/")))
+        return extract(str(fmu), unzipdir=str(folder), include=include)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise

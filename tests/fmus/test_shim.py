@@ -2,7 +2,8 @@
 load in non-Python hosts, and computes what pythonfmu's own binary computes.
 
 A plain C host (tests/c_host/fmi2_host.c), run with an environment stripped of every
-Python hint, must print exactly (``%.17g``) what fmpy computes with the unshimmed FMU.
+Python hint (and, where this machine allows, with every Python installation hidden), must
+print exactly (``%.17g``) what fmpy computes with the unshimmed FMU.
 """
 from __future__ import annotations
 
@@ -10,18 +11,18 @@ import ctypes
 import shutil
 import subprocess
 import sys
-import textwrap
 import zipfile
 from pathlib import Path
 
 import pytest
-from c_host import clean_env, compile_c_host
+from c_host import can_hide_python, clean_env, compile_c_host, without_python
 
-from puma_cosim.building.shim import build_facts, compile_shim, install_shim, runtime_module
+from puma_cosim.building import bundle
+from puma_cosim.building.shim import compile_shim, install_shim, runtime_module
 
 HERE = Path(__file__).parents[1]
-SCRIPT = HERE / "native_fmus" / "numpy_integrator.py"
-MID = "NumpyIntegrator"
+SCRIPT = HERE / "native_fmus" / "integrator.py"
+MID = "Integrator"
 H, N_STEPS = 0.1, 25
 OUTPUTS = ["x", "y", "n", "host_marker"]
 
@@ -68,10 +69,12 @@ def unzip(fmu: Path, dest: Path) -> tuple[Path, str, dict[str, tuple[int, str]]]
     return dest, md.guid, {v.name: (v.valueReference, v.type) for v in md.modelVariables}
 
 
-def run_host(host: Path, unzipped: Path, guid: str, variables, n=N_STEPS, names=OUTPUTS, env=None):
+def run_host(host: Path, unzipped: Path, guid: str, variables, n=N_STEPS, names=OUTPUTS, env=None,
+             hide_python=False, mid=MID):
     specs = [f"{nm}={variables[nm][0]}" + (":i" if variables[nm][1] == "Integer" else "") for nm in names]
-    return subprocess.run([str(host), str(unzipped), MID, guid, repr(H), str(n), *specs],
-                          capture_output=True, text=True, env=env or clean_env(), cwd=unzipped, timeout=60)
+    argv = [str(host), str(unzipped), mid, guid, repr(H), str(n), *specs]
+    return subprocess.run(without_python(argv) if hide_python else argv, capture_output=True, text=True,
+                          env=env or clean_env(), cwd=unzipped, timeout=60)
 
 
 def fmpy_lines(fmu: Path, dest: Path, n=N_STEPS, names=OUTPUTS) -> list[str]:
@@ -130,12 +133,31 @@ def test_install_shim_keeps_everything_else(shim_fmus):
     plain, shimmed = shim_fmus
     with zipfile.ZipFile(plain) as zp, zipfile.ZipFile(shimmed) as zs:
         p_names, s_names = set(zp.namelist()), set(zs.namelist())
-        binary = f"binaries/linux64/{MID}.so"
+        binary, child = f"binaries/linux64/{MID}.so", f"binaries/linux64/{MID}-slave"
         runtime = f"resources/{runtime_module()}.py"
-        assert s_names == p_names | {runtime, "resources/native_shim.json"}
+        folder = bundle.cached_bundle()[0]
+        carried = {f"{bundle.FOLDER}/{p.relative_to(folder).as_posix()}": p for p in folder.rglob("*")
+                   if p.is_file()}
+        assert s_names == p_names | {runtime, "resources/native_shim.json", child} | set(carried)
         for name in p_names - {binary}:
             assert zp.read(name) == zs.read(name), name
+        for name, path in carried.items():
+            assert zs.read(name) == path.read_bytes(), name
         assert zs.read(binary) != zp.read(binary)       # the layer replaces pythonfmu's binary
+        for name in (binary, child):                    # executable where the unzipper keeps modes
+            assert zs.getinfo(name).external_attr >> 16 == 0o100755
+
+
+def test_every_binary_of_the_fmu_needs_at_most_the_glibc_floor(shim_fmus, tmp_path):
+    from puma_cosim.building.glibc_floor import glibc_needs
+
+    unzipped, _, _ = unzip(shim_fmus[1], tmp_path / "u")
+    floor = tuple(int(x) for x in bundle.cached_bundle()[1]["glibc_floor"].split("."))
+    assert floor <= (2, 28)
+    elf = [p for p in (unzipped / "binaries" / "linux64").rglob("*")
+           if p.is_file() and p.read_bytes()[:4] == b"\x7fELF"]
+    assert len(elf) > 50            # the layer, its child, libpython, the extension modules, libraries
+    assert {p.name: glibc_needs(p) for p in elf if glibc_needs(p) > floor} == {}
 
 
 def test_install_shim_is_idempotent(shim_fmus, tmp_path):
@@ -145,8 +167,7 @@ def test_install_shim_is_idempotent(shim_fmus, tmp_path):
     with zipfile.ZipFile(shim_fmus[1]) as z1, zipfile.ZipFile(again) as z2:
         assert sorted(z1.namelist()) == sorted(z2.namelist())
         for name in z1.namelist():
-            if name != f"binaries/linux64/{MID}.so":
-                assert z1.read(name) == z2.read(name), name
+            assert z1.read(name) == z2.read(name), name
 
 
 def test_fmpy_validate_unchanged(shim_fmus):
@@ -189,8 +210,8 @@ def test_c_host_without_dlclose_exits_cleanly(shim_fmus, tmp_path):
 def test_fallback_without_python_h_matches(shim_fmus, host, tmp_path):
     """-DSHIM_NO_PYTHON_H (build machine without Python headers) gives the same numbers."""
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
-    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, guid, build_facts(), cc="gcc",
-                 extra_args=("-DSHIM_NO_PYTHON_H",))
+    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, guid, bundle.cached_bundle()[1],
+                 cc="gcc", extra_args=("-DSHIM_NO_PYTHON_H",))
     proc = run_host(host, unzipped, guid, variables, n=5)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines() == fmpy_lines(shim_fmus[0], tmp_path / "ref", n=5)
@@ -245,24 +266,6 @@ def test_set_and_reset_as_pythonfmu(shim_fmus, tmp_path):
     assert _set_step_reset_trace(shim_fmus[1], tmp_path / "s") == _set_step_reset_trace(shim_fmus[0], tmp_path / "p")
 
 
-def test_python_host_gets_missing_build_site_dir_appended(shim_fmus, tmp_path):
-    """Host rule: build-time site dirs missing from the host's sys.path are appended at the end."""
-    site_dir = build_facts()["site_dirs"][0]
-    code = textwrap.dedent(f"""
-        import sys
-        from fmpy import simulate_fmu
-        # import everything fmpy needs first, then hide the build environment's site dir
-        simulate_fmu({str(shim_fmus[0])!r}, stop_time=0.1, output_interval=0.1, fmi_type="CoSimulation")
-        sys.path[:] = [p for p in sys.path if p != {site_dir!r}]
-        simulate_fmu({str(shim_fmus[1])!r}, stop_time=0.3, output_interval=0.1, fmi_type="CoSimulation")
-        print(sys.path[-1] == {site_dir!r}, sys.path.count({site_dir!r}))
-    """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                          cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["True", "1"]
-
-
 def test_libcosimpy_runs_shimmed_fmu(shim_fmus, tmp_path):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
@@ -285,39 +288,40 @@ def test_libcosimpy_runs_shimmed_fmu(shim_fmus, tmp_path):
     assert x == pytest.approx(float(ref[1]), rel=1e-12) and y == pytest.approx(float(ref[2]), rel=1e-12)
 
 
-def _broken_copy(shim_fmus, tmp_path, **facts_override) -> tuple[Path, str, dict]:
+def test_c_host_without_any_python_matches_fmpy(shim_fmus, host, tmp_path):
+    """Every Python installation hidden: the FMU's own Python computes the same bits."""
+    if not can_hide_python():
+        pytest.skip("hiding the Python installations needs root and unshare (a mount namespace)")
+    plain, shimmed = shim_fmus
+    unzipped, guid, variables = unzip(shimmed, tmp_path / "u")
+    hidden = subprocess.run(without_python(["sh", "-c", f"test -e {sys.base_prefix}/bin || echo hidden"]),
+                            capture_output=True, text=True)
+    assert hidden.stdout.strip() == "hidden"
+    proc = run_host(host, unzipped, guid, variables, hide_python=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == fmpy_lines(plain, tmp_path / "ref")
+
+
+def test_missing_bundled_python_is_reported(shim_fmus, host, tmp_path):
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
-    facts = {**build_facts(), **facts_override}
-    compile_shim(unzipped / "binaries" / "linux64" / f"{MID}.so", MID, guid, facts, cc="gcc")
-    return unzipped, guid, variables
-
-
-def test_wrong_libpython_path_is_reported(shim_fmus, host, tmp_path):
-    bogus = "/nonexistent/python/lib/libpython3.11.so.1.0"
-    unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, libpython=bogus)
+    libpython = unzipped / bundle.FOLDER / "lib" / bundle.cached_bundle()[1]["libpython"]
+    libpython.unlink()
     proc = run_host(host, unzipped, guid, variables, n=1)
     assert proc.returncode == 3  # fmi2Instantiate returned NULL
-    err = proc.stderr
-    assert "[Error][logStatusError] instance: cannot load libpython" in err
-    assert bogus in err and f"built against Python {sys.version_info.major}.{sys.version_info.minor}" in err
-    assert sys.base_prefix in err
+    assert "[Error][logStatusError] instance: cannot load the bundled libpython" in proc.stderr
+    assert str(libpython) in proc.stderr and f"carries Python {bundle.VERSION}" in proc.stderr
 
 
-def test_version_mismatch_is_reported(shim_fmus, host, tmp_path):
-    unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, python_version="3.99")
-    proc = run_host(host, unzipped, guid, variables, n=1)
+def test_slave_outside_the_stdlib_is_reported_in_a_c_host(host, tmp_path):
+    """A slave that imports numpy: the FMU carries the stdlib only; the host is told."""
+    from pythonfmu.builder import FmuBuilder
+
+    fmu = FmuBuilder.build_FMU(HERE / "native_fmus" / "numpy_user.py", dest=tmp_path)
+    install_shim(fmu, cc="gcc")
+    unzipped, guid, variables = unzip(fmu, tmp_path / "u")
+    proc = run_host(host, unzipped, guid, variables, n=1, names=["x"], mid="NumpyUser")
     assert proc.returncode == 3
-    assert "[Error][logStatusError]" in proc.stderr and "Python version mismatch" in proc.stderr
-    assert "built against Python 3.99" in proc.stderr
-
-
-def test_missing_site_dir_is_reported(shim_fmus, host, tmp_path):
-    bogus = str(tmp_path / "no" / "site-packages")
-    unzipped, guid, variables = _broken_copy(shim_fmus, tmp_path, site_dirs=[bogus])
-    proc = run_host(host, unzipped, guid, variables, n=1)
-    assert proc.returncode == 3  # the slave cannot import numpy
-    assert "[Warning][logStatusWarning]" in proc.stderr and bogus in proc.stderr
-    assert "No module named 'numpy'" in proc.stderr
+    assert "could not be made" in proc.stderr and "No module named 'numpy'" in proc.stderr
 
 
 def test_missing_runtime_is_reported(shim_fmus, host, tmp_path):

@@ -183,7 +183,7 @@ static int remember_state(shim_instance *s, fmi2FMUstate st, double time, int ti
 
 static void forget_state(shim_instance *s, saved_state *rec)
 {
-    slave_free_state(rec->state);
+    s->ops->free_state(s, rec->state);
     *rec = s->states[--s->nstates];
 }
 
@@ -247,7 +247,6 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
                                           fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     char err[4096] = "";
-    int warned = 0;
     if (!functions || !functions->logger || !instanceName || !fmuResourceLocation) {
         report(functions, instanceName, fmi2Error, "logStatusError",
                "fmi2Instantiate refused: instanceName, fmuResourceLocation and the logger callback must not "
@@ -265,14 +264,11 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         report(functions, instanceName, fmi2Error, "logStatusError", err);
         return NULL;
     }
-    if (python_start(err, sizeof err, &warned) != 0) {
+    int place = python_start(shim_binaries(), err, sizeof err);
+    if (place == RUN_FAILED) {
         report(functions, instanceName, fmi2Error, "logStatusError", err);
         return NULL;
     }
-    if (warned)
-        report(functions, instanceName, fmi2Warning, "logStatusWarning",
-               "not every site dir of the build environment is usable on this machine: " SHIM_PY_SITE_DIRS
-               "; imports of the FMU's packages may fail");
     shim_instance *s = calloc(1, sizeof *s);
     if (s) {
         s->name = strdup(instanceName);
@@ -288,12 +284,13 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         return NULL;
     }
     s->magic = SHIM_MAGIC;
+    s->ops = place == RUN_IN_CHILD ? &child_slave : &local_slave;
     s->visible = visible != 0;
     s->logger = functions->logger;
     s->env = functions->componentEnvironment;
     s->mode = S_INSTANTIATED;
     remember_logging(s, loggingOn, 0, NULL);
-    if (slave_new(s, err, sizeof err) != 0) {
+    if (s->ops->create(s, err, sizeof err) != 0) {
         char msg[4600];
         snprintf(msg, sizeof msg, "fmi2Instantiate: the Python slave of " SHIM_MODEL_ID " could not be made "
                  "from '%s': %s", s->resources, err);
@@ -318,7 +315,7 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c)
         return;
     }
     while (s->nstates) forget_state(s, &s->states[s->nstates - 1]);
-    slave_release(s);
+    s->ops->release(s);
     s->magic = 0;
     remember_logging(s, 0, 0, NULL);
     free(s->states);
@@ -343,7 +340,7 @@ FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, 
     if (stopDef && !(t1 >= t0))
         return refuse(s, "fmi2SetupExperiment", "stopTime = %.17g is before startTime = %.17g", t1, t0);
     fmi2Status st = answered(s, "fmi2SetupExperiment",
-                             slave_setup(s, t0, stopDef, t1, tolDef, tol, why, sizeof why), why);
+                             s->ops->setup(s, t0, stopDef, t1, tolDef, tol, why, sizeof why), why);
     if (st <= fmi2Warning) {
         s->time = t0;
         s->time_known = 1;
@@ -355,7 +352,7 @@ FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     INSTANCE(fmi2EnterInitializationMode);
     fmi2Status st = answered(s, "fmi2EnterInitializationMode",
-                             slave_lifecycle(s, M_ENTER, why, sizeof why), why);
+                             s->ops->lifecycle(s, M_ENTER, why, sizeof why), why);
     if (st <= fmi2Warning) {
         s->mode = S_INITIALIZATION;
         if (!s->time_known) { /* fmi2SetupExperiment skipped: start at 0 */
@@ -369,7 +366,7 @@ FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     INSTANCE(fmi2ExitInitializationMode);
-    fmi2Status st = answered(s, "fmi2ExitInitializationMode", slave_lifecycle(s, M_EXIT, why, sizeof why), why);
+    fmi2Status st = answered(s, "fmi2ExitInitializationMode", s->ops->lifecycle(s, M_EXIT, why, sizeof why), why);
     if (st <= fmi2Warning) s->mode = S_INITIALIZED;
     return st;
 }
@@ -382,7 +379,7 @@ FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
     char why[2048] = "";
     fmi2Status refused_;
     if (check_state(s, "fmi2Terminate", ALLOWED_fmi2Terminate, &refused_)) return refused_;
-    fmi2Status st = answered(s, "fmi2Terminate", slave_lifecycle(s, M_TERMINATE, why, sizeof why), why);
+    fmi2Status st = answered(s, "fmi2Terminate", s->ops->lifecycle(s, M_TERMINATE, why, sizeof why), why);
     if (st <= fmi2Warning) s->mode = S_TERMINATED;
     return st;
 }
@@ -390,7 +387,7 @@ FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
 FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
 {
     INSTANCE(fmi2Reset);
-    if (slave_new(s, why, sizeof why) != 0) /* a new slave object, as pythonfmu makes */
+    if (s->ops->create(s, why, sizeof why) != 0) /* a new slave object, as pythonfmu makes */
         return answered(s, "fmi2Reset", fmi2Fatal, why);
     while (s->nstates) forget_state(s, &s->states[s->nstates - 1]);
     s->mode = S_INSTANTIATED;
@@ -424,7 +421,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
     if (!isfinite(t) || (s->time_known && fabs(t - s->time) > FMI_TIME_TOLERANCE * fmax(1.0, fabs(s->time))))
         return refuse(s, f, "communication point t = %.17g differs from the FMU's own time %.17g (h = %.17g)",
                       t, s->time, h);
-    fmi2Status st = slave_do_step(s, t, h, why, sizeof why);
+    fmi2Status st = s->ops->do_step(s, t, h, why, sizeof why);
     if (st == fmi2Fatal) {
         char call[128];
         snprintf(call, sizeof call, "fmi2DoStep(t = %.17g, h = %.17g)", t, h);
@@ -444,7 +441,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
         INSTANCE(name);                                                                             \
         if (n == 0) return fmi2OK;                                                                  \
         if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);       \
-        return answered(s, #name, slave_get(s, method, vr, n, v, why, sizeof why), why);            \
+        return answered(s, #name, s->ops->get(s, method, vr, n, v, why, sizeof why), why);            \
     }
 #define SET_FN(name, type, method)                                                                        \
     FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, const type v[]) \
@@ -452,7 +449,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
         INSTANCE(name);                                                                                   \
         if (n == 0) return fmi2OK;                                                                        \
         if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);             \
-        return answered(s, #name, slave_set(s, method, vr, n, v, why, sizeof why), why);                  \
+        return answered(s, #name, s->ops->set(s, method, vr, n, v, why, sizeof why), why);                  \
     }
 GET_FN(fmi2GetReal, fmi2Real, M_GET_REAL)
 GET_FN(fmi2GetInteger, fmi2Integer, M_GET_INTEGER)
@@ -474,7 +471,7 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     INSTANCE(fmi2GetFMUstate);
     if (!state) return refuse(s, "fmi2GetFMUstate", "FMUstate = NULL");
     fmi2FMUstate fresh = NULL;
-    fmi2Status st = answered(s, "fmi2GetFMUstate", slave_get_state(s, &fresh, why, sizeof why), why);
+    fmi2Status st = answered(s, "fmi2GetFMUstate", s->ops->get_state(s, &fresh, why, sizeof why), why);
     if (st > fmi2Warning) return st;
     replace_state(s, state, fresh, s->time, s->time_known, s->mode);
     return st;
@@ -486,7 +483,7 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
     saved_state *rec = find_state(s, state);
     if (!rec) return refuse(s, "fmi2SetFMUstate", UNKNOWN_STATE, state);
     saved_state saved = *rec;
-    fmi2Status st = answered(s, "fmi2SetFMUstate", slave_set_state(s, state, why, sizeof why), why);
+    fmi2Status st = answered(s, "fmi2SetFMUstate", s->ops->set_state(s, state, why, sizeof why), why);
     if (st <= fmi2Warning) {
         s->mode = saved.mode;
         s->time = saved.time;
@@ -514,7 +511,7 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate 
     char *data = NULL;
     size_t n = 0;
     fmi2Status st = answered(s, "fmi2SerializedFMUstateSize",
-                             slave_state_bytes(s, state, &data, &n, why, sizeof why), why);
+                             s->ops->state_bytes(s, state, &data, &n, why, sizeof why), why);
     free(data);
     if (st <= fmi2Warning) *size = n + STATE_HEADER_SIZE;
     return st;
@@ -528,7 +525,7 @@ FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state
     char *data = NULL;
     size_t n = 0;
     fmi2Status st = answered(s, "fmi2SerializeFMUstate",
-                             slave_state_bytes(s, state, &data, &n, why, sizeof why), why);
+                             s->ops->state_bytes(s, state, &data, &n, why, sizeof why), why);
     if (st > fmi2Warning) return st;
     if (!bytes || size != n + STATE_HEADER_SIZE) {
         free(data);
@@ -566,7 +563,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b
     } /* else: bytes of another FMI layer; the time comes with the next fmi2DoStep */
     fmi2FMUstate fresh = NULL;
     fmi2Status st = answered(s, "fmi2DeSerializeFMUstate",
-                             slave_state_from_bytes(s, bytes + skip, size - skip, &fresh, why, sizeof why), why);
+                             s->ops->state_from_bytes(s, bytes + skip, size - skip, &fresh, why, sizeof why), why);
     if (st > fmi2Warning) return st;
     replace_state(s, state, fresh, time, known, mode);
     return st;

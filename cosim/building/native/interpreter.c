@@ -1,18 +1,22 @@
 /*
- * interpreter.c -- find, load and start the Python the FMU was built with.
+ * interpreter.c -- where this process runs slaves, and the Python the FMU carries.
  *
- * At the first fmi2Instantiate of the process:
- *   1. the Python C API in the process (dlsym(RTLD_DEFAULT, "Py_IsInitialized")): a
- *      Python host's; if absent the libpython the FMU was built against is dlopened
- *      (RTLD_NOW | RTLD_GLOBAL);
- *   2. its major.minor must be the build's (a pure-Python slave could run on another
- *      version, but its bytecode and the recorded stdlib could not);
- *   3. without a running interpreter one is started (PyConfig, isolated: prefix = the
- *      build environment, base prefix = its base, module search path = the recorded
- *      stdlib, no signal handlers), the build environment's site dirs are added with
- *      site.addsitedir (.pth files honoured) and the GIL released; it is never
- *      finalised. In a Python host its configuration is left alone: only recorded site
- *      dirs missing from sys.path are appended (the host's packages win).
+ * At the first fmi2Instantiate of the process (once, for every FMU of the process that
+ * uses this layer):
+ *   1. a Python in the process (dlsym(RTLD_DEFAULT, "Py_IsInitialized")): the host's.
+ *      Of the FMU's major.minor it runs the slaves in this process (the host's
+ *      configuration is left alone; the slave's resources come first on sys.path); of
+ *      another version the slaves run in child processes (child_client.c), each with
+ *      the bundled Python: its bytecode and the bundle's stdlib could not run here;
+ *   2. no Python: the bundle (binaries/linux64/python/, cosim/building/bundle.py) is
+ *      loaded here: glibc's pre-2.34 libraries (libpthread, libdl, libutil, librt: on an
+ *      older glibc the bundle's unversioned references are defined there), the bundle's
+ *      libraries (the glibc polyfill first, RTLD_GLOBAL; the extension modules'
+ *      dependencies, RTLD_LOCAL, found by soname), then libpython (RTLD_NOW |
+ *      RTLD_GLOBAL); an isolated interpreter is started (PyConfig: home = the bundle,
+ *      module search path = its stdlib zip and lib-dynload, no site, no signal
+ *      handlers), the GIL released; it is never finalised.
+ * $PUMA_COSIM_FMU_PROCESS=child runs every slave in a child process, =in-process never.
  */
 #ifndef SHIM_NO_PYTHON_H
 #define PY_SSIZE_T_CLEAN
@@ -23,6 +27,8 @@
 #define _GNU_SOURCE
 #endif
 #include <dlfcn.h>
+#include <gnu/libc-version.h>
+#include <limits.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -31,29 +37,15 @@
 
 #include "shim.h"
 
-#define BUILT_AGAINST                                                                              \
-    "this FMU (" SHIM_MODEL_ID ") was built against Python " SHIM_PY_VERSION " at prefix " SHIM_PY_HOME \
-    " (libpython " SHIM_LIBPYTHON ", build environment " SHIM_BUILD_PREFIX ")"
+#define CARRIES "this FMU (" SHIM_MODEL_ID ") carries Python " SHIM_PY_VERSION " for glibc >= " SHIM_GLIBC_FLOOR
 
-typedef int (*fn_RunString)(const char *, void *);
-
-static int run_python(const char *code)
+static void bundle_path(char *out, size_t len, const char *binaries, const char *rel)
 {
-    fn_RunString run = (fn_RunString)py_symbol("PyRun_SimpleStringFlags");
-    return run ? run(code, NULL) : -1;
+    snprintf(out, len, "%s/python/%s", binaries, rel);
 }
 
-/* Own interpreter: site.addsitedir every recorded dir that exists, then fail (a
- * warning) if one is missing.  Binds no name in __main__. */
-static const char own_site_code[] =
-    "(lambda site, os, D: ([site.addsitedir(d) for d in D if os.path.isdir(d)], [os.stat(d) for d in D]))"
-    "(__import__('site'), __import__('os'), " SHIM_PY_SITE_DIRS ")\n";
-static const char host_site_code[] =
-    "(lambda sys: [sys.path.append(d) for d in " SHIM_PY_SITE_DIRS " if d not in sys.path])"
-    "(__import__('sys'))\n";
-
 #ifndef SHIM_NO_PYTHON_H
-static int init_interpreter(char *err, size_t errlen)
+static int init_interpreter(const char *binaries, char *err, size_t errlen)
 {
     typedef void (*fn_PreInit)(PyPreConfig *);
     typedef PyStatus (*fn_PreInitialize)(const PyPreConfig *);
@@ -78,7 +70,7 @@ static int init_interpreter(char *err, size_t errlen)
     fn_Exception is_exc = (fn_Exception)py_symbol("PyStatus_Exception");
     if (!preinit_isolated || !preinitialize || !config_isolated || !set_bytes || !append || !decode ||
         !raw_free || !init_from_config || !clear || !is_exc) {
-        snprintf(err, errlen, "the Python in this process lacks the PyConfig API; %s", BUILT_AGAINST);
+        snprintf(err, errlen, "the Python in this process lacks the PyConfig API; %s", CARRIES);
         return -1;
     }
 
@@ -89,43 +81,30 @@ static int init_interpreter(char *err, size_t errlen)
     st = preinitialize(&pre);
     if (is_exc(st)) goto fail;
 
+    char home[PATH_MAX + 64], paths[2][PATH_MAX + 64];
+    bundle_path(home, sizeof home, binaries, "");
+    home[strlen(home) - 1] = '\0'; /* no trailing '/' */
+    bundle_path(paths[0], sizeof paths[0], binaries, "lib/" SHIM_PY_ZIP);
+    bundle_path(paths[1], sizeof paths[1], binaries, "lib/" SHIM_PY_DYNLOAD);
+
     PyConfig config;
     config_isolated(&config);
     config.install_signal_handlers = 0; /* leave SIGINT & co. to the host */
-    config.site_import = 0;             /* site dirs added below, as recorded */
+    config.site_import = 0;             /* the slave needs the stdlib and its resources only */
     config.user_site_directory = 0;
-    /* As in the build environment: sys.prefix = its prefix (a venv), base = home. */
-    wchar_t **fields[] = {&config.base_prefix, &config.base_exec_prefix, &config.prefix,
+    config.module_search_paths_set = 1;
+    wchar_t **fields[] = {&config.home, &config.base_prefix, &config.base_exec_prefix, &config.prefix,
                           &config.exec_prefix};
-    const char *values[] = {SHIM_PY_HOME, SHIM_PY_HOME, SHIM_BUILD_PREFIX, SHIM_BUILD_PREFIX};
     for (size_t i = 0; i < sizeof fields / sizeof fields[0]; i++) {
-        st = set_bytes(&config, fields[i], values[i]);
+        st = set_bytes(&config, fields[i], home);
         if (is_exc(st)) goto fail_clear;
     }
-    if (!SHIM_PY_STDLIB[0]) { /* no recorded stdlib dirs: let Python derive them from home */
-        st = set_bytes(&config, &config.home, SHIM_PY_HOME);
+    for (size_t i = 0; i < 2; i++) {
+        wchar_t *w = decode(paths[i], NULL);
+        if (!w) continue;
+        st = append(&config.module_search_paths, w);
+        raw_free(w);
         if (is_exc(st)) goto fail_clear;
-    }
-    if (SHIM_PY_EXECUTABLE[0]) {
-        st = set_bytes(&config, &config.program_name, SHIM_PY_EXECUTABLE);
-        if (is_exc(st)) goto fail_clear;
-        st = set_bytes(&config, &config.executable, SHIM_PY_EXECUTABLE);
-        if (is_exc(st)) goto fail_clear;
-    }
-    if (SHIM_PY_STDLIB[0]) {
-        char *paths = strdup(SHIM_PY_STDLIB), *save = NULL;
-        config.module_search_paths_set = 1;
-        for (char *p = strtok_r(paths, ":", &save); p; p = strtok_r(NULL, ":", &save)) {
-            wchar_t *w = decode(p, NULL);
-            if (!w) continue;
-            st = append(&config.module_search_paths, w);
-            raw_free(w);
-            if (is_exc(st)) {
-                free(paths);
-                goto fail_clear;
-            }
-        }
-        free(paths);
     }
     st = init_from_config(&config);
     clear(&config);
@@ -136,27 +115,29 @@ fail_clear:
     clear(&config);
 fail:
     snprintf(err, errlen, "Python initialisation failed in %s: %s; %s", st.func ? st.func : "?",
-             st.err_msg ? st.err_msg : "?", BUILT_AGAINST);
+             st.err_msg ? st.err_msg : "?", CARRIES);
     return -1;
 }
 #else
-/* Fallback without Python.h: PYTHONHOME during Py_InitializeEx(0) only. */
-static int init_interpreter(char *err, size_t errlen)
+/* Fallback without Python.h: PYTHONHOME and PYTHONPATH during Py_InitializeEx(0) only. */
+static int init_interpreter(const char *binaries, char *err, size_t errlen)
 {
     typedef void (*fn_InitEx)(int);
     fn_InitEx init_ex = (fn_InitEx)py_symbol("Py_InitializeEx");
     static const char *vars[] = {"PYTHONHOME", "PYTHONPATH", "PYTHONNOUSERSITE", "PYTHONSTARTUP"};
-    char *saved[4];
+    char *saved[4], home[PATH_MAX + 64], path[2 * PATH_MAX + 128];
     if (!init_ex) {
-        snprintf(err, errlen, "Py_InitializeEx not found; %s", BUILT_AGAINST);
+        snprintf(err, errlen, "Py_InitializeEx not found; %s", CARRIES);
         return -1;
     }
+    bundle_path(home, sizeof home, binaries, "");
+    snprintf(path, sizeof path, "%slib/" SHIM_PY_ZIP ":%slib/" SHIM_PY_DYNLOAD, home, home);
     for (int i = 0; i < 4; i++) {
         const char *v = getenv(vars[i]);
         saved[i] = v ? strdup(v) : NULL;
     }
-    setenv("PYTHONHOME", SHIM_PY_HOME, 1);
-    unsetenv("PYTHONPATH");
+    setenv("PYTHONHOME", home, 1);
+    setenv("PYTHONPATH", path, 1);
     setenv("PYTHONNOUSERSITE", "1", 1);
     unsetenv("PYTHONSTARTUP");
     init_ex(0); /* 0: no signal handlers */
@@ -165,7 +146,7 @@ static int init_interpreter(char *err, size_t errlen)
         free(saved[i]);
     }
     if (!py.IsInitialized()) {
-        snprintf(err, errlen, "Python initialisation failed; %s", BUILT_AGAINST);
+        snprintf(err, errlen, "Python initialisation failed; %s", CARRIES);
         return -1;
     }
     return 0;
@@ -179,48 +160,110 @@ static int version_matches(const char *v)
     return v && strncmp(v, SHIM_PY_VERSION, n) == 0 && (v[n] < '0' || v[n] > '9');
 }
 
-static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
-static int started; /* set (release) once Python is usable */
-
-int python_start(char *err, size_t errlen, int *warned)
+/* "X.Y" >= SHIM_GLIBC_FLOOR */
+static int glibc_suffices(const char *running)
 {
-    int rc = -1;
-    if (__atomic_load_n(&started, __ATOMIC_ACQUIRE)) return 0;
-    pthread_mutex_lock(&start_lock);
-    if (started) {
-        rc = 0;
-        goto out;
+    int a = 0, b = 0, fa = 0, fb = 0;
+    sscanf(running, "%d.%d", &a, &b);
+    sscanf(SHIM_GLIBC_FLOOR, "%d.%d", &fa, &fb);
+    return a > fa || (a == fa && b >= fb);
+}
+
+int python_start_bundled(const char *binaries, char *err, size_t errlen)
+{
+    static const char *const glibc_parts[] = {"libpthread.so.0", "libdl.so.2", "libutil.so.1", "librt.so.1"};
+    char path[PATH_MAX + 64], list[] = SHIM_PRELOAD, *save = NULL;
+    const char *libc = gnu_get_libc_version();
+    if (!glibc_suffices(libc)) {
+        snprintf(err, errlen, "this machine has glibc %s; %s", libc, CARRIES);
+        return -1;
     }
-    if (!py_symbol("Py_IsInitialized") && !dlopen(SHIM_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL)) {
+    for (size_t i = 0; i < sizeof glibc_parts / sizeof *glibc_parts; i++)
+        dlopen(glibc_parts[i], RTLD_NOW | RTLD_GLOBAL); /* stubs since glibc 2.34 */
+    for (char *name = strtok_r(list, ":", &save); name; name = strtok_r(NULL, ":", &save)) {
+        bundle_path(path, sizeof path, binaries, "lib/");
+        strncat(path, name, sizeof path - strlen(path) - 1);
+        int global = strcmp(name, SHIM_GLIBC_COMPAT) == 0;
+        if (!dlopen(path, RTLD_NOW | (global ? RTLD_GLOBAL : RTLD_LOCAL))) {
+            const char *why = dlerror();
+            snprintf(err, errlen, "cannot load the bundled library '%s' (%s); %s", path, why ? why : "?", CARRIES);
+            return -1;
+        }
+    }
+    bundle_path(path, sizeof path, binaries, "lib/" SHIM_LIBPYTHON);
+    if (!dlopen(path, RTLD_NOW | RTLD_GLOBAL)) {
         const char *why = dlerror();
-        snprintf(err, errlen, "cannot load libpython '%s' (%s); %s. Install Python " SHIM_PY_VERSION
-                 " at that prefix (with the build environment's packages) or rebuild the FMU here.",
-                 SHIM_LIBPYTHON, why ? why : "?", BUILT_AGAINST);
-        goto out;
+        snprintf(err, errlen, "cannot load the bundled libpython '%s' (%s); %s", path, why ? why : "?", CARRIES);
+        return -1;
     }
     if (python_api_resolve() != 0) {
-        snprintf(err, errlen, "the Python C API is not complete in this process after loading '%s'; %s",
-                 SHIM_LIBPYTHON, BUILT_AGAINST);
-        goto out;
+        snprintf(err, errlen, "the Python C API is not complete after loading '%s'; %s", path, CARRIES);
+        return -1;
+    }
+    if (init_interpreter(binaries, err, errlen) != 0) return -1;
+    py.SaveThread(); /* release the GIL: every call takes it with PyGILState_Ensure */
+    return 0;
+}
+
+static char binaries_folder[PATH_MAX];
+
+static void find_binaries(void)
+{
+    Dl_info info;
+    if (dladdr((void *)find_binaries, &info) && info.dli_fname && realpath(info.dli_fname, binaries_folder)) {
+        char *slash = strrchr(binaries_folder, '/');
+        if (slash) *slash = '\0';
+    }
+}
+
+const char *shim_binaries(void)
+{
+    static pthread_once_t once = PTHREAD_ONCE_INIT;
+    pthread_once(&once, find_binaries);
+    return binaries_folder;
+}
+
+static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
+static int place = RUN_FAILED, decided; /* decided: set (release) once `place` is final */
+
+static int decide(const char *binaries, char *err, size_t errlen)
+{
+    const char *wish = getenv("PUMA_COSIM_FMU_PROCESS");
+    int child = wish && strcmp(wish, "child") == 0, in_process = wish && strcmp(wish, "in-process") == 0;
+    if (wish && *wish && !child && !in_process && strcmp(wish, "auto") != 0) {
+        snprintf(err, errlen, "PUMA_COSIM_FMU_PROCESS is '%.40s': use auto, child or in-process", wish);
+        return RUN_FAILED;
+    }
+    if (!py_symbol("Py_IsInitialized")) { /* no Python here: the bundle's */
+        if (child) return RUN_IN_CHILD;
+        return python_start_bundled(binaries, err, errlen) == 0 ? RUN_IN_PROCESS : RUN_FAILED;
+    }
+    if (python_api_resolve() != 0) {
+        snprintf(err, errlen, "the Python C API in this process is not complete; %s", CARRIES);
+        return RUN_FAILED;
     }
     const char *version = py.GetVersion();
-    if (!version_matches(version)) {
-        snprintf(err, errlen, "Python version mismatch: the process has Python %.20s; %s",
-                 version ? version : "?", BUILT_AGAINST);
-        goto out;
+    if (child || !version_matches(version)) {
+        if (!in_process) return RUN_IN_CHILD;
+        snprintf(err, errlen, "Python version mismatch: the process has Python %.20s and "
+                 "PUMA_COSIM_FMU_PROCESS=in-process; %s", version ? version : "?", CARRIES);
+        return RUN_FAILED;
     }
-    if (!py.IsInitialized()) {
-        if (init_interpreter(err, errlen) != 0) goto out;
-        if (run_python(own_site_code) != 0) *warned = 1;
-        py.SaveThread(); /* release the GIL: every call takes it with PyGILState_Ensure */
-    } else {
-        int g = py.GILEnsure();
-        if (run_python(host_site_code) != 0) *warned = 1;
-        py.GILRelease(g);
+    if (!py.IsInitialized()) {           /* a libpython of this version, not started */
+        if (init_interpreter(binaries, err, errlen) != 0) return RUN_FAILED;
+        py.SaveThread();
     }
-    __atomic_store_n(&started, 1, __ATOMIC_RELEASE);
-    rc = 0;
-out:
+    return RUN_IN_PROCESS;
+}
+
+int python_start(const char *binaries, char *err, size_t errlen)
+{
+    if (__atomic_load_n(&decided, __ATOMIC_ACQUIRE)) return place;
+    pthread_mutex_lock(&start_lock);
+    if (!decided) {
+        place = decide(binaries, err, errlen);
+        if (place != RUN_FAILED) __atomic_store_n(&decided, 1, __ATOMIC_RELEASE);
+    }
     pthread_mutex_unlock(&start_lock);
-    return rc;
+    return place;
 }

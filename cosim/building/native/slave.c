@@ -30,7 +30,7 @@ static void drop(PyObj **p)
     *p = NULL;
 }
 
-static int category_enabled(const shim_instance *s, const char *category)
+int slave_category_enabled(const shim_instance *s, const char *category)
 {
     if (!s->log_on) return 0;
     if (s->ncategories == 0) return 1;
@@ -51,7 +51,7 @@ static void forward_log(shim_instance *s)
         fmi2Status status = (fmi2Status)py.LongAsLong(py.TupleGetItem(m, 0));
         const char *category = py.UnicodeAsUTF8(py.TupleGetItem(m, 1));
         const char *text = py.UnicodeAsUTF8(py.TupleGetItem(m, 2));
-        if (category && text && (status >= fmi2Warning || category_enabled(s, category)))
+        if (category && text && (status >= fmi2Warning || slave_category_enabled(s, category)))
             shim_emit(s, status, *category ? category : NULL, text);
     }
     if (messages) py.DecRef(messages);
@@ -108,7 +108,7 @@ static int slots_take(shim_instance *s, PyObj *table)
     return py.ErrOccurred() ? -1 : 0;
 }
 
-void slave_release(shim_instance *s)
+static void slave_release(shim_instance *s)
 {
     if (!s->slave) return;
     int g = py.GILEnsure();
@@ -121,7 +121,7 @@ void slave_release(shim_instance *s)
     py.GILRelease(g);
 }
 
-int slave_new(shim_instance *s, char *why, size_t whylen)
+static int slave_new(shim_instance *s, char *why, size_t whylen)
 {
     slave_release(s);
     int g = py.GILEnsure(), rc = -1;
@@ -160,7 +160,7 @@ out:
     return rc;
 }
 
-fmi2Status slave_setup(shim_instance *s, double start, int stop_defined, double stop,
+static fmi2Status slave_setup(shim_instance *s, double start, int stop_defined, double stop,
                        int tol_defined, double tol, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
@@ -176,7 +176,7 @@ fmi2Status slave_setup(shim_instance *s, double start, int stop_defined, double 
     return st;
 }
 
-fmi2Status slave_lifecycle(shim_instance *s, enum slave_method m, char *why, size_t whylen)
+static fmi2Status slave_lifecycle(shim_instance *s, enum slave_method m, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
     fmi2Status st = outcome(s, py.CallObject(s->methods[m], NULL), why, whylen);
@@ -184,7 +184,7 @@ fmi2Status slave_lifecycle(shim_instance *s, enum slave_method m, char *why, siz
     return st;
 }
 
-fmi2Status slave_do_step(shim_instance *s, double t, double h, char *why, size_t whylen)
+static fmi2Status slave_do_step(shim_instance *s, double t, double h, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
     PyObj *pt = py.FloatFromDouble(t), *ph = py.FloatFromDouble(h);
@@ -218,7 +218,7 @@ static PyObj *vr_list(const fmi2ValueReference vr[], size_t n)
     return list;
 }
 
-fmi2Status slave_get(shim_instance *s, enum slave_method m, const fmi2ValueReference vr[],
+static fmi2Status slave_get(shim_instance *s, enum slave_method m, const fmi2ValueReference vr[],
                      size_t n, void *out, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
@@ -261,7 +261,7 @@ fmi2Status slave_get(shim_instance *s, enum slave_method m, const fmi2ValueRefer
     return st;
 }
 
-fmi2Status slave_set(shim_instance *s, enum slave_method m, const fmi2ValueReference vr[],
+static fmi2Status slave_set(shim_instance *s, enum slave_method m, const fmi2ValueReference vr[],
                      size_t n, const void *values, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
@@ -301,7 +301,7 @@ fmi2Status slave_set(shim_instance *s, enum slave_method m, const fmi2ValueRefer
     return st;
 }
 
-fmi2Status slave_get_state(shim_instance *s, fmi2FMUstate *state, char *why, size_t whylen)
+static fmi2Status slave_get_state(shim_instance *s, fmi2FMUstate *state, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
     PyObj *r = py.CallObject(s->methods[M_GET_STATE], NULL);
@@ -312,7 +312,7 @@ fmi2Status slave_get_state(shim_instance *s, fmi2FMUstate *state, char *why, siz
     return st;
 }
 
-fmi2Status slave_set_state(shim_instance *s, fmi2FMUstate state, char *why, size_t whylen)
+static fmi2Status slave_set_state(shim_instance *s, fmi2FMUstate state, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
     PyObj *r = py.CallFunctionObjArgs(s->methods[M_SET_STATE], (PyObj *)state, NULL);
@@ -322,15 +322,16 @@ fmi2Status slave_set_state(shim_instance *s, fmi2FMUstate state, char *why, size
     return st;
 }
 
-void slave_free_state(fmi2FMUstate state)
+static void slave_free_state(shim_instance *s, fmi2FMUstate state)
 {
+    (void)s;
     if (!state) return;
     int g = py.GILEnsure();
     py.DecRef((PyObj *)state);
     py.GILRelease(g);
 }
 
-fmi2Status slave_state_bytes(shim_instance *s, fmi2FMUstate state, char **data, size_t *n,
+static fmi2Status slave_state_bytes(shim_instance *s, fmi2FMUstate state, char **data, size_t *n,
                              char *why, size_t whylen)
 {
     int g = py.GILEnsure();
@@ -351,7 +352,7 @@ fmi2Status slave_state_bytes(shim_instance *s, fmi2FMUstate state, char **data, 
     return st;
 }
 
-fmi2Status slave_state_from_bytes(shim_instance *s, const fmi2Byte *data, size_t n,
+static fmi2Status slave_state_from_bytes(shim_instance *s, const fmi2Byte *data, size_t n,
                                   fmi2FMUstate *state, char *why, size_t whylen)
 {
     int g = py.GILEnsure();
@@ -366,3 +367,8 @@ fmi2Status slave_state_from_bytes(shim_instance *s, const fmi2Byte *data, size_t
     py.GILRelease(g);
     return st;
 }
+
+const struct slave_ops local_slave = {
+    slave_new, slave_release, slave_setup, slave_lifecycle, slave_do_step, slave_get, slave_set,
+    slave_get_state, slave_set_state, slave_free_state, slave_state_bytes, slave_state_from_bytes,
+};

@@ -1,17 +1,17 @@
-"""Integrator FMU whose outputs are computed with numpy (so numpy must be importable).
+"""Integrator FMU of the stdlib only (it runs in the Python an FMU carries).
 
-``x`` integrates ``u + sin(t)`` with a numpy trapezoid over each step, ``y = tanh(x)``
-via numpy, ``n`` counts steps. ``host_marker`` reports ``sys._puma_native_marker`` of the
-interpreter running the slave (0 when unset): an observable for "same interpreter as host".
+``x`` integrates ``u + sin(t)`` with a 5-point trapezoid over each step, ``y = tanh(x)``,
+``n`` counts steps. ``host_marker`` reports ``sys._puma_native_marker`` of the interpreter
+running the slave (0 when unset): an observable for "same interpreter as host".
 """
+import math
 import sys
 
-import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
-class NumpyIntegrator(Fmi2Slave):
-    """Integrator using numpy in every step."""
+class Integrator(Fmi2Slave):
+    """Integrator of u + sin(t)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -29,10 +29,10 @@ class NumpyIntegrator(Fmi2Slave):
         self.register_variable(Real("host_marker", causality=Fmi2Causality.output))
 
     def do_step(self, current_time, step_size):
-        ts = np.linspace(current_time, current_time + step_size, 5)
-        f = self.u + np.sin(ts)
-        self.x = float(self.x + np.sum((f[1:] + f[:-1]) * np.diff(ts)) / 2.0)
-        self.y = float(np.tanh(self.x))
+        ts = [current_time + step_size * k / 4 for k in range(5)]
+        f = [self.u + math.sin(t) for t in ts]
+        self.x += sum((f[k + 1] + f[k]) * (ts[k + 1] - ts[k]) for k in range(4)) / 2.0
+        self.y = math.tanh(self.x)
         self.n += 1
         self.host_marker = float(getattr(sys, "_puma_native_marker", 0.0))
         return True

@@ -1,0 +1,240 @@
+"""The Python an FMU carries: ``binaries/linux64/python/``, made from the running interpreter.
+
+An FMU's slave needs its Python's stdlib and nothing else (the slave's packages,
+pythonfmu included, are in ``resources/``). So each FMU carries, for hosts without that
+Python (a C host, a Python host of another version):
+
+- ``lib/libpython3.11.so.1.0``: this interpreter's libpython (stripped of its symbol
+  table: the code is the same bytes, so the values are the same bits);
+- ``lib/python311.zip``: the stdlib as ``.pyc``, *stored* (a deflated entry could not be
+  read before zlib is importable); left out: the test suites, IDLE, tkinter and turtle,
+  ensurepip and site-packages;
+- ``lib/python3.11/lib-dynload/``: the extension modules, without the test modules,
+  those that need a terminal or a GUI library (readline, curses, tkinter, nis, ossaudiodev)
+  and those of OpenSSL and SQLite (``ssl``, ``sqlite3``; ``hashlib`` keeps its builtin
+  hashes): 6.7 MB, 40 % of the bundle, for modules a slave has no use for;
+- ``lib/``: the libraries those need beyond glibc (libffi, zlib, OpenSSL, ...), found
+  with ``ldd``, and ``libpumacosim_glibc.so``, the polyfill of the glibc functions newer
+  than the floor; every ELF file's glibc symbol versions are lowered to the floor
+  (:mod:`puma_cosim.building.glibc_floor`);
+- ``LICENSES/``: Python's licence and the Debian copyright file of each library.
+
+The folder is made once per interpreter and cached (``python-<digest>/`` in
+:func:`puma_cosim.cache.root`); ``bundle.json`` in it lists what it holds.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import py_compile
+import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+import warnings
+import zipfile
+from pathlib import Path
+
+from puma_cosim.files import temporary, temporary_folder
+
+FOLDER = "binaries/linux64/python"     # in the FMU
+VERSION = f"{sys.version_info.major}.{sys.version_info.minor}"
+ZIP_NAME = f"python{sys.version_info.major}{sys.version_info.minor}.zip"
+DYNLOAD = f"python{VERSION}/lib-dynload"
+COMPAT = "libpumacosim_glibc.so"
+
+LEFT_OUT_PACKAGES = {"test", "tests", "idle_test", "idlelib", "tkinter", "turtledemo", "ensurepip",
+                     "site-packages", "dist-packages", "__pycache__"}
+LEFT_OUT_MODULES = {"turtle.py", "this.py", "antigravity.py"}
+LEFT_OUT_EXTENSIONS = re.compile(r"^(_test|_ctypes_test|_xxtest|xx|_tkinter|readline|_curses|nis|"
+                                 r"ossaudiodev|_ssl|_hashlib|_sqlite3)")
+GLIBC = {"libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1", "libutil.so.1",
+         "libresolv.so.2", "libanl.so.1", "ld-linux-x86-64.so.2", "linux-vdso.so.1"}
+
+
+def _libpython() -> Path:
+    from puma_cosim.building.shim import find_libpython
+    return Path(find_libpython())
+
+
+def _stdlib() -> Path:
+    return Path(sysconfig.get_path("stdlib"))
+
+
+def _dynload() -> Path:
+    return Path(sysconfig.get_config_var("DESTSHARED") or _stdlib() / "lib-dynload")
+
+
+def _digest() -> str:
+    """Of the interpreter (its libpython and stdlib folder) and of the code making the bundle."""
+    h = hashlib.sha256(sys.version.encode())
+    for path in (_libpython(), _stdlib(), _dynload()):
+        st = path.stat()
+        h.update(f"{path.resolve()}:{st.st_size}:{st.st_mtime_ns}".encode())
+    here = Path(__file__).parent
+    for source in (here / "bundle.py", here / "glibc_floor.py", *sorted((here / "native" / "compat").glob("*"))):
+        h.update(source.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _stdlib_files(stdlib: Path):
+    for path in sorted(stdlib.rglob("*.py")):
+        rel = path.relative_to(stdlib)
+        if (LEFT_OUT_PACKAGES.intersection(rel.parts[:-1]) or rel.parts[0].startswith("config-")
+                or (len(rel.parts) == 1 and rel.name in LEFT_OUT_MODULES)):
+            continue
+        yield path, rel
+
+
+def write_stdlib_zip(out: Path, stdlib: Path | None = None) -> int:
+    """The stdlib as stored ``.pyc`` files in ``out``; returns the number of modules."""
+    stdlib = stdlib or _stdlib()
+    count = 0
+    with temporary("pumacosim-stdlib") as tmp, zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as zf:
+        pyc = Path(tmp, "module.pyc")
+        for path, rel in _stdlib_files(stdlib):
+            try:
+                py_compile.compile(str(path), cfile=str(pyc), dfile=rel.as_posix(), doraise=True,
+                                   invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
+            except py_compile.PyCompileError:  # a file of the stdlib's own tests of bad syntax
+                continue
+            zf.write(pyc, rel.with_suffix(".pyc").as_posix())
+            count += 1
+    return count
+
+
+def _needed(path: Path) -> dict[str, Path]:
+    """soname -> file of the libraries ``path`` loads beyond glibc (``ldd``)."""
+    out = subprocess.run(["ldd", str(path)], capture_output=True, text=True).stdout
+    found = {}
+    for line in out.splitlines():
+        m = re.match(r"\s*(\S+)\s+=>\s+(\S+)", line)
+        if m and m.group(1) not in GLIBC and not m.group(1).startswith("libpython"):
+            found[m.group(1)] = Path(m.group(2))
+    return found
+
+
+def _load_order(libraries: dict[str, Path]) -> list[str]:
+    """The sonames, each after the libraries it needs (so each finds them loaded)."""
+    order: list[str] = []
+
+    def visit(name: str, trail: tuple = ()) -> None:
+        if name in order or name in trail:
+            return
+        for dep in _needed(libraries[name]):
+            if dep in libraries:
+                visit(dep, trail + (name,))
+        order.append(name)
+
+    for name in sorted(libraries):
+        visit(name)
+    return order
+
+
+def _licence(library: Path) -> tuple[str, str | None]:
+    """(Debian package, its copyright text) of a library, or (file name, None)."""
+    real = library.resolve().name      # dpkg knows the file under /lib or /usr/lib: ask by name
+    try:
+        owners = subprocess.run(["dpkg", "-S", real], capture_output=True, text=True).stdout
+    except OSError:
+        owners = ""
+    for line in owners.splitlines():
+        package, _, path = line.partition(": ")
+        copyright_file = Path("/usr/share/doc", package.split(":")[0], "copyright")
+        if path.endswith("/" + real) and copyright_file.is_file():
+            return package.split(":")[0], copyright_file.read_text(errors="replace")
+    return library.name, None
+
+
+def _strip(path: Path) -> None:
+    strip = shutil.which("strip")
+    if strip:
+        subprocess.run([strip, "--strip-unneeded", str(path)], check=True, capture_output=True)
+
+
+def make_bundle(out: Path, cc: str = "cc") -> dict:
+    """Write the bundle of the running interpreter into the empty folder ``out``."""
+    from puma_cosim.building import glibc_floor
+
+    lib = out / "lib"
+    dynload = lib / DYNLOAD
+    dynload.mkdir(parents=True)
+    (out / "LICENSES").mkdir()
+    elf = [lib / _libpython().name]
+    shutil.copy2(_libpython(), elf[0])
+    extensions = sorted(p for p in _dynload().glob("*.so") if not LEFT_OUT_EXTENSIONS.match(p.name))
+    libraries: dict[str, Path] = {}
+    for source in [_libpython(), *extensions]:
+        libraries.update(_needed(source))
+    for source in extensions:
+        shutil.copy2(source, dynload / source.name)
+        elf.append(dynload / source.name)
+    licences = {}
+    for name, source in libraries.items():
+        shutil.copy2(source, lib / name)           # under its soname: how the loader asks for it
+        elf.append(lib / name)
+        package, text = _licence(source)
+        licences[name] = package
+        if text is None:
+            warnings.warn(f"no licence text found for {source} (not a Debian package): the bundle "
+                          "lacks it")
+        else:
+            (out / "LICENSES" / f"{package}.txt").write_text(text)
+    shutil.copy2(_stdlib() / "LICENSE.txt", out / "LICENSES" / "python.txt")
+    glibc_floor.compile_compat(lib / COMPAT, cc=cc)
+    lowered = {}
+    for path in elf:
+        os.chmod(path, 0o755)
+        _strip(path)
+        report = glibc_floor.lower_glibc(path)
+        lowered[path.relative_to(out).as_posix()] = ".".join(map(str, report["after"]))
+    floor = max((glibc_floor.glibc_needs(p) for p in [*elf, lib / COMPAT]), default=(2, 17))
+    modules = write_stdlib_zip(lib / ZIP_NAME)
+    facts = {
+        "python_version": VERSION,
+        "python": sys.version.split()[0],
+        "libpython": _libpython().name,
+        "zip": ZIP_NAME,
+        "dynload": DYNLOAD,
+        "compat": COMPAT,
+        "preload": [COMPAT, *_load_order({n: lib / n for n in libraries})],
+        "glibc_floor": ".".join(map(str, floor)),
+        "stdlib_modules": modules,
+        "extensions": [p.name for p in extensions],
+        "libraries": licences,
+        "glibc_needs": lowered,
+    }
+    (out / "bundle.json").write_text(json.dumps(facts, indent=1) + "\n")
+    return facts
+
+
+def cached_bundle(cache_dir: Path | None = None) -> tuple[Path, dict]:
+    """The bundle folder of the running interpreter (made on first use) and its facts."""
+    from puma_cosim import cache
+
+    root = Path(cache_dir) if cache_dir else cache.root()
+    folder = root / f"python-{_digest()}"
+    if not (folder / "bundle.json").is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        staging = temporary_folder("bundle", root)
+        try:
+            make_bundle(staging)
+            staging.rename(folder)
+        except OSError:
+            shutil.rmtree(staging, ignore_errors=True)
+            if not (folder / "bundle.json").is_file():
+                raise
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+    return folder, json.loads((folder / "bundle.json").read_text())
+
+
+def add_to_fmu(zout: zipfile.ZipFile, folder: Path) -> None:
+    """Write the bundle ``folder`` into an FMU being written, under :data:`FOLDER`."""
+    for path in sorted(folder.rglob("*")):
+        if path.is_file():
+            zout.write(path, f"{FOLDER}/{path.relative_to(folder).as_posix()}",
+                       compress_type=zipfile.ZIP_DEFLATED)

@@ -1,0 +1,52 @@
+/*
+ * channel.c -- waiting and waking on the shared counters of channel.h.
+ */
+#ifndef _GNU_SOURCE
+#define _GNU_SOURCE
+#endif
+#include <linux/futex.h>
+#include <poll.h>
+#include <sys/syscall.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "channel.h"
+
+#define SLEEP_SLICE_NS 100000000L /* between checks that the peer lives */
+
+static long elapsed_ns(const struct timespec *t0)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (t.tv_sec - t0->tv_sec) * 1000000000L + (t.tv_nsec - t0->tv_nsec);
+}
+
+static int peer_gone(int sock)
+{
+    struct pollfd p = {sock, POLLIN, 0}; /* the peer never writes: readable means closed */
+    return poll(&p, 1, 0) != 0;
+}
+
+int channel_wait(_Atomic uint32_t *counter, uint32_t seen, _Atomic uint32_t *sleeps, int sock, long spin_ns)
+{
+    struct timespec t0;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (unsigned k = 0; *counter == seen; k++) {
+        __builtin_ia32_pause();
+        if ((k & 63) == 0 && elapsed_ns(&t0) > spin_ns) break;
+    }
+    while (*counter == seen) {
+        const struct timespec slice = {0, SLEEP_SLICE_NS};
+        *sleeps = 1;
+        if (*counter == seen) syscall(SYS_futex, counter, FUTEX_WAIT, seen, &slice, NULL, 0);
+        *sleeps = 0;
+        if (*counter == seen && peer_gone(sock)) return -1;
+    }
+    return 0;
+}
+
+void channel_post(_Atomic uint32_t *counter, _Atomic uint32_t *sleeps)
+{
+    (*counter)++;
+    if (*sleeps) syscall(SYS_futex, counter, FUTEX_WAKE, 1, NULL, NULL, 0);
+}

@@ -1,0 +1,84 @@
+"""The project's FMUs on an older glibc with no Python at all: a Debian bullseye chroot
+(glibc 2.31, made by tests/old_glibc.py with debootstrap; .ci/run makes it).
+
+The C host (tests/c_host/fmi2_host.c, lowered to the same floor as the FMUs) runs the
+plant in the chroot, in-process and with the slave in a child process; its lines must
+equal those of the same host on this machine (glibc 2.36, every Python hidden).
+"""
+from __future__ import annotations
+
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from c_host import can_hide_python, clean_env, compile_c_host, without_python
+
+import old_glibc
+from puma_cosim.building.glibc_floor import glibc_needs, lower_glibc
+from puma_cosim.building.shim import GLIBC_PARTS
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the linux64 layer")
+
+H, STEPS = 1e-3, 40
+INSIDE = Path("/opt/fmu")
+
+
+@pytest.fixture(scope="module")
+def bullseye() -> Path:
+    root = old_glibc.chroot("bullseye", create=False)
+    if root is None:
+        pytest.skip("no bullseye chroot: 'python tests/old_glibc.py' (root, debootstrap) makes one; .ci/run does")
+    return root
+
+
+@pytest.fixture(scope="module")
+def plant(project_fmus, tmp_path_factory):
+    """(unzipped plant FMU, host lowered to the floor, host arguments)."""
+    from fmpy import read_model_description
+
+    folder = tmp_path_factory.mktemp("old_glibc")
+    unzipped = folder / "PumaPlant"
+    with zipfile.ZipFile(project_fmus["PumaPlant"]) as z:
+        z.extractall(unzipped)
+    host = compile_c_host("fmi2_host", folder / "fmi2_host", *GLIBC_PARTS)
+    lower_glibc(host)
+    assert glibc_needs(host) <= (2, 28)
+    md = read_model_description(str(unzipped))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    args = ["--set", f"{vr['v[1]']}=2.0", "--set", f"{vr['v[2]']}=-1.5", "--ramp", f"{vr['v[3]']}=40.0",
+            "PumaPlant", md.guid, repr(H), str(STEPS), *(f"{n}={vr[n]}" for n in ("q[1]", "q[2]", "q[3]", "dq[3]"))]
+    return unzipped, host, args
+
+
+def _argv(host: Path, unzipped: Path, args: list[str]) -> list[str]:
+    *options, mid = args[:args.index("PumaPlant") + 1]
+    return [str(host), *options, str(unzipped), mid, *args[args.index("PumaPlant") + 1:]]
+
+
+@pytest.fixture(scope="module")
+def here(plant) -> list[str]:
+    import subprocess
+
+    if not can_hide_python():
+        pytest.skip("hiding the Python installations needs root and unshare")
+    unzipped, host, args = plant
+    proc = subprocess.run(without_python(_argv(host, unzipped, args)), capture_output=True, text=True,
+                          env=clean_env(), timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.splitlines()
+
+
+@pytest.mark.parametrize("place", ["in-process", "child"])
+def test_plant_on_glibc_2_31_without_python(bullseye, plant, here, place):
+    unzipped, host, args = plant
+    env = {**old_glibc.ENV, "PUMA_COSIM_FMU_PROCESS": place}
+    probe = old_glibc.run_in(bullseye, ["sh", "-c", "ldd --version | head -1; command -v python3 || echo none"])
+    assert "2.31" in probe.stdout and probe.stdout.split()[-1] == "none"
+    proc = old_glibc.run_in(bullseye, _argv(INSIDE / "fmi2_host", INSIDE / "fmu", args),
+                            {host: INSIDE / "fmi2_host", unzipped: INSIDE / "fmu"}, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].endswith("done") and "Error" not in proc.stderr, proc.stderr
+    assert "not found" not in proc.stderr, proc.stderr  # no loader warning either
+    assert len(here) == STEPS + 1
+    assert proc.stdout.splitlines() == here
