@@ -344,18 +344,18 @@ def build_all(out_dir: Path, models: list[str] | None = None, native: bool = Tru
 
 
 def source_digest() -> str:
-    """A digest of everything an FMU is built from (sources and pythonfmu version)."""
+    """A digest of everything an FMU is built from (sources, pythonfmu's version and the
+    Python the FMUs carry)."""
     import hashlib
 
     import pythonfmu
 
-    digest = hashlib.sha256(pythonfmu.__version__.encode())
+    digest = hashlib.sha256(f"{pythonfmu.__version__} {sys.version} {sys.base_prefix}".encode())
     here = Path(__file__).resolve().parent
     roots = {"components": COMPONENTS, "fmu_src": FMU_SOURCES, "building": here,
              "master": FMI_RULES.parent}
     files = [*COMPONENTS.rglob("*.py"), *COMPONENTS.rglob("*.json"), *FMU_SOURCES.glob("*.py"),
-             *(here / "native").rglob("*.[ch]"), FMI_RULES, here / "builder.py",
-             here / "shim.py", here / "runtime.py"]
+             *(here / "native").rglob("*.[ch]"), FMI_RULES, *here.glob("*.py")]
     labelled = sorted((f"{name}/{path.relative_to(root).as_posix()}", path) for path in files
                       for name, root in roots.items() if path.is_relative_to(root))
     for label, path in labelled:     # the same digest in a checkout and an installed wheel

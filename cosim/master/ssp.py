@@ -329,8 +329,8 @@ def write_ssp(system: System, path: str | Path) -> Path:
     xml = _build_ssd(system, sources, descriptions)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr(SSD_NAME, xml)
-        for fmu, member in sources.items():
-            archive.write(fmu, member)
+        for fmu, member in sources.items():   # an FMU is a zip already: stored, read as fast as copied
+            archive.write(fmu, member, compress_type=zipfile.ZIP_STORED)
     return path
 
 

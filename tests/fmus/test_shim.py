@@ -302,6 +302,24 @@ def test_c_host_without_any_python_matches_fmpy(shim_fmus, host, tmp_path):
     assert proc.stdout.splitlines() == fmpy_lines(plain, tmp_path / "ref")
 
 
+def test_child_process_from_a_read_only_folder_without_mode_bits(shim_fmus, host, tmp_path):
+    """Unzipped without mode bits, on a read-only mount: the child runs through the loader."""
+    if not can_hide_python():
+        pytest.skip("a read-only mount needs root and unshare (a mount namespace)")
+    unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
+    child = unzipped / "binaries" / "linux64" / f"{MID}-slave"
+    child.chmod(0o644)
+    argv = [str(host), str(unzipped), MID, guid, repr(H), "5", *(f"{n}={variables[n][0]}" for n in ("x", "y"))]
+    script = f"mount --bind -o ro '{unzipped}' '{unzipped}' && exec \"$@\""
+    proc = subprocess.run(["unshare", "-m", "--propagation", "private", "sh", "-c", script, "sh", *argv],
+                          capture_output=True, text=True, env={**clean_env(), "PUMA_COSIM_FMU_PROCESS": "child"},
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert child.stat().st_mode & 0o777 == 0o644            # not made executable: it could not be
+    reference = [" ".join(ln.split()[:3]) for ln in fmpy_lines(shim_fmus[0], tmp_path / "ref", n=5)]
+    assert proc.stdout.splitlines()[1:] == reference[1:]
+
+
 def test_missing_bundled_python_is_reported(shim_fmus, host, tmp_path):
     unzipped, guid, variables = unzip(shim_fmus[1], tmp_path / "u")
     libpython = unzipped / bundle.FOLDER / "lib" / bundle.cached_bundle()[1]["libpython"]

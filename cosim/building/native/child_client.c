@@ -303,11 +303,9 @@ static fmi2Status child_set(shim_instance *s, enum slave_method m, const fmi2Val
         ch->npending += (uint32_t)n;
         return fmi2OK;
     }
+    const fmi2String *texts = values;
     size_t bytes = 4 + 4 * n;
-    if (m == M_SET_STRING)
-        for (size_t i = 0; i < n; i++) bytes += strlen(((const fmi2String *)values)[i] ? ((const fmi2String *)values)[i] : "") + 1;
-    else
-        bytes += value_size(m) * n;
+    for (size_t i = 0; i < n; i++) bytes += m == M_SET_STRING ? strlen(texts[i] ? texts[i] : "") + 1 : value_size(m);
     if (too_big(bytes, why, whylen)) return fmi2Error;
     uint32_t count = (uint32_t)n;
     char *p = ch->data;
@@ -316,7 +314,7 @@ static fmi2Status child_set(shim_instance *s, enum slave_method m, const fmi2Val
     p += 4 + 4 * n;
     if (m == M_SET_STRING) {
         for (size_t i = 0; i < n; i++) {
-            const char *text = ((const fmi2String *)values)[i] ? ((const fmi2String *)values)[i] : "";
+            const char *text = texts[i] ? texts[i] : "";
             size_t k = strlen(text) + 1;
             memcpy(p, text, k);
             p += k;

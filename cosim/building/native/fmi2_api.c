@@ -435,13 +435,13 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
 }
 
 /* ---------------------------------------------------------------- values */
-#define GET_FN(name, type, method)                                                                  \
-    FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, type v[]) \
-    {                                                                                               \
-        INSTANCE(name);                                                                             \
-        if (n == 0) return fmi2OK;                                                                  \
-        if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);       \
-        return answered(s, #name, s->ops->get(s, method, vr, n, v, why, sizeof why), why);            \
+#define GET_FN(name, type, method)                                                                        \
+    FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, type v[])       \
+    {                                                                                                     \
+        INSTANCE(name);                                                                                   \
+        if (n == 0) return fmi2OK;                                                                        \
+        if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);             \
+        return answered(s, #name, s->ops->get(s, method, vr, n, v, why, sizeof why), why);                \
     }
 #define SET_FN(name, type, method)                                                                        \
     FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, const type v[]) \
@@ -449,7 +449,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
         INSTANCE(name);                                                                                   \
         if (n == 0) return fmi2OK;                                                                        \
         if (!vr || !v) return refuse(s, #name, "nvr = %zu with a NULL vr or value array", n);             \
-        return answered(s, #name, s->ops->set(s, method, vr, n, v, why, sizeof why), why);                  \
+        return answered(s, #name, s->ops->set(s, method, vr, n, v, why, sizeof why), why);                \
     }
 GET_FN(fmi2GetReal, fmi2Real, M_GET_REAL)
 GET_FN(fmi2GetInteger, fmi2Integer, M_GET_INTEGER)

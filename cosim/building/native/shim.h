@@ -167,7 +167,6 @@ typedef struct shim_instance {
     struct child *child; /* the child process serving this instance (child_client.c) */
 } shim_instance;
 
-
 /* slave.c: the local_slave operations (the GIL taken and released in each, the
  * slave's log messages forwarded); and the fast-path test: are these Reals served? */
 int slave_serves(const shim_instance *s, const fmi2ValueReference vr[], size_t n, int for_set);
