@@ -319,9 +319,10 @@ def bytecode(entries) -> list[tuple[str, bytes]]:
     return out
 
 
-def build_fmu(model: str, out_dir: Path, native: bool = True) -> Path:
+def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "stdlib") -> Path:
     """Build one FMU of :data:`FMUS` into ``out_dir``; returns its path. ``native=False``
-    keeps pythonfmu's own Linux binary instead of the project's layer (for comparisons)."""
+    keeps pythonfmu's own Linux binary instead of the project's layer (for comparisons);
+    ``python``: what of the stdlib the FMU carries (``stdlib``, ``traced``: install_shim)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = build_isolated_fmu(
@@ -329,18 +330,18 @@ def build_fmu(model: str, out_dir: Path, native: bool = True) -> Path:
         needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _finish_fmu(Path(fmu), model)
     if native and shutil.which("cc"):
-        install_shim(fmu)
+        install_shim(fmu, python=python)
     elif native:
         warnings.warn(f"no C compiler 'cc' on PATH: {model}.fmu keeps pythonfmu's binary "
                       "and loads only in Python hosts (docs/native-hosts.md)")
     return Path(fmu)
 
 
-def build_all(out_dir: Path, models: list[str] | None = None, native: bool = True
-              ) -> dict[str, Path]:
+def build_all(out_dir: Path, models: list[str] | None = None, native: bool = True,
+              python: str = "stdlib") -> dict[str, Path]:
     """Build the FMUs named in ``models`` (default: every one whose source exists)."""
     names = models or [m for m, script in FMUS.items() if (FMU_SOURCES / script).exists()]
-    return {name: build_fmu(name, out_dir, native) for name in names}
+    return {name: build_fmu(name, out_dir, native, python) for name in names}
 
 
 def source_digest() -> str:

@@ -21,6 +21,11 @@ Python (a C host, a Python host of another version):
 
 The folder is made once per interpreter and cached (``python-<digest>/`` in
 :func:`puma_cosim.cache.root`); ``bundle.json`` in it lists what it holds.
+
+The light variant (``puma-cosim build --python traced``) carries only the modules a slave
+imported while :func:`traced_modules` drove it through every kind of call (3.5 MB
+instead of 8.5 MB per FMU): a module the slave imports only on a path the trace did not
+take is missing there.
 """
 from __future__ import annotations
 
@@ -79,22 +84,30 @@ def _digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _stdlib_files(stdlib: Path):
+def _module_name(rel: Path) -> str:
+    """``json.decoder`` of ``json/decoder.py``, ``json`` of ``json/__init__.py``."""
+    parts = rel.with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _stdlib_files(stdlib: Path, modules: frozenset | None = None):
     for path in sorted(stdlib.rglob("*.py")):
         rel = path.relative_to(stdlib)
         if (LEFT_OUT_PACKAGES.intersection(rel.parts[:-1]) or rel.parts[0].startswith("config-")
-                or (len(rel.parts) == 1 and rel.name in LEFT_OUT_MODULES)):
+                or (len(rel.parts) == 1 and rel.name in LEFT_OUT_MODULES)
+                or (modules is not None and _module_name(rel) not in modules)):
             continue
         yield path, rel
 
 
-def write_stdlib_zip(out: Path, stdlib: Path | None = None) -> int:
-    """The stdlib as stored ``.pyc`` files in ``out``; returns the number of modules."""
+def write_stdlib_zip(out: Path, stdlib: Path | None = None, modules: frozenset | None = None) -> int:
+    """The stdlib (``modules`` of it, if given) as stored ``.pyc`` files in ``out``;
+    returns the number of modules."""
     stdlib = stdlib or _stdlib()
     count = 0
     with temporary("pumacosim-stdlib") as tmp, zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as zf:
         pyc = Path(tmp, "module.pyc")
-        for path, rel in _stdlib_files(stdlib):
+        for path, rel in _stdlib_files(stdlib, modules):
             try:
                 py_compile.compile(str(path), cfile=str(pyc), dfile=rel.as_posix(), doraise=True,
                                    invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
@@ -154,8 +167,9 @@ def _strip(path: Path) -> None:
         subprocess.run([strip, "--strip-unneeded", str(path)], check=True, capture_output=True)
 
 
-def make_bundle(out: Path, cc: str = "cc") -> dict:
-    """Write the bundle of the running interpreter into the empty folder ``out``."""
+def make_bundle(out: Path, cc: str = "cc", modules: frozenset | None = None) -> dict:
+    """Write the bundle of the running interpreter into the empty folder ``out``: the
+    whole stdlib, or only ``modules`` (names, as in ``sys.modules``)."""
     from puma_cosim.building import glibc_floor
 
     lib = out / "lib"
@@ -164,7 +178,8 @@ def make_bundle(out: Path, cc: str = "cc") -> dict:
     (out / "LICENSES").mkdir()
     elf = [lib / _libpython().name]
     shutil.copy2(_libpython(), elf[0])
-    extensions = sorted(p for p in _dynload().glob("*.so") if not LEFT_OUT_EXTENSIONS.match(p.name))
+    extensions = sorted(p for p in _dynload().glob("*.so") if not LEFT_OUT_EXTENSIONS.match(p.name)
+                        and (modules is None or p.name.split(".")[0] in modules))
     libraries: dict[str, Path] = {}
     for source in [_libpython(), *extensions]:
         libraries.update(_needed(source))
@@ -191,8 +206,9 @@ def make_bundle(out: Path, cc: str = "cc") -> dict:
         report = glibc_floor.lower_glibc(path)
         lowered[path.relative_to(out).as_posix()] = ".".join(map(str, report["after"]))
     floor = max((glibc_floor.glibc_needs(p) for p in [*elf, lib / COMPAT]), default=(2, 17))
-    modules = write_stdlib_zip(lib / ZIP_NAME)
+    count = write_stdlib_zip(lib / ZIP_NAME, modules=modules)
     facts = {
+        "variant": "stdlib" if modules is None else "traced",
         "python_version": VERSION,
         "python": sys.version.split()[0],
         "libpython": _libpython().name,
@@ -201,7 +217,7 @@ def make_bundle(out: Path, cc: str = "cc") -> dict:
         "compat": COMPAT,
         "preload": [COMPAT, *_load_order({n: lib / n for n in libraries})],
         "glibc_floor": ".".join(map(str, floor)),
-        "stdlib_modules": modules,
+        "stdlib_modules": count,
         "extensions": [p.name for p in extensions],
         "libraries": licences,
         "glibc_needs": lowered,
@@ -210,17 +226,19 @@ def make_bundle(out: Path, cc: str = "cc") -> dict:
     return facts
 
 
-def cached_bundle(cache_dir: Path | None = None) -> tuple[Path, dict]:
-    """The bundle folder of the running interpreter (made on first use) and its facts."""
+def cached_bundle(cache_dir: Path | None = None, modules: frozenset | None = None) -> tuple[Path, dict]:
+    """The bundle folder of the running interpreter (made on first use) and its facts;
+    ``modules``: only those (see :func:`make_bundle`)."""
     from puma_cosim import cache
 
     root = Path(cache_dir) if cache_dir else cache.root()
-    folder = root / f"python-{_digest()}"
+    which = "" if modules is None else "-" + hashlib.sha256(" ".join(sorted(modules)).encode()).hexdigest()[:8]
+    folder = root / f"python-{_digest()}{which}"
     if not (folder / "bundle.json").is_file():
         root.mkdir(parents=True, exist_ok=True)
         staging = temporary_folder("bundle", root)
         try:
-            make_bundle(staging)
+            make_bundle(staging, modules=modules)
             staging.rename(folder)
         except OSError:
             shutil.rmtree(staging, ignore_errors=True)
@@ -230,6 +248,50 @@ def cached_bundle(cache_dir: Path | None = None) -> tuple[Path, dict]:
             shutil.rmtree(staging, ignore_errors=True)
             raise
     return folder, json.loads((folder / "bundle.json").read_text())
+
+
+_TRACE = """
+import json, math, sys
+resources, runtime, reals, inputs = sys.argv[1], sys.argv[2], json.loads(sys.argv[3]), json.loads(sys.argv[4])
+sys.path.insert(0, resources)
+slave = __import__(runtime).Slave(resources, "trace", False)
+slave.setup_experiment(0.0, None, None)
+slave.enter_initialization_mode()
+slave.exit_initialization_mode()
+for k in range(3):
+    slave.set_real(inputs, [0.1] * len(inputs))
+    slave.do_step(k * 1e-3, 1e-3)
+    slave.get_real(reals)
+state = slave.get_state()
+slave.set_state(slave.state_from_bytes(slave.state_to_bytes(state)))
+if inputs:
+    slave.set_real(inputs[:1], [math.nan])
+    slave.do_step(3e-3, 1e-3)                 # refused, with a message
+slave.drain_log()
+slave.terminate()
+print(json.dumps(sorted(sys.modules)))
+"""
+
+
+def traced_modules(resources: Path) -> frozenset:
+    """The modules a slave imports (``sys.modules`` of a fresh isolated interpreter, the
+    interpreter's own start included) while it is made, initialized, stepped with its
+    inputs set, its state saved, serialized and restored, a NaN input refused, and
+    terminated. ``resources``: an FMU's extracted resources folder."""
+    from xml.etree import ElementTree
+
+    root = ElementTree.parse(resources.parent / "modelDescription.xml").getroot()
+    variables = root.find("ModelVariables")
+    reals = [int(v.get("valueReference")) for v in variables if v.find("Real") is not None]
+    inputs = [int(v.get("valueReference")) for v in variables
+              if v.find("Real") is not None and v.get("causality") == "input"]
+    runtime = next(resources.glob("pumacosim_runtime_*.py")).stem
+    proc = subprocess.run([sys.executable, "-I", "-S", "-c", _TRACE, str(resources), runtime,
+                           json.dumps(reals), json.dumps(inputs)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        from puma_cosim.building.shim import BuildError
+        raise BuildError(f"tracing the imports of the slave in {resources} failed:\n{proc.stderr}")
+    return frozenset(json.loads(proc.stdout))
 
 
 def add_to_fmu(zout: zipfile.ZipFile, folder: Path) -> None:

@@ -139,13 +139,19 @@ def _model_identity(zf: zipfile.ZipFile) -> tuple[str, str]:
     return cs.get("modelIdentifier"), root.get("guid")
 
 
-def install_shim(fmu_path, cc: str = "cc") -> None:
+PYTHON_VARIANTS = ("stdlib", "traced")
+
+
+def install_shim(fmu_path, cc: str = "cc", python: str = "stdlib") -> None:
     """Rewrite the FMU at ``fmu_path`` in place so its linux64 binary loads in any host
-    (module docstring). Idempotent: on an FMU that already has the layer, it is rebuilt."""
+    (module docstring). ``python``: the Python it carries, the whole stdlib or only what
+    its slave imports (:mod:`puma_cosim.building.bundle`). Idempotent: on an FMU that
+    already has the layer, it is rebuilt."""
     from puma_cosim.building import bundle
 
+    if python not in PYTHON_VARIANTS:
+        raise ValueError(f"python={python!r}: one of {', '.join(PYTHON_VARIANTS)}")
     fmu_path = Path(fmu_path)
-    folder, facts = bundle.cached_bundle()
     with zipfile.ZipFile(fmu_path) as zin:
         mid, guid = _model_identity(zin)
         binary = f"binaries/linux64/{mid}.so"
@@ -153,6 +159,8 @@ def install_shim(fmu_path, cc: str = "cc") -> None:
             raise ValueError(f"{fmu_path}: no {binary} in the FMU")
         out = fmu_path.with_name(fmu_path.name + ".shim-tmp")  # same directory: atomic replace
         with temporary("pumacosim-shim") as tmp:
+            modules = _traced(zin, Path(tmp)) if python == "traced" else None
+            folder, facts = bundle.cached_bundle(modules=modules)
             shim, child = compile_shim(Path(tmp) / f"{mid}.so", mid, guid, facts, cc=cc)
             try:
                 _rewrite(zin, out, binary, shim, child, folder, facts)
@@ -160,6 +168,17 @@ def install_shim(fmu_path, cc: str = "cc") -> None:
                 out.unlink(missing_ok=True)
                 raise
     os.replace(out, fmu_path)
+
+
+def _traced(zin: zipfile.ZipFile, tmp: Path) -> frozenset:
+    """The modules the FMU's slave imports, traced with its resources and this runtime."""
+    from puma_cosim.building import bundle
+
+    unpacked = tmp / "traced"
+    zin.extractall(unpacked, [n for n in zin.namelist()
+                              if n == "modelDescription.xml" or n.startswith("resources/")])
+    shutil.copy2(RUNTIME, unpacked / "resources" / f"{runtime_module()}.py")
+    return bundle.traced_modules(unpacked / "resources")
 
 
 def _rewrite(zin: zipfile.ZipFile, out: Path, binary: str, shim: Path, child: Path, folder: Path,
@@ -186,7 +205,7 @@ def _rewrite(zin: zipfile.ZipFile, out: Path, binary: str, shim: Path, child: Pa
             zout.writestr(info, path.read_bytes())
         bundle.add_to_fmu(zout, folder)
         zout.write(RUNTIME, runtime, compress_type=zipfile.ZIP_DEFLATED)
-        shim_facts = {"bundle": bundle.FOLDER,
-                      **{key: facts[key] for key in ("python", "python_version", "glibc_floor", "libraries")}}
+        shim_facts = {"bundle": bundle.FOLDER, **{key: facts[key] for key in (
+            "python", "python_version", "variant", "glibc_floor", "libraries")}}
         zout.writestr("resources/native_shim.json", json.dumps(shim_facts, indent=1) + "\n",
                       compress_type=zipfile.ZIP_DEFLATED)

@@ -10,6 +10,9 @@ def add_parsers(sub) -> None:
     """The ``build`` and ``validate`` sub-commands."""
     build = sub.add_parser("build", help="build the FMUs and the scenario SSP files")
     build.add_argument("--out", type=Path, default=Path("fmus"), help="folder (default: fmus)")
+    build.add_argument("--python", choices=("stdlib", "traced"), default="stdlib",
+                       help="the Python each FMU carries: the whole stdlib (default), or only the "
+                            "modules its slave imported in a trace (3.5 MB instead of 8.5 MB per FMU)")
     build.set_defaults(command=build_main)
     validate = sub.add_parser("validate", help="check an SSP file and report every problem")
     validate.add_argument("file", type=Path, metavar="FILE.ssp")
@@ -23,7 +26,7 @@ def build_main(args) -> int:
     from puma_cosim.study import scenarios
 
     writable_folder(args.out)
-    for path in build_all(args.out).values():
+    for path in build_all(args.out, python=args.python).values():
         print(path)
     for name in scenarios.SCENARIOS:
         system = scenarios.system(scenarios.scenario(name), args.out)

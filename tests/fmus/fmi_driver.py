@@ -11,7 +11,8 @@
   "deserialized": [...]}``.
 - ``kill-child``: one instance stepped twice, its child process killed (SIGKILL), then
   one more step: answers the exception and the messages.
-- ``hang``: one instance stepped forever after printing its child pids.
+- ``hang``: one instance stepped forever after printing its child pids; on Ctrl-C
+  (SIGINT: the whole process group gets it) one more step, whose outputs it prints.
 """
 import json
 import math
@@ -116,9 +117,12 @@ def hang(args: dict) -> None:
     inst.step(0, args["h"], 0.5)
     print(json.dumps({"host": os.getpid(), "children": children()}), flush=True)
     k = 1
-    while True:
-        inst.step(k, args["h"], 0.5)
-        k += 1
+    try:
+        while True:
+            inst.step(k, args["h"], 0.5)
+            k += 1
+    except KeyboardInterrupt:
+        print(json.dumps({"after_interrupt": inst.step(k + 1, args["h"], 0.5)}), flush=True)
 
 
 if __name__ == "__main__":

@@ -136,3 +136,25 @@ def test_a_killed_host_leaves_no_child(project_fmus, how):
     while not all(map(_gone, started["children"])) and time.monotonic() < deadline:
         time.sleep(0.02)
     assert all(map(_gone, started["children"]))
+
+
+def test_ctrl_c_is_for_the_host_not_its_children(project_fmus):
+    """SIGINT to the host's process group (a Ctrl-C): the host goes on stepping its slave."""
+    env = {**os.environ, "PUMA_COSIM_FMU_PROCESS": "child"}
+    args = json.dumps({"fmu": str(project_fmus["PumaPlant"]), "h": H})
+    host = subprocess.Popen([sys.executable, str(DRIVER), "hang", args], stdout=subprocess.PIPE, text=True,
+                            env=env, start_new_session=True)
+    try:
+        started = json.loads(host.stdout.readline())
+        time.sleep(0.2)
+        os.killpg(host.pid, signal.SIGINT)
+        after = json.loads(host.stdout.readline())
+        assert host.wait(timeout=10) == 0
+    finally:
+        if host.poll() is None:
+            host.kill()
+    assert after["after_interrupt"] and all(float.fromhex(x) == float.fromhex(x) for x in after["after_interrupt"])
+    deadline = time.monotonic() + 5.0
+    while not all(map(_gone, started["children"])) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert all(map(_gone, started["children"]))

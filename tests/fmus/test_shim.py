@@ -358,3 +358,10 @@ def test_no_compiler_is_a_clear_error(shim_fmus, tmp_path):
     with pytest.raises(RuntimeError, match="no C compiler 'no-such-cc'"):   # a BuildError
         install_shim(fmu, cc="no-such-cc")
     assert fmu.read_bytes() == before
+
+
+def test_unknown_python_variant_is_refused(shim_fmus, tmp_path):
+    fmu = tmp_path / shim_fmus[0].name
+    shutil.copy2(shim_fmus[0], fmu)
+    with pytest.raises(ValueError, match="python='all': one of stdlib, traced"):
+        install_shim(fmu, cc="gcc", python="all")

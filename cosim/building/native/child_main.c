@@ -4,13 +4,16 @@
  * Started by child_client.c where the host's Python is not the FMU's. It loads the
  * bundled Python (interpreter.c), then serves the channel's requests with the
  * in-process slave (slave.c) until it is asked to quit or the layer's socket end
- * closes (the host ended, however). The slave's log messages travel back with each
- * reply; the layer filters them as it does for an in-process slave.
+ * closes (the host ended, however). SIGINT is ignored: a Ctrl-C in the terminal
+ * reaches the host's whole process group, and the host decides what it means. The
+ * slave's log messages travel back with each reply; the layer filters them as it does
+ * for an in-process slave.
  */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
 #endif
 #include <dirent.h>
+#include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -214,6 +217,7 @@ int main(int argc, char **argv)
     }
     int memfd = atoi(argv[2]), sock = atoi(argv[3]);
     close_other_fds(memfd, sock);
+    signal(SIGINT, SIG_IGN); /* Ctrl-C is for the host, which decides; the child ends with it */
     struct channel *ch = mmap(NULL, sizeof *ch, PROT_READ | PROT_WRITE, MAP_SHARED, memfd, 0);
     if (ch == MAP_FAILED) return 3;
     close(memfd);

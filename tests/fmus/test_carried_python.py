@@ -1,9 +1,11 @@
-"""The project's FMUs on an older glibc with no Python at all: a Debian bullseye chroot
-(glibc 2.31, made by tests/old_glibc.py with debootstrap; .ci/run makes it).
+"""The Python the project's FMUs carry, where no Python is installed: on this machine with
+every Python installation hidden, in a Debian bullseye chroot (glibc 2.31, made by
+tests/old_glibc.py with debootstrap; .ci/run makes it), and in its light variant.
 
 The C host (tests/c_host/fmi2_host.c, lowered to the same floor as the FMUs) runs the
-plant in the chroot, in-process and with the slave in a child process; its lines must
-equal those of the same host on this machine (glibc 2.36, every Python hidden).
+plant; its lines in the chroot (in-process and with the slave in a child process) and
+those of the plant built with ``python="traced"`` must equal those of the plant as built
+on this machine.
 """
 from __future__ import annotations
 
@@ -32,15 +34,19 @@ def bullseye() -> Path:
     return root
 
 
+def _unzip(fmu: Path, dest: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(dest)
+    return dest
+
+
 @pytest.fixture(scope="module")
 def plant(project_fmus, tmp_path_factory):
     """(unzipped plant FMU, host lowered to the floor, host arguments)."""
     from fmpy import read_model_description
 
     folder = tmp_path_factory.mktemp("old_glibc")
-    unzipped = folder / "PumaPlant"
-    with zipfile.ZipFile(project_fmus["PumaPlant"]) as z:
-        z.extractall(unzipped)
+    unzipped = _unzip(project_fmus["PumaPlant"], folder / "PumaPlant")
     host = compile_c_host("fmi2_host", folder / "fmi2_host", *GLIBC_PARTS)
     lower_glibc(host)
     assert glibc_needs(host) <= (2, 28)
@@ -82,3 +88,30 @@ def test_plant_on_glibc_2_31_without_python(bullseye, plant, here, place):
     assert "not found" not in proc.stderr, proc.stderr  # no loader warning either
     assert len(here) == STEPS + 1
     assert proc.stdout.splitlines() == here
+
+
+def test_the_light_variant_computes_the_same(project_fmus, plant, here, tmp_path):
+    """``python="traced"``: only the modules the slave imported in a trace, same lines."""
+    import subprocess
+
+    from fmpy import read_model_description
+
+    from puma_cosim.building.builder import build_fmu
+
+    unzipped, host, args = plant
+    light = build_fmu("PumaPlant", tmp_path / "light", python="traced")
+    with zipfile.ZipFile(light) as z:
+        carried = [n for n in z.namelist() if n.startswith("binaries/linux64/python/lib/python3")]
+        facts = z.read("resources/native_shim.json").decode()
+    assert '"variant": "traced"' in facts
+    assert 1 <= len(carried) < 20                    # a few extension modules, not 60
+    assert light.stat().st_size < 0.5 * project_fmus["PumaPlant"].stat().st_size
+    light_unzipped = _unzip(light, tmp_path / "u")
+    guid = args.index("PumaPlant") + 1                 # each build has its own GUID
+    args = [*args[:guid], read_model_description(str(light_unzipped)).guid, *args[guid + 1:]]
+    for place in ("in-process", "child"):
+        proc = subprocess.run(without_python(_argv(host, light_unzipped, args)), capture_output=True, text=True,
+                              env={**clean_env(), "PUMA_COSIM_FMU_PROCESS": place}, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.splitlines() == here, place
+
