@@ -8,7 +8,7 @@ class                        raised when                                   modul
 ``FmuFileError``             an FMU file is missing or unreadable          ``puma_cosim.master.fmi``
 ``SimulationError``          the system or the run settings are unusable   ``puma_cosim.master.execution``
 ``FmiCallError``             an FMI call answered Discard or worse         ``puma_cosim.master.fmi``
-``BuildError``               an FMU or the shim cannot be built            ``puma_cosim.building.shim``
+``BuildError``               an FMU or the shim cannot be built            ``puma_cosim.building``
 ``SweepError``               a sweep's spec is unusable                    ``puma_cosim.study.sweep``
 ``ReferenceSolutionError``   the monolithic reference cannot be computed   ``puma_cosim.study.reference``
 ``LockError``                an output folder is in use by another run     ``puma_cosim.cli.locking``

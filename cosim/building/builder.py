@@ -34,7 +34,8 @@ from xml.etree import ElementTree as ET
 from pythonfmu.builder import FmuBuilder
 
 from puma_cosim import components, fmu_src
-from puma_cosim.building.shim import BuildError, install_shim
+from puma_cosim.building import BuildError
+from puma_cosim.building.shim import install_shim
 from puma_cosim.files import remove_stale, temporary, temporary_folder
 from puma_cosim.master import fmi_rules
 

@@ -42,6 +42,7 @@ import warnings
 import zipfile
 from pathlib import Path
 
+from puma_cosim.building import BuildError, glibc_floor
 from puma_cosim.files import temporary, temporary_folder
 
 FOLDER = "binaries/linux64/python"     # in the FMU
@@ -59,8 +60,26 @@ GLIBC = {"libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1"
          "libresolv.so.2", "libanl.so.1", "ld-linux-x86-64.so.2", "linux-vdso.so.1"}
 
 
+def find_libpython() -> str:
+    """Absolute path of the shared libpython of the running interpreter."""
+    cfg = sysconfig.get_config_var
+    ver = f"{sys.version_info.major}.{sys.version_info.minor}"
+    names = [cfg("INSTSONAME"), cfg("LDLIBRARY"), f"libpython{ver}{getattr(sys, 'abiflags', '')}.so.1.0",
+             f"libpython{ver}.so"]
+    dirs = [cfg("LIBDIR"), os.path.join(cfg("LIBDIR") or "", cfg("MULTIARCH") or ""), cfg("LIBPL"),
+            os.path.join(sys.base_prefix, "lib")]
+    for d in filter(None, dirs):
+        for n in filter(None, names):
+            p = os.path.join(d, n)
+            if n.endswith((".so", ".so.1.0")) and os.path.isfile(p):
+                return os.path.abspath(p)
+    raise BuildError(
+        f"no shared libpython{ver} found for {sys.executable} (looked in {[d for d in dirs if d]}); "
+        "the FMUs carry it: use a Python built with --enable-shared, or install the distribution's "
+        f"libpython{ver} package")
+
+
 def _libpython() -> Path:
-    from puma_cosim.building.shim import find_libpython
     return Path(find_libpython())
 
 
@@ -170,8 +189,6 @@ def _strip(path: Path) -> None:
 def make_bundle(out: Path, cc: str = "cc", modules: frozenset | None = None) -> dict:
     """Write the bundle of the running interpreter into the empty folder ``out``: the
     whole stdlib, or only ``modules`` (names, as in ``sys.modules``)."""
-    from puma_cosim.building import glibc_floor
-
     lib = out / "lib"
     dynload = lib / DYNLOAD
     dynload.mkdir(parents=True)
@@ -289,7 +306,6 @@ def traced_modules(resources: Path) -> frozenset:
     proc = subprocess.run([sys.executable, "-I", "-S", "-c", _TRACE, str(resources), runtime,
                            json.dumps(reals), json.dumps(inputs)], capture_output=True, text=True)
     if proc.returncode != 0:
-        from puma_cosim.building.shim import BuildError
         raise BuildError(f"tracing the imports of the slave in {resources} failed:\n{proc.stderr}")
     return frozenset(json.loads(proc.stdout))
 

@@ -41,6 +41,8 @@ import struct
 import subprocess
 from pathlib import Path
 
+from puma_cosim.building import BuildError
+
 GLIBC_LIBS = frozenset({"libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "libutil.so.1",
                         "librt.so.1", "libresolv.so.2", "ld-linux-x86-64.so.2"})
 # What native/compat/glibc_compat.c defines: symbols absent from glibc <= 2.28 (there
@@ -242,6 +244,5 @@ def compile_compat(out: Path, cc: str = "cc") -> Path:
             f"-Wl,-soname,{out.name}", "-o", str(out), str(COMPAT_SOURCE)]
     proc = subprocess.run(args, capture_output=True, text=True)
     if proc.returncode != 0:
-        from puma_cosim.building.shim import BuildError
         raise BuildError(f"compiling the glibc polyfill failed ({' '.join(args)}):\n{proc.stderr}")
     return out

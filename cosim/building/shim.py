@@ -24,13 +24,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import sysconfig
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from puma_cosim.errors import CosimError
+from puma_cosim.building import BuildError, bundle, glibc_floor
 from puma_cosim.files import temporary
 from puma_cosim.master import fmi_rules
 
@@ -44,28 +43,6 @@ CFLAGS = ("-fPIC", "-O2", "-fvisibility=hidden", "-std=gnu11")
 # Named as files: since glibc 2.34 -ldl and -lpthread find empty archives, and an older
 # glibc needs the libraries themselves (docs/native-hosts.md, the glibc floor).
 GLIBC_PARTS = ("-Wl,--no-as-needed", "-l:libdl.so.2", "-l:libpthread.so.0", "-Wl,--as-needed")
-
-
-class BuildError(CosimError, RuntimeError):
-    """An FMU or its native layer cannot be built here (no compiler, a failed compile)."""
-
-
-def find_libpython() -> str:
-    """Absolute path of the shared libpython of the running interpreter."""
-    cfg = sysconfig.get_config_var
-    ver = f"{sys.version_info.major}.{sys.version_info.minor}"
-    names = [cfg("INSTSONAME"), cfg("LDLIBRARY"), f"libpython{ver}{getattr(sys, 'abiflags', '')}.so.1.0",
-             f"libpython{ver}.so"]
-    dirs = [cfg("LIBDIR"), os.path.join(cfg("LIBDIR") or "", cfg("MULTIARCH") or ""), cfg("LIBPL"),
-            os.path.join(sys.base_prefix, "lib")]
-    for d in filter(None, dirs):
-        for n in filter(None, names):
-            p = os.path.join(d, n)
-            if n.endswith((".so", ".so.1.0")) and os.path.isfile(p):
-                return os.path.abspath(p)
-    raise BuildError(
-        f"no shared libpython{ver} found for {sys.executable} (looked in {[d for d in dirs if d]}); "
-        "a native host needs Python built with --enable-shared or a libpython package")
 
 
 def runtime_module() -> str:
@@ -106,8 +83,6 @@ def compile_shim(out: Path, model_identifier: str, guid: str, bundle: dict, cc: 
     """Compile the layer for ``model_identifier`` (``guid``: the only one fmi2Instantiate
     accepts) into ``out`` and its child process beside it (``<id>-slave``), both lowered
     to the glibc floor; ``bundle``: the facts of the Python the FMU carries."""
-    from puma_cosim.building import glibc_floor
-
     compiler = shutil.which(cc)
     if compiler is None:
         raise BuildError(f"no C compiler {cc!r} found on PATH: the native FMU layer is compiled at "
@@ -147,8 +122,6 @@ def install_shim(fmu_path, cc: str = "cc", python: str = "stdlib") -> None:
     (module docstring). ``python``: the Python it carries, the whole stdlib or only what
     its slave imports (:mod:`puma_cosim.building.bundle`). Idempotent: on an FMU that
     already has the layer, it is rebuilt."""
-    from puma_cosim.building import bundle
-
     if python not in PYTHON_VARIANTS:
         raise ValueError(f"python={python!r}: one of {', '.join(PYTHON_VARIANTS)}")
     fmu_path = Path(fmu_path)
@@ -172,8 +145,6 @@ def install_shim(fmu_path, cc: str = "cc", python: str = "stdlib") -> None:
 
 def _traced(zin: zipfile.ZipFile, tmp: Path) -> frozenset:
     """The modules the FMU's slave imports, traced with its resources and this runtime."""
-    from puma_cosim.building import bundle
-
     unpacked = tmp / "traced"
     zin.extractall(unpacked, [n for n in zin.namelist()
                               if n == "modelDescription.xml" or n.startswith("resources/")])
@@ -185,8 +156,6 @@ def _rewrite(zin: zipfile.ZipFile, out: Path, binary: str, shim: Path, child: Pa
              facts: dict) -> None:
     """Copy ``zin`` to ``out`` with the layer as ``binary``, its child, the bundled Python
     and the runtime in resources."""
-    from puma_cosim.building import bundle
-
     runtime = f"resources/{runtime_module()}.py"
     slave = f"binaries/linux64/{child.name}"
     ours = (binary, slave, runtime, "resources/native_shim.json")

@@ -365,7 +365,7 @@ def test_lowered_bundle_runs_on_glibc_2_31(bullseye, compat, loader, work):
     shutil.copyfile(compat, bundle / "lib" / compat.name)
     shutil.copyfile(loader, bundle / "loader")
     os.chmod(bundle / "loader", 0o755)
-    home = python_home(bundle / "home", dynload)
+    python_home(bundle / "home", dynload)
     mods = ["math", "_ctypes", "zlib", "_ssl", "_hashlib", "_sqlite3", "pyexpat", "_uuid", "_bz2", "_lzma"]
     code = (f"import importlib, os\nfor m in {mods!r}: importlib.import_module(m)\n"
             "print(os.confstr('CS_GNU_LIBC_VERSION'))\n" + CODE)
