@@ -5,8 +5,9 @@ every FMI call is forwarded through shared memory (cosim/building/native/child_c
 This times, per step, ``setReal(inputs) + doStep + getReal(outputs)`` through fmpy's
 FMU2Slave on the project's FMUs, in this Python in-process (the baseline) and with
 ``PUMA_COSIM_FMU_PROCESS=child``, and in the other Python versions found (always a child):
-the round trip is the difference per step. It also reports the FMUs' sizes and how long
-an instantiation takes in each case.
+the round trip is the difference per step. It also reports the FMUs' sizes, how long
+an instantiation takes in each case, and scenario A through this master (three FMUs,
+Jacobi, 20000 steps) with every slave in-process and in a child.
 
     python bench/child_round_trip.py [--steps N]
 """
@@ -57,6 +58,18 @@ def measure(python: str, fmu: Path, steps: int, child: bool) -> dict:
     return json.loads(proc.stdout)
 
 
+def paper_a(child: bool) -> float:
+    """The stepping wall time ``puma-cosim run paper-a`` reports, in seconds."""
+    import re
+    import tempfile
+
+    env = {**os.environ, "PUMA_COSIM_FMU_PROCESS": "child" if child else "auto"}
+    with tempfile.TemporaryDirectory() as out:
+        proc = subprocess.run([sys.executable, "-m", "puma_cosim.cli", "run", "paper-a", "--out", out, "--force"],
+                              capture_output=True, text=True, env=env, check=True)
+    return float(re.search(r"in ([0-9.]+) s wall", proc.stdout).group(1))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000, help="steps per repetition (5 repetitions)")
@@ -87,6 +100,14 @@ def main() -> None:
         for label, r in rows:
             extra = r["step"] - base["step"]
             print(f"{model:18s} {label:22s} {r['step'] * 1e6:8.2f} {extra * 1e6:19.2f} {r['instantiate'] * 1e3:15.1f}")
+    runs = {"in-process": [], "child": []}
+    for _ in range(3):
+        for place in runs:
+            runs[place].append(paper_a(place == "child"))
+    here, child = sorted(runs["in-process"])[1], sorted(runs["child"])[1]
+    print(f"\npaper-a through this master, stepping wall (median of 3): in-process {here:.2f} s, "
+          f"every slave in a child {child:.2f} s ({child / here:.2f}x; "
+          f"{(child - here) / (3 * 20000) * 1e6:.1f} us per FMU and step)")
 
 
 if __name__ == "__main__":

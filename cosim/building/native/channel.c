@@ -6,6 +6,7 @@
 #endif
 #include <linux/futex.h>
 #include <poll.h>
+#include <sched.h>
 #include <sys/syscall.h>
 #include <time.h>
 #include <unistd.h>
@@ -32,8 +33,8 @@ int channel_wait(_Atomic uint32_t *counter, uint32_t seen, _Atomic uint32_t *sle
     struct timespec t0;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (unsigned k = 0; *counter == seen; k++) {
-        __builtin_ia32_pause();
-        if ((k & 63) == 0 && elapsed_ns(&t0) > spin_ns) break;
+        sched_yield(); /* at once if nothing else wants this core; else the other runs */
+        if ((k & 7) == 0 && elapsed_ns(&t0) > spin_ns) break;
     }
     while (*counter == seen) {
         const struct timespec slice = {0, SLEEP_SLICE_NS};

@@ -3,9 +3,10 @@
  *
  * A shared page set (memfd) holds one request and its reply at a time: the layer
  * writes the request and bumps `request`; the child serves it, writes the reply and
- * bumps `reply`. Each side waits by spinning a little (a doStep's answer usually comes
- * within it) and then sleeping on the futex of the counter; the waker calls
- * FUTEX_WAKE only if the other side said it sleeps. A socket pair tells either side
+ * bumps `reply`. Each side waits by yielding its core for a while (a doStep's answer
+ * usually comes within it; sched_yield returns at once on an idle core and lets the
+ * other process run on a busy one) and then sleeping on the futex of the counter; the
+ * waker calls FUTEX_WAKE only if the other side said it sleeps. A socket pair tells either side
  * that the other is gone (its end closes when the process ends, however it ends).
  *
  * Reals set in the initialized state into the slave's fast slots cannot fail: the
