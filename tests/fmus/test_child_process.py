@@ -158,3 +158,18 @@ def test_ctrl_c_is_for_the_host_not_its_children(project_fmus):
     while not all(map(_gone, started["children"])) and time.monotonic() < deadline:
         time.sleep(0.02)
     assert all(map(_gone, started["children"]))
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_this_master_with_every_slave_in_a_child_gives_the_same_rows(tmp_path, algorithm):
+    """Scenario A through puma-cosim run, in-process and with the slaves in children."""
+    rows = {}
+    for place in ("auto", "child"):
+        out = tmp_path / place
+        proc = subprocess.run([sys.executable, "-m", "puma_cosim.cli", "run", "paper-a", "--stop", "0.05",
+                               "--algorithm", algorithm, "--no-figures", "--out", str(out)],
+                              capture_output=True, text=True, timeout=300,
+                              env={**os.environ, "PUMA_COSIM_FMU_PROCESS": place})
+        assert proc.returncode == 0, proc.stderr
+        rows[place] = (out / "results.csv").read_text()
+    assert rows["child"] == rows["auto"] and rows["auto"].count("\n") > 40
