@@ -78,11 +78,12 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parents[1] / "tests" / "fmus"))
     from test_child_process import _other_pythons
 
+    from puma_cosim import cache
+
     folder = cached_fmus()
     others = []
-    for exe in _other_pythons():
-        venv = Path.home() / ".cache" / "puma-cosim" / "hosts"
-        found = sorted(venv.glob(f"fmpy-{exe.parent.parent.name}-*/bin/python"))
+    for exe in _other_pythons():     # the venvs tests/fmus/test_child_process.py makes
+        found = sorted((cache.root() / "hosts").glob(f"fmpy-{exe.parent.parent.name}-*/bin/python"))
         if found:
             others.append(str(found[-1]))
     print(f"FMUs: {folder}")

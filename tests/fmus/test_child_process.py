@@ -36,7 +36,8 @@ def drive(python: str, action: str, child: bool = False, **args) -> dict:
 def _other_pythons() -> list[Path]:
     """Interpreters of other CPython 3 versions (>= 3.9: fmpy's floor), newest first."""
     found = {}
-    for pattern in ("/root/.pyenv/versions/3.*/bin/python3", "/usr/bin/python3.*", "/usr/local/bin/python3.*"):
+    pyenv = Path(os.environ.get("PYENV_ROOT") or Path.home() / ".pyenv")
+    for pattern in (f"{pyenv}/versions/3.*/bin/python3", "/usr/bin/python3.*", "/usr/local/bin/python3.*"):
         for exe in sorted(Path("/").glob(pattern.lstrip("/"))):
             proc = subprocess.run([str(exe), "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
                                   capture_output=True, text=True)
