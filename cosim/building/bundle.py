@@ -138,8 +138,10 @@ def write_stdlib_zip(out: Path, stdlib: Path | None = None, modules: frozenset |
 
 
 def _needed(path: Path) -> dict[str, Path]:
-    """soname -> file of the libraries ``path`` loads beyond glibc (``ldd``)."""
-    out = subprocess.run(["ldd", str(path)], capture_output=True, text=True).stdout
+    """soname -> file of the libraries ``path`` loads beyond glibc (``ldd``; without
+    LD_PRELOAD, whose libraries ldd would list too)."""
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+    out = subprocess.run(["ldd", str(path)], capture_output=True, text=True, env=env).stdout
     found = {}
     for line in out.splitlines():
         m = re.match(r"\s*(\S+)\s+=>\s+(\S+)", line)

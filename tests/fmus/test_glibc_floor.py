@@ -274,14 +274,15 @@ def test_polyfill_mknod(compat, tmp_path):
 
 def test_polyfill_close_range(compat):
     ours = _lib(compat)
-    fds = list(range(900, 904))
+    base = max(map(int, os.listdir("/proc/self/fd"))) + 16   # free: dup2 must replace no fd in use
+    fds = list(range(base, base + 4))
     src = os.open("/dev/null", os.O_RDONLY)
     try:
         for fd in fds:
             os.dup2(src, fd, inheritable=True)
-        assert _call(ours.close_range, 902, 903, 4) == (0, 0)  # CLOSE_RANGE_CLOEXEC
-        assert not os.get_inheritable(902) and os.get_inheritable(901)
-        assert _call(ours.close_range, 900, 903, 0) == (0, 0)
+        assert _call(ours.close_range, base + 2, base + 3, 4) == (0, 0)  # CLOSE_RANGE_CLOEXEC
+        assert not os.get_inheritable(base + 2) and os.get_inheritable(base + 1)
+        assert _call(ours.close_range, base, base + 3, 0) == (0, 0)
         for fd in fds:
             with pytest.raises(OSError):
                 os.fstat(fd)
