@@ -19,7 +19,6 @@ import sys
 from pathlib import Path
 
 MIRROR = "http://deb.debian.org/debian"
-GLIBC = {"buster": (2, 28), "bullseye": (2, 31), "bookworm": (2, 36)}
 ENV = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "LANG": "C.UTF-8"}
 
 

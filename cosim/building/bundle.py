@@ -29,6 +29,7 @@ take is missing there.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -56,11 +57,10 @@ LEFT_OUT_PACKAGES = {"test", "tests", "idle_test", "idlelib", "tkinter", "turtle
 LEFT_OUT_MODULES = {"turtle.py", "this.py", "antigravity.py"}
 LEFT_OUT_EXTENSIONS = re.compile(r"^(_test|_ctypes_test|_xxtest|xx|_tkinter|readline|_curses|nis|"
                                  r"ossaudiodev|_ssl|_hashlib|_sqlite3)")
-GLIBC = {"libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1", "libutil.so.1",
-         "libresolv.so.2", "libanl.so.1", "ld-linux-x86-64.so.2", "linux-vdso.so.1"}
+GLIBC = glibc_floor.GLIBC_LIBS | {"libanl.so.1", "linux-vdso.so.1"}   # never carried
 
 
-def find_libpython() -> str:
+def find_libpython() -> Path:
     """Absolute path of the shared libpython of the running interpreter."""
     cfg = sysconfig.get_config_var
     ver = f"{sys.version_info.major}.{sys.version_info.minor}"
@@ -72,15 +72,11 @@ def find_libpython() -> str:
         for n in filter(None, names):
             p = os.path.join(d, n)
             if n.endswith((".so", ".so.1.0")) and os.path.isfile(p):
-                return os.path.abspath(p)
+                return Path(p).absolute()
     raise BuildError(
         f"no shared libpython{ver} found for {sys.executable} (looked in {[d for d in dirs if d]}); "
         "the FMUs carry it: use a Python built with --enable-shared, or install the distribution's "
         f"libpython{ver} package")
-
-
-def _libpython() -> Path:
-    return Path(find_libpython())
 
 
 def _stdlib() -> Path:
@@ -94,7 +90,7 @@ def _dynload() -> Path:
 def _digest() -> str:
     """Of the interpreter (its libpython and stdlib folder) and of the code making the bundle."""
     h = hashlib.sha256(sys.version.encode())
-    for path in (_libpython(), _stdlib(), _dynload()):
+    for path in (find_libpython(), _stdlib(), _dynload()):
         st = path.stat()
         h.update(f"{path.resolve()}:{st.st_size}:{st.st_mtime_ns}".encode())
     here = Path(__file__).parent
@@ -137,6 +133,7 @@ def write_stdlib_zip(out: Path, stdlib: Path | None = None, modules: frozenset |
     return count
 
 
+@functools.lru_cache(maxsize=None)
 def _needed(path: Path) -> dict[str, Path]:
     """soname -> file of the libraries ``path`` loads beyond glibc (``ldd``; without
     LD_PRELOAD, whose libraries ldd would list too)."""
@@ -195,12 +192,13 @@ def make_bundle(out: Path, cc: str = "cc", modules: frozenset | None = None) -> 
     dynload = lib / DYNLOAD
     dynload.mkdir(parents=True)
     (out / "LICENSES").mkdir()
-    elf = [lib / _libpython().name]
-    shutil.copy2(_libpython(), elf[0])
+    libpython = find_libpython()
+    elf = [lib / libpython.name]
+    shutil.copy2(libpython, elf[0])
     extensions = sorted(p for p in _dynload().glob("*.so") if not LEFT_OUT_EXTENSIONS.match(p.name)
                         and (modules is None or p.name.split(".")[0] in modules))
     libraries: dict[str, Path] = {}
-    for source in [_libpython(), *extensions]:
+    for source in [libpython, *extensions]:
         libraries.update(_needed(source))
     for source in extensions:
         shutil.copy2(source, dynload / source.name)
@@ -230,7 +228,7 @@ def make_bundle(out: Path, cc: str = "cc", modules: frozenset | None = None) -> 
         "variant": "stdlib" if modules is None else "traced",
         "python_version": VERSION,
         "python": sys.version.split()[0],
-        "libpython": _libpython().name,
+        "libpython": libpython.name,
         "zip": ZIP_NAME,
         "dynload": DYNLOAD,
         "compat": COMPAT,

@@ -41,25 +41,26 @@ def _unzip(fmu: Path, dest: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def plant(project_fmus, tmp_path_factory):
-    """(unzipped plant FMU, host lowered to the floor, host arguments)."""
-    from fmpy import read_model_description
-
+def plant(project_fmus, tmp_path_factory) -> tuple[Path, Path]:
+    """(unzipped plant FMU, host lowered to the floor)."""
     folder = tmp_path_factory.mktemp("old_glibc")
     unzipped = _unzip(project_fmus["PumaPlant"], folder / "PumaPlant")
     host = compile_c_host("fmi2_host", folder / "fmi2_host", *GLIBC_PARTS)
     lower_glibc(host)
     assert glibc_needs(host) <= (2, 28)
+    return unzipped, host
+
+
+def _argv(host: Path, unzipped: Path, at: Path | None = None) -> list[str]:
+    """The host's command for the plant unzipped in ``unzipped`` (seen at ``at`` by the host):
+    two voltages set, one ramped, four outputs."""
+    from fmpy import read_model_description
+
     md = read_model_description(str(unzipped))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    args = ["--set", f"{vr['v[1]']}=2.0", "--set", f"{vr['v[2]']}=-1.5", "--ramp", f"{vr['v[3]']}=40.0",
-            "PumaPlant", md.guid, repr(H), str(STEPS), *(f"{n}={vr[n]}" for n in ("q[1]", "q[2]", "q[3]", "dq[3]"))]
-    return unzipped, host, args
-
-
-def _argv(host: Path, unzipped: Path, args: list[str]) -> list[str]:
-    *options, mid = args[:args.index("PumaPlant") + 1]
-    return [str(host), *options, str(unzipped), mid, *args[args.index("PumaPlant") + 1:]]
+    return [str(host), "--set", f"{vr['v[1]']}=2.0", "--set", f"{vr['v[2]']}=-1.5", "--ramp",
+            f"{vr['v[3]']}=40.0", str(at or unzipped), "PumaPlant", md.guid, repr(H), str(STEPS),
+            *(f"{n}={vr[n]}" for n in ("q[1]", "q[2]", "q[3]", "dq[3]"))]
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +69,8 @@ def here(plant) -> list[str]:
 
     if not can_hide_python():
         pytest.skip("hiding the Python installations needs root and unshare")
-    unzipped, host, args = plant
-    proc = subprocess.run(without_python(_argv(host, unzipped, args)), capture_output=True, text=True,
+    unzipped, host = plant
+    proc = subprocess.run(without_python(_argv(host, unzipped)), capture_output=True, text=True,
                           env=clean_env(), timeout=60)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.splitlines()
@@ -77,11 +78,11 @@ def here(plant) -> list[str]:
 
 @pytest.mark.parametrize("place", ["in-process", "child"])
 def test_plant_on_glibc_2_31_without_python(bullseye, plant, here, place):
-    unzipped, host, args = plant
+    unzipped, host = plant
     env = {**old_glibc.ENV, "PUMA_COSIM_FMU_PROCESS": place}
     probe = old_glibc.run_in(bullseye, ["sh", "-c", "ldd --version | head -1; command -v python3 || echo none"])
     assert "2.31" in probe.stdout and probe.stdout.split()[-1] == "none"
-    proc = old_glibc.run_in(bullseye, _argv(INSIDE / "fmi2_host", INSIDE / "fmu", args),
+    proc = old_glibc.run_in(bullseye, _argv(INSIDE / "fmi2_host", unzipped, at=INSIDE / "fmu"),
                             {host: INSIDE / "fmi2_host", unzipped: INSIDE / "fmu"}, env=env)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip().splitlines()[-1].endswith("done") and "Error" not in proc.stderr, proc.stderr
@@ -94,11 +95,9 @@ def test_the_light_variant_computes_the_same(project_fmus, plant, here, tmp_path
     """``python="traced"``: only the modules the slave imported in a trace, same lines."""
     import subprocess
 
-    from fmpy import read_model_description
-
     from puma_cosim.building.builder import build_fmu
 
-    unzipped, host, args = plant
+    unzipped, host = plant
     light = build_fmu("PumaPlant", tmp_path / "light", python="traced")
     with zipfile.ZipFile(light) as z:
         carried = [n for n in z.namelist() if n.startswith("binaries/linux64/python/lib/python3")]
@@ -107,11 +106,26 @@ def test_the_light_variant_computes_the_same(project_fmus, plant, here, tmp_path
     assert 1 <= len(carried) < 20                    # a few extension modules, not 60
     assert light.stat().st_size < 0.5 * project_fmus["PumaPlant"].stat().st_size
     light_unzipped = _unzip(light, tmp_path / "u")
-    guid = args.index("PumaPlant") + 1                 # each build has its own GUID
-    args = [*args[:guid], read_model_description(str(light_unzipped)).guid, *args[guid + 1:]]
     for place in ("in-process", "child"):
-        proc = subprocess.run(without_python(_argv(host, light_unzipped, args)), capture_output=True, text=True,
+        proc = subprocess.run(without_python(_argv(host, light_unzipped)), capture_output=True, text=True,
                               env={**clean_env(), "PUMA_COSIM_FMU_PROCESS": place}, timeout=60)
         assert proc.returncode == 0, proc.stderr
         assert proc.stdout.splitlines() == here, place
 
+
+
+def test_this_master_extracts_the_carried_python_only_where_it_needs_it(project_fmus, monkeypatch):
+    """Its own Python serves the FMU: binaries/linux64/python/ is not written; asked for
+    children, it is."""
+    import shutil
+
+    from puma_cosim.master.fmi import extract_for_here
+
+    for place, carried in (("auto", False), ("child", True)):
+        monkeypatch.setenv("PUMA_COSIM_FMU_PROCESS", place)
+        folder = Path(extract_for_here(project_fmus["PumaPlant"]))
+        try:
+            assert (folder / "binaries/linux64/PumaPlant.so").is_file()
+            assert (folder / "binaries/linux64/python/lib").is_dir() == carried, place
+        finally:
+            shutil.rmtree(folder)

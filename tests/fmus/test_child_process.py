@@ -121,6 +121,14 @@ def _gone(pid: int) -> bool:
         return True
 
 
+def _all_gone(pids: list[int], within: float = 5.0) -> bool:
+    """Whether every process of ``pids`` ends within ``within`` seconds."""
+    deadline = time.monotonic() + within
+    while not all(map(_gone, pids)) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return all(map(_gone, pids))
+
+
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_host_leaves_no_child(project_fmus, how):
     env = {**os.environ, "PUMA_COSIM_FMU_PROCESS": "child"}
@@ -133,10 +141,7 @@ def test_a_killed_host_leaves_no_child(project_fmus, how):
     finally:
         host.send_signal(how)
         host.wait(timeout=10)
-    deadline = time.monotonic() + 5.0
-    while not all(map(_gone, started["children"])) and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert all(map(_gone, started["children"]))
+    assert _all_gone(started["children"])
 
 
 def test_ctrl_c_is_for_the_host_not_its_children(project_fmus):
@@ -155,10 +160,7 @@ def test_ctrl_c_is_for_the_host_not_its_children(project_fmus):
         if host.poll() is None:
             host.kill()
     assert after["after_interrupt"] and all(float.fromhex(x) == float.fromhex(x) for x in after["after_interrupt"])
-    deadline = time.monotonic() + 5.0
-    while not all(map(_gone, started["children"])) and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert all(map(_gone, started["children"]))
+    assert _all_gone(started["children"])
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
