@@ -1,22 +1,29 @@
-"""The root of every error puma-cosim's ``cosim`` package raises.
+"""Every error class of puma-cosim: its bases, the first its root, and its module.
 
-===========================  ============================================  ==================
-class                        raised when                                   module
-===========================  ============================================  ==================
-``CosimError``               (the root)                                    ``puma_cosim.errors``
-``SspError``                 a system file cannot be read or written       ``puma_cosim.master.ssp``
-``FmuFileError``             an FMU file is missing or unreadable          ``puma_cosim.master.fmi``
-``SimulationError``          the system or the run settings are unusable   ``puma_cosim.master.execution``
-``FmiCallError``             an FMI call answered Discard or worse         ``puma_cosim.master.fmi``
-``BuildError``               an FMU or the shim cannot be built            ``puma_cosim.building``
-``SweepError``               a sweep's spec is unusable                    ``puma_cosim.study.sweep``
-``ReferenceSolutionError``   the monolithic reference cannot be computed   ``puma_cosim.study.reference``
-``LockError``                an output folder is in use by another run     ``puma_cosim.cli.locking``
-``UsageError``               bad input on the command line                 ``puma_cosim.cli.common``
-===========================  ============================================  ==================
+==========================  ===========================  ===========================================  =========================
+class                       bases, the root first        raised when                                  module, in ``puma_cosim``
+==========================  ===========================  ===========================================  =========================
+``CosimError``              Exception                    (the root of the ``cosim`` package)          ``errors``
+``SspError``                CosimError, ValueError       a system file cannot be read or written      ``master.ssp``
+``FmuFileError``            CosimError                   an FMU file is missing or unreadable         ``master.fmi``
+``FmuProcessError``         CosimError                   ``$PUMA_COSIM_FMU_PROCESS`` is unknown       ``master.fmu_process``
+``SimulationError``         CosimError                   the system or the run settings are unusable  ``master.run_result``
+``FmiCallError``            CosimError                   an FMI call answered Discard or worse        ``master.fmi``
+``RecordingError``          CosimError                   a results file cannot be written             ``master.recorders``
+``BuildError``              CosimError, RuntimeError     an FMU or the shim cannot be built           ``building``
+``SweepError``              CosimError, ValueError       a sweep's spec is unusable                   ``study.sweep``
+``ReferenceSolutionError``  CosimError                   the monolithic reference cannot be computed  ``study.reference``
+``LockError``               CosimError                   an output folder is in use by another run    ``cli.locking``
+``UsageError``              CosimError                   bad input on the command line                ``cli.common``
+``ModelError``              Exception                    (the root of the model library)              ``components.errors``
+``NonFiniteError``          ModelError, ArithmeticError  a plant state or input is not finite         ``components.plant``
+``WorkspaceError``          ModelError, ValueError       a position the arm cannot reach              ``components.kinematics``
+==========================  ===========================  ===========================================  =========================
 
 The model library ``components`` stands below ``cosim`` and knows nothing of it (it
-travels inside the FMUs): its errors derive from ``components.errors.ModelError``.
+travels inside the FMUs): its errors derive from its own root,
+``components.errors.ModelError``. ``tests/test_architecture.py`` checks that this table
+names every exception class the package defines, with its bases and module.
 """
 
 

@@ -1,6 +1,18 @@
-"""Drive one FMU instance directly through fmpy, its log messages collected (test helper)."""
+"""Drive one FMU instance directly through fmpy, its log messages collected (test helpers)."""
 import shutil
 from pathlib import Path
+
+
+def close_slave(slave, terminate: bool = True) -> None:
+    """fmi2Terminate (if ``terminate``) and fmi2FreeInstance of an fmpy slave. fmpy's
+    ``freeInstance`` also unloads the slave's library; nothing may unload it again (a
+    second ``dlclose`` of a freed link map corrupts the heap): this is the one way the
+    tests close an fmpy slave."""
+    try:
+        if terminate:
+            slave.terminate()
+    finally:
+        slave.freeInstance()
 
 
 class Instance:
@@ -47,7 +59,6 @@ class Instance:
 
     def close(self) -> None:
         try:
-            self.slave.terminate()
+            close_slave(self.slave)
         finally:
-            self.slave.freeInstance()
             shutil.rmtree(self.unzipdir, ignore_errors=True)

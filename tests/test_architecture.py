@@ -93,3 +93,53 @@ def test_every_public_name_has_a_docstring(package):
     missing = [name for name, obj in public_objects(package)
                if not (inspect.getdoc(obj) or "").strip()]
     assert not missing, "no docstring: " + ", ".join(missing)
+
+
+def error_table() -> dict[str, tuple[list[str], str]]:
+    """``{class: (bases, module)}`` from the table of ``puma_cosim.errors``."""
+    import re
+
+    import puma_cosim.errors
+
+    lines = puma_cosim.errors.__doc__.splitlines()
+    rules = [i for i, line in enumerate(lines) if line.startswith("====")]
+    table = {}
+    for line in lines[rules[1] + 1:rules[2]]:
+        name, bases, _, module = re.split(r"\s{2,}", line.strip())
+        table[name.strip("`")] = ([b.strip() for b in bases.split(",")],
+                                  "puma_cosim." + module.strip("`"))
+    return table
+
+
+def exception_classes():
+    """``{name: class}`` of every exception class the package defines, private ones too
+    (every module, the model library's included; fmu_src's: the test below)."""
+    found = {}
+    for package in ("puma_cosim", "puma_cosim.components"):
+        for name, module in public_objects(package):
+            if not inspect.ismodule(module):
+                continue
+            for obj in vars(module).values():
+                if inspect.isclass(obj) and issubclass(obj, BaseException) \
+                        and obj.__module__ == name:
+                    found[obj.__name__] = obj
+    return found
+
+
+def test_the_error_table_names_every_exception_class_with_its_bases_and_module():
+    table, classes = error_table(), exception_classes()
+    assert sorted(table) == sorted(classes), "puma_cosim/errors.py's table differs"
+    for name, cls in classes.items():
+        assert table[name] == ([b.__name__ for b in cls.__bases__], cls.__module__), name
+
+
+def test_the_slave_scripts_define_no_exception_class():
+    """fmu_src cannot be imported here (its modules import what their FMU ships beside
+    them), so its classes are read from the source: none derives from an exception."""
+    bad = [f"{path.name}:{node.lineno}: {node.name}"
+           for path in sorted((ROOT / "fmu_src").glob("*.py"))
+           for node in ast.walk(ast.parse(path.read_text()))
+           if isinstance(node, ast.ClassDef) and any(
+               getattr(b, "id", getattr(b, "attr", "")).endswith(("Error", "Exception"))
+               for b in node.bases)]
+    assert not bad, "add them to puma_cosim/errors.py's table: " + ", ".join(bad)

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import logging
 import re
 import shutil
 import sys
-import warnings
 import zipfile
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -38,6 +38,8 @@ from puma_cosim.building import BuildError
 from puma_cosim.building.shim import install_shim
 from puma_cosim.files import remove_stale, temporary, temporary_folder
 from puma_cosim.master import fmi_rules
+
+logger = logging.getLogger(__name__)
 
 FMU_SOURCES = Path(fmu_src.__file__).resolve().parent      # where the package is installed
 COMPONENTS = Path(components.__file__).resolve().parent
@@ -102,7 +104,8 @@ def complete_model_description(xml: bytes,
     variables = root.find("ModelVariables").findall("ScalarVariable")
     unknown_names = set(ranges) - {sv.get("name") for sv in variables}
     if unknown_names:
-        raise ValueError(f"ranges for variables that do not exist: {sorted(unknown_names)}")
+        raise BuildError(f"ranges for variables the model description does not have: "
+                         f"{sorted(unknown_names)}")
     for sv in variables:
         if sv.get("name") in ranges:
             typed = sv[0]
@@ -113,7 +116,8 @@ def complete_model_description(xml: bytes,
                    if (real := sv.find("Real")) is not None and real.get("unit")})
     unknown = [u for u in used if u not in UNITS]
     if unknown:
-        raise ValueError(f"units without a definition in cosim/building/builder.py: {unknown}")
+        raise BuildError(f"units without a definition in cosim/building/builder.py (UNITS): "
+                         f"{unknown}")
     if used and root.find("UnitDefinitions") is None:
         units = ET.Element("UnitDefinitions")
         for name in used:
@@ -177,12 +181,12 @@ def rewrite_imports(source: str, names: Iterable[str], package: str, filename: s
             new, n = re.subn(rf"^(\s*from\s+){re.escape(node.module)}\b",
                              rf"\g<1>{package}.{node.module}", lines[i])
             if n != 1:
-                raise ValueError(f"{filename}:{node.lineno}: cannot rewrite this import")
+                raise BuildError(f"{filename}:{node.lineno}: cannot rewrite this import")
             lines[i] = new
         elif isinstance(node, ast.Import) and any(a.name.split(".")[0] in names for a in node.names):
             alias = node.names[0]
             if len(node.names) != 1 or ("." in alias.name and alias.asname is None):
-                raise ValueError(f"{filename}:{node.lineno}: write 'from {alias.name.split('.')[0]} "
+                raise BuildError(f"{filename}:{node.lineno}: write 'from {alias.name.split('.')[0]} "
                                  "import ...' (one module per import) for a vendored module")
             head, _, tail = alias.name.rpartition(".")
             target = f"from {package}{'.' + head if head else ''} import {tail}" + (
@@ -190,13 +194,16 @@ def rewrite_imports(source: str, names: Iterable[str], package: str, filename: s
             i = node.lineno - 1
             indent = lines[i][:len(lines[i]) - len(lines[i].lstrip())]
             if node.end_lineno != node.lineno:
-                raise ValueError(f"{filename}:{node.lineno}: cannot rewrite this import")
+                raise BuildError(f"{filename}:{node.lineno}: cannot rewrite this import")
             lines[i] = indent + target + "\n"
     rewritten = "".join(lines)
     for node in ast.walk(ast.parse(rewritten, filename)):   # nothing left behind
         mods = ([node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module
                 else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
-        assert not any(m.split(".")[0] in names for m in mods), (filename, mods)
+        left = [m for m in mods if m.split(".")[0] in names]
+        if left:
+            raise BuildError(f"{filename}:{node.lineno}: the import of {', '.join(left)} was "
+                             f"not moved into {package}")
     return rewritten
 
 
@@ -333,8 +340,8 @@ def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "std
     if native and shutil.which("cc"):
         install_shim(fmu, python=python)
     elif native:
-        warnings.warn(f"no C compiler 'cc' on PATH: {model}.fmu keeps pythonfmu's binary "
-                      "and loads only in Python hosts (docs/native-hosts.md)")
+        logger.warning("no C compiler 'cc' on PATH: %s.fmu keeps pythonfmu's binary and "
+                       "loads only in Python hosts (docs/native-hosts.md)", model)
     return Path(fmu)
 
 

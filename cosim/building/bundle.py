@@ -32,6 +32,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import logging
 import os
 import py_compile
 import re
@@ -39,14 +40,16 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-import warnings
 import zipfile
 from pathlib import Path
 
 from puma_cosim.building import BuildError, glibc_floor
 from puma_cosim.files import temporary, temporary_folder
 
-FOLDER = "binaries/linux64/python"     # in the FMU
+logger = logging.getLogger(__name__)
+
+FOLDER_NAME = "python"                 # beside the layer, in binaries/<platform>/
+FOLDER = f"binaries/linux64/{FOLDER_NAME}"   # in an FMI 2.0 FMU
 VERSION = f"{sys.version_info.major}.{sys.version_info.minor}"
 ZIP_NAME = f"python{sys.version_info.major}{sys.version_info.minor}.zip"
 DYNLOAD = f"python{VERSION}/lib-dynload"
@@ -210,8 +213,8 @@ def make_bundle(out: Path, cc: str = "cc", modules: frozenset | None = None) -> 
         package, text = _licence(source)
         licences[name] = package
         if text is None:
-            warnings.warn(f"no licence text found for {source} (not a Debian package): the bundle "
-                          "lacks it")
+            logger.warning("no licence text found for %s (not a Debian package): the bundle "
+                           "lacks it", source)
         else:
             (out / "LICENSES" / f"{package}.txt").write_text(text)
     shutil.copy2(_stdlib() / "LICENSE.txt", out / "LICENSES" / "python.txt")
@@ -310,9 +313,10 @@ def traced_modules(resources: Path) -> frozenset:
     return frozenset(json.loads(proc.stdout))
 
 
-def add_to_fmu(zout: zipfile.ZipFile, folder: Path) -> None:
-    """Write the bundle ``folder`` into an FMU being written, under :data:`FOLDER`."""
+def add_to_fmu(zout: zipfile.ZipFile, folder: Path, under: str = FOLDER) -> None:
+    """Write the bundle ``folder`` into an FMU being written, under ``under`` (an FMI 2.0
+    FMU's :data:`FOLDER`, or its FMI 3.0 place)."""
     for path in sorted(folder.rglob("*")):
         if path.is_file():
-            zout.write(path, f"{FOLDER}/{path.relative_to(folder).as_posix()}",
+            zout.write(path, f"{under}/{path.relative_to(folder).as_posix()}",
                        compress_type=zipfile.ZIP_DEFLATED)

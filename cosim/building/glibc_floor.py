@@ -76,7 +76,7 @@ class _Elf:
 
     def __init__(self, data: bytes | bytearray, path: str = "?"):
         if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
-            raise ValueError(f"{path}: not an ELF64 little-endian file")
+            raise BuildError(f"{path}: not an ELF64 little-endian file")
         self.data = data
         shoff, = struct.unpack_from("<Q", data, 0x28)
         shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
@@ -199,7 +199,8 @@ def lower_glibc(path, floor: tuple[int, ...] = (2, 28), compat=COMPAT_SYMBOLS) -
     elf = _Elf(data, str(path))
     before = _needs(elf)
     if elf.has_relr() and before > floor:
-        raise ValueError(f"{path}: has DT_RELR relocations, which glibc < 2.36 cannot apply")
+        raise BuildError(f"{path}: has DT_RELR relocations, which glibc < 2.36 cannot apply: "
+                         f"it cannot be lowered to glibc {'.'.join(map(str, floor))}")
     req, system = _requirements(elf), system_glibc()
     cleared, polyfilled, kept, weakened = [], [], [], []
     for _, name, defined, vo, vs in elf.symbols():

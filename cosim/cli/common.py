@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import logging
 import math
 import os
 import signal
@@ -21,9 +23,13 @@ class UsageError(CosimError):
     """Bad input from the user: reported in one line, exit code 2."""
 
 
+logger = logging.getLogger(__name__)
+
+
 def warn(message: str) -> None:
-    """A one-line warning on stderr."""
-    print(f"puma-cosim: warning: {message}", file=sys.stderr)
+    """A warning to the logger ``puma_cosim.cli.common`` (one line on stderr:
+    :class:`ConsoleLog`)."""
+    logger.warning("%s", message)
 
 
 def writable_folder(folder, option: str = "--out"):
@@ -65,31 +71,69 @@ def seconds(t: float) -> str:
     return f"{t:.12g}"
 
 
-class ConsoleLog:
-    """The master's log callback for the terminal: the FMUs' and the master's messages
-    of status WARNING and worse to stderr, but the master's own report of a failed run
-    (the CLI's closing line says it). While ``holding`` (initialization) the lines are
-    kept back: a refusal of the start values then becomes one line."""
+class ConsoleLog(logging.Handler):
+    """The command line's handler of the ``puma_cosim`` logger: each message one line on
+    stderr.
+
+    The FMUs' and the master's messages (:func:`puma_cosim.master.fmi.log_message`) as
+    ``[STATUS] instance: message``, of status INFO and worse, but the master's own report
+    of a failed run (the CLI's closing line says it); any other message of level WARNING
+    and worse as ``puma-cosim: warning: message``. While ``holding`` (initialization) the
+    FMUs' and the master's lines are kept back: a refusal of the start values then becomes
+    one line.
+    """
 
     def __init__(self, stream=None):
+        super().__init__(logging.INFO)
         self.stream = stream
         self.holding = False
         self.held: list[str] = []
 
-    def __call__(self, instance: str, status: str, category: str, message: str) -> None:
-        if status == "OK" or (instance == "master" and category == "master"):
+    def emit(self, record: logging.LogRecord) -> None:
+        status = getattr(record, "status", None)
+        if status is None:
+            if record.levelno >= logging.WARNING:
+                self._print(f"puma-cosim: {record.levelname.lower()}: {record.getMessage()}")
             return
-        line = f"[{status}] {instance}: {message}"
+        if status == "OK" or (record.instance == "master" and record.category == "master"):
+            return
+        line = f"[{status}] {record.getMessage()}"
         if self.holding:
             self.held.append(line)
         else:
-            print(line, file=self.stream or sys.stderr)
+            self._print(line)
 
-    def release(self, show: bool = True) -> None:
-        """Stop holding; print the held lines (or drop them)."""
+    def stop_holding(self, show: bool = True) -> None:
+        """Print the held lines (or drop them), and hold no more."""
         for line in self.held if show else ():
-            print(line, file=self.stream or sys.stderr)
+            self._print(line)
         self.held, self.holding = [], False
+
+    def _print(self, line: str) -> None:
+        print(line, file=self.stream or sys.stderr)
+
+    @classmethod
+    def current(cls) -> "ConsoleLog":
+        """The handler :func:`console_log` installed (a new one, installed nowhere,
+        outside it)."""
+        return next((h for h in LIBRARY_LOG.handlers if isinstance(h, cls)), None) or cls()
+
+
+LIBRARY_LOG = logging.getLogger("puma_cosim")
+
+
+@contextlib.contextmanager
+def console_log():
+    """:class:`ConsoleLog` on the ``puma_cosim`` logger (its level INFO) while in the
+    block; the logger as it was after it."""
+    handler, level = ConsoleLog(), LIBRARY_LOG.level
+    LIBRARY_LOG.addHandler(handler)
+    LIBRARY_LOG.setLevel(logging.INFO)
+    try:
+        yield handler
+    finally:
+        LIBRARY_LOG.removeHandler(handler)
+        LIBRARY_LOG.setLevel(level)
 
 
 class Parser(argparse.ArgumentParser):
@@ -208,12 +252,18 @@ class StopOnSignal(Observer):
     The handler only notes the signal; as an observer (after the recorder, with its
     interval) this object then asks the simulation to stop
     (``Simulation.request_stop``), so the FMUs are terminated and freed normally and the
-    last row is the last step. A second signal interrupts at once (KeyboardInterrupt).
+    last row is the last step. A second signal asks the simulation to stop at once: at
+    the end of the current block of steps, where the master is back from the compiled
+    loop, never inside an FMU's call (an exception raised in the handler could land in
+    the Python of an FMU's slave, which runs in this interpreter, and become fmi2Fatal);
+    the signals then get their default action back, so a third ends the process at once
+    (an FMU that hangs).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self, interval: int = 1):
+    def __init__(self, sim, interval: int = 1):
+        self.sim = sim
         self.interval = interval   # called (and so stopping) with the recorder's rows
         self.signum: int | None = None
         self._previous: dict = {}
@@ -230,9 +280,12 @@ class StopOnSignal(Observer):
         self._previous.clear()
 
     def _handle(self, signum, frame) -> None:
-        if self.signum is not None:
-            raise KeyboardInterrupt
-        self.signum = signum
+        if self.signum is None:
+            self.signum = signum
+            return
+        self.sim.request_stop(f"interrupted by {self.name}")
+        for each in self._previous:
+            signal.signal(each, signal.SIG_DFL)
 
     @property
     def name(self) -> str:

@@ -19,7 +19,7 @@ import sys
 from puma_cosim import __version__
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.cli import files, run, study
-from puma_cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser
+from puma_cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, console_log
 
 EPILOG = """\
 examples:
@@ -64,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv``); the exit code."""
     args = make_parser().parse_args(argv)
     try:
-        return args.command(args)
+        with console_log():                   # the library's messages, one line each
+            return args.command(args)
     except (CosimError, OSError) as error:    # bad input, a file that cannot be read or written
         if args.debug:
             raise

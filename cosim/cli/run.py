@@ -106,10 +106,10 @@ def main(args: argparse.Namespace) -> int:
              "--controller pd")
     order = ([s.strip() for s in args.order.split(",")]
              if args.order and args.algorithm == "gauss-seidel" else None)
-    console = ConsoleLog()
+    console = ConsoleLog.current()
     try:
         sim = Simulation(system, step=args.step, stop=args.stop, algorithm=args.algorithm,
-                         order=order, overrides=overrides, log=console)
+                         order=order, overrides=overrides)
     except CosimError as error:
         hint = {"no communication step": "; give one with --step H",
                 "no stop time": "; give one with --stop T"}
@@ -245,7 +245,7 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     from puma_cosim.study.scenarios import VARIANTS
 
     interval = recording["interval"]
-    stop_on_signal = StopOnSignal(interval)
+    stop_on_signal = StopOnSignal(sim, interval)
     tracking = metrics.TrackingMetrics()
     envelope = StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
     path = out / recording["file"]
@@ -261,15 +261,15 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
             first = sim.initialize()
             if not first.ok:          # nothing recorded, nothing in out touched: bad input
                 raise UsageError(first.message)
-            console.release()
+            console.stop_holding()
             clear_previous_results(out)
             result = sim.step_to(sim.stop)
-        except KeyboardInterrupt:     # a second signal: at once
+        except KeyboardInterrupt:     # Ctrl-C where StopOnSignal could not take the signals
             result = None
         except RecordingError as error:
             failure = error
         finally:
-            console.release(show=result is not None or failure is not None)
+            console.stop_holding(show=result is not None or failure is not None)
             try:
                 sim.close()
             except RecordingError as error:

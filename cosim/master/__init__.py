@@ -13,17 +13,26 @@ Roles, one module each (docs/architecture.md):
 * ``stepping``: that plan repeated, in compiled C or in Python;
 * ``hooks``: the observer, step-observer and manipulator roles;
 * ``recorders``: observers that write or keep results;
-* ``execution``: :class:`Simulation`, the lifecycle, hooks, failure policy, stop requests.
+* ``run_times``, ``run_result``: the times of a run, and how it ended;
+* ``variables``: a run's variables by name (read, set, units, start values);
+* ``failure_policy``: what an FMI failure or a non-finite value ends;
+* ``requested_end``: an FMU's request to end the simulation;
+* ``execution``: :class:`Simulation`, the construction and lifecycle of a run, its hooks
+  and stop requests.
+
+Messages (the FMUs' and the master's) go to the ``logging`` loggers ``puma_cosim.fmu``
+and ``puma_cosim.master`` (:func:`~puma_cosim.master.fmi.log_message`).
 """
-from puma_cosim.master.execution import (RunResult, RunStatus, Simulation, SimulationError,
-                                         steps_between)
+from puma_cosim.master.execution import Simulation
 from puma_cosim.master.fmi import (FmiCallError, FmiStatus, FmuFileError, FmuFiles, fmi_callbacks,
-                                   print_log)
+                                   log_message)
 from puma_cosim.master.hooks import Manipulator, Observer, StepObserver
 from puma_cosim.master.ordering import default_order, order_notes
+from puma_cosim.master.run_result import RunResult, RunStatus, SimulationError
+from puma_cosim.master.run_times import steps_between
 from puma_cosim.master.system import Connection, DefaultExperiment, System
 
 __all__ = ["Connection", "DefaultExperiment", "FmiCallError", "FmiStatus", "FmuFileError",
            "FmuFiles", "Manipulator", "Observer", "RunResult", "RunStatus", "Simulation",
            "SimulationError", "StepObserver", "System", "default_order", "fmi_callbacks",
-           "order_notes", "print_log", "steps_between"]
+           "log_message", "order_notes", "steps_between"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import json
-import os
+import logging
 import shutil
 import sys
 import zipfile
@@ -29,11 +29,11 @@ from puma_cosim.errors import CosimError
 from puma_cosim.files import temporary_folder
 from puma_cosim.master import fmi_rules
 from puma_cosim.master.fmi_rules import State
+from puma_cosim.master.fmu_process import fmu_process
+from puma_cosim.master.system import Value
 
 LogCallback = Callable[[str, str, str, str], None]
 """``log(instance, status, category, message)``; status is ``OK``, ``WARNING``, ..."""
-
-Value = float | int | bool | str
 
 # exchange kind -> (ctypes element, FMI getter, FMI setter)
 KINDS = {
@@ -78,10 +78,24 @@ class FmuFileError(CosimError):
     """An FMU file is missing, not a zip, or has no readable model description."""
 
 
-def print_log(instance: str, status: str, category: str, message: str) -> None:
-    """Default log callback: FMU messages of status WARNING and worse go to stderr."""
-    if status != "OK":
-        print(f"[{status}] {instance}: {message}", file=sys.stderr)
+LEVELS = {"OK": logging.DEBUG, "INFO": logging.INFO, "PENDING": logging.INFO,
+          "WARNING": logging.WARNING, "DISCARD": logging.WARNING, "ERROR": logging.ERROR,
+          "FATAL": logging.CRITICAL}
+"""The ``logging`` level of each status of a log message (another status: WARNING)."""
+_FMU_LOG = logging.getLogger("puma_cosim.fmu")
+_MASTER_LOG = logging.getLogger("puma_cosim.master")
+
+
+def log_message(instance: str, status: str, category: str, message: str) -> None:
+    """Default log callback: an FMU's message to the logger ``puma_cosim.fmu``, the
+    master's own (instance ``master``) to ``puma_cosim.master``, as ``instance: message``
+    at the level of its status (:data:`LEVELS`); the record's attributes ``instance``,
+    ``status`` and ``category`` hold the parts."""
+    log = _MASTER_LOG if instance == "master" else _FMU_LOG
+    level = LEVELS.get(status, logging.WARNING)
+    if log.isEnabledFor(level):
+        log.log(level, "%s: %s", instance, message,
+                extra={"instance": instance, "status": status, "category": category})
 
 
 def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
@@ -229,7 +243,7 @@ def _served_here(fmu) -> str | None:
     except (KeyError, OSError, ValueError, zipfile.BadZipFile):
         return None
     here = "%d.%d" % sys.version_info[:2]
-    if facts.get("python_version") != here or os.environ.get("PUMA_COSIM_FMU_PROCESS") == "child":
+    if facts.get("python_version") != here or fmu_process() == "child":
         return None
     return facts.get("bundle")
 

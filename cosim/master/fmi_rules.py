@@ -1,4 +1,4 @@
-"""The FMI 2.0 co-simulation calling rules, once, for both sides of the interface.
+"""The FMI 2.0 and 3.0 co-simulation calling rules, once, for both sides of the interface.
 
 The master follows them when it calls an FMU (``puma_cosim.master.fmi``), the project's FMUs
 enforce them when they are called: the native shim through the C header
@@ -19,6 +19,13 @@ ERROR              after a call answered fmi2Error (section 2.1.3: only getters,
                    restore, reset and fmi2FreeInstance remain)
 FATAL              after fmi2Fatal: no further call, fmi2FreeInstance included
 =================  ==================================================================
+
+FMI 3.0 Co-Simulation without event mode and intermediate update (FMI 3.0.2 sections
+2.3 and 4.2.4) has the same states under other names: Instantiated, Initialization
+Mode, Step Mode (INITIALIZED) and Terminated; fmi3Error leads to TERMINATED ("If any
+function called in super state FMU State Settable returns fmi3Error, the FMU enters
+state Terminated", 2.3.1), so ERROR is FMI 2.0's only. Functions of Event Mode, clocks,
+configuration mode, Model Exchange and Scheduled Execution may be called in no state.
 
 The project's FMUs accept fmi2FreeInstance in FATAL too (releasing only their own
 record), so a master that frees after a fatal error does not leak; they never pass it
@@ -79,6 +86,42 @@ ALLOWED: dict[str, frozenset[State]] = {
     **{f"fmi2Get{t}Status": _NOT_FATAL for t in ("", "Real", "Integer", "Boolean", "String")},
     "fmi2FreeInstance": _NOT_FATAL,
 }
+
+FMI3_TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+              "Int64", "UInt64", "Boolean", "String", "Binary")
+"""The FMI 3.0 variable types with fmi3Get/fmi3Set functions (Clock aside)."""
+
+FMI3_NOWHERE = (
+    "fmi3EnterStepMode", "fmi3GetClock", "fmi3SetClock", "fmi3ExitConfigurationMode",
+    *(f"fmi3{op}{what}{kind}" for op in ("Get", "Set") for what in ("Interval", "Shift")
+      for kind in ("Decimal", "Fraction")),
+    "fmi3EvaluateDiscreteStates", "fmi3UpdateDiscreteStates", "fmi3EnterContinuousTimeMode",
+    "fmi3CompletedIntegratorStep", "fmi3SetTime", "fmi3SetContinuousStates",
+    "fmi3GetContinuousStateDerivatives", "fmi3GetEventIndicators", "fmi3GetContinuousStates",
+    "fmi3GetNominalsOfContinuousStates", "fmi3GetNumberOfEventIndicators",
+    "fmi3GetNumberOfContinuousStates", "fmi3ActivateModelPartition")
+"""FMI 3.0 functions of Event Mode, clocks, Model Exchange and Scheduled Execution:
+allowed in no state of a Co-Simulation FMU without event mode."""
+
+ALLOWED.update({
+    "fmi3SetDebugLogging": _NOT_FATAL,
+    "fmi3EnterInitializationMode": frozenset((_I,)),
+    "fmi3ExitInitializationMode": frozenset((_N,)),
+    "fmi3EnterEventMode": frozenset((_S,)),
+    "fmi3Terminate": frozenset((_S,)),
+    "fmi3Reset": _NOT_FATAL,
+    "fmi3DoStep": frozenset((_S,)),
+    **{f"fmi3Get{t}": _NOT_FATAL for t in FMI3_TYPES},
+    **{f"fmi3Set{t}": _SETTABLE for t in FMI3_TYPES},
+    **{f"fmi3{f}": _NOT_FATAL for f in (
+        "GetFMUState", "SetFMUState", "FreeFMUState", "SerializedFMUStateSize",
+        "SerializeFMUState", "DeserializeFMUState", "GetDirectionalDerivative",
+        "GetAdjointDerivative", "GetNumberOfVariableDependencies", "GetVariableDependencies")},
+    "fmi3GetOutputDerivatives": frozenset((_S, _T)),
+    "fmi3EnterConfigurationMode": frozenset((_I, _S)),
+    **{f: frozenset() for f in FMI3_NOWHERE},
+    "fmi3FreeInstance": _NOT_FATAL,
+})
 """The states in which each FMI function may be called."""
 
 AFTER_SUCCESS: dict[str, State] = {
@@ -86,6 +129,10 @@ AFTER_SUCCESS: dict[str, State] = {
     "fmi2ExitInitializationMode": _S,
     "fmi2Terminate": _T,
     "fmi2Reset": _I,
+    "fmi3EnterInitializationMode": _N,
+    "fmi3ExitInitializationMode": _S,
+    "fmi3Terminate": _T,
+    "fmi3Reset": _I,
 }
 """The state after a call answered fmi2OK or fmi2Warning (others keep the state)."""
 
@@ -99,15 +146,16 @@ def allowed(state: State, function: str) -> bool:
 
 
 def after(state: State, function: str, status: int) -> State:
-    """The state after ``function`` answered ``status`` (an fmi2Status) in ``state``.
+    """The state after ``function`` answered ``status`` (an fmi2Status or fmi3Status: the
+    same numbers) in ``state``.
 
-    fmi2Error leads to ERROR, fmi2Fatal (and fmi2Pending, which a fixed-step master
-    cannot serve) to FATAL; fmi2Discard keeps the state.
+    fmi2Error leads to ERROR, fmi3Error to TERMINATED, Fatal (and fmi2Pending, which a
+    fixed-step master cannot serve) to FATAL; Discard keeps the state.
     """
     if status >= FATAL or state is State.FATAL:
         return State.FATAL
     if status == ERROR:
-        return State.ERROR
+        return State.TERMINATED if function.startswith("fmi3") else State.ERROR
     if status <= WARNING:
         return AFTER_SUCCESS.get(function, state)
     return state

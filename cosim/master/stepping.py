@@ -5,7 +5,9 @@ set (gathered from the output arrays), doStep, get (into the output arrays). The
 builds one plan per algorithm and one for the initial propagation. :func:`run_native`
 repeats a plan in compiled C, one ctypes call for many steps; :func:`run_python` does
 the same in Python and is used where no C compiler is available. Both give the same
-samples bit for bit (tests/master/test_stepping.py).
+samples bit for bit (tests/master/test_stepping.py). Both append every completed step's
+tapped outputs to the plan's :class:`TapBuffer`, which the master drains for its
+every-step observers.
 
 The library is compiled on first use with the machine's ``cc`` into the cache folder
 (:func:`puma_cosim.cache.root`), one file per source digest; a failure to compile or load it
@@ -18,8 +20,8 @@ import hashlib
 import os
 import shutil
 import subprocess
+import logging
 import tempfile
-import warnings
 from ctypes import (POINTER, Structure, byref, c_double, c_int32, c_int64, c_size_t, c_uint,
                     c_void_p)
 from dataclasses import dataclass
@@ -29,6 +31,8 @@ import numpy as np
 
 from puma_cosim import cache
 from puma_cosim.master.fmi import FmiCallError
+
+logger = logging.getLogger(__name__)
 
 SET, STEP, GET = 0, 1, 2
 DONE, FAILED, NONFINITE = 0, 1, 2
@@ -80,26 +84,64 @@ class Outcome:
             raise FmiCallError(self.failed.instance, self.failed.function, self.status)
 
 
+class TapBuffer:
+    """The every-step observers' rows not yet handed on: after each completed step, the
+    Real outputs at ``index`` (positions in the plan's ``check`` array) in the next free
+    row of :attr:`rows` (``rows`` of them).
+
+    A row is added by :meth:`append` (the Python loop), or written by the compiled loop
+    at :meth:`next_row_address` and counted by :meth:`written`; :meth:`drain` hands the
+    rows on and empties the buffer. Nothing else changes how many rows are filled; a run
+    never writes more rows than are :attr:`free`. Without an index nothing is kept.
+    """
+
+    def __init__(self, index: np.ndarray | None = None, rows: int = 1):
+        self.index = np.zeros(0, np.intp) if index is None else np.asarray(index, np.intp)
+        self.rows = np.zeros((rows, len(self.index)))
+        self._filled = 0
+        self._address = self.rows.ctypes.data
+        self._row_bytes = 8 * len(self.index)
+
+    @property
+    def free(self) -> int:
+        """Steps a run may still tap before the buffer must be drained (any number
+        without an index)."""
+        return len(self.rows) - self._filled if len(self.index) else 1 << 62
+
+    def append(self, values: np.ndarray) -> None:
+        """One completed step: ``values[index]`` into the next free row."""
+        if len(self.index):
+            self.rows[self._filled] = values[self.index]
+            self._filled += 1
+
+    def next_row_address(self) -> int:
+        """Address of the next free row: where the compiled loop writes the rows of the
+        steps it completes, one after the other."""
+        return self._address + self._filled * self._row_bytes
+
+    def written(self, steps: int) -> None:
+        """The compiled loop wrote ``steps`` rows from :meth:`next_row_address` on."""
+        if len(self.index):
+            self._filled += steps
+
+    def drain(self) -> np.ndarray:
+        """The filled rows, oldest first (a view, valid until the next step); the buffer
+        is empty again."""
+        rows, self._filled = self.rows[:self._filled], 0
+        return rows
+
+
 class Plan:
     """The calls of one step; ``check``: the Real outputs tested for finiteness;
-    ``tap``: indices into ``check`` copied after every completed step into the next
-    free row of :attr:`taps` (``rows`` rows; :attr:`filled` of them hold steps not yet
-    handed on: the caller empties them, a run never writes more steps than are free)."""
+    ``taps``: the :class:`TapBuffer` of the outputs at ``tap`` (indices into ``check``),
+    ``rows`` steps long."""
 
     def __init__(self, calls: list[Call], check: np.ndarray | None,
                  tap: np.ndarray | None = None, rows: int = 1):
         self.calls = calls
         self.check = check
-        self.tap = np.zeros(0, np.intp) if tap is None else np.asarray(tap, np.intp)
-        self.taps = np.zeros((rows, len(self.tap)))
-        self.filled = 0
+        self.taps = TapBuffer(tap, rows)
         self._native = None
-
-    @property
-    def free(self) -> int:
-        """Steps a run may still tap before :attr:`taps` must be emptied (any number
-        without a tap)."""
-        return len(self.taps) - self.filled if len(self.tap) else 1 << 62
 
     def native_args(self) -> tuple:
         """The calls as the C structs of exchange.c with the other fixed arguments of
@@ -120,11 +162,10 @@ class Plan:
                     if call.factor is not None:
                         op.factor = call.factor.ctypes.data
                         op.offset = call.offset.ctypes.data
-            check = self.check
+            check, tap = self.check, self.taps.index
             self._native = (ops, len(self.calls), None if check is None else check.ctypes.data,
-                            0 if check is None else len(check), self.tap.ctypes.data,
-                            len(self.tap), self.taps.ctypes.data, c_int64(), c_int64(),
-                            c_int32())
+                            0 if check is None else len(check), tap.ctypes.data, len(tap),
+                            c_int64(), c_int64(), c_int32())
         return self._native
 
 
@@ -147,27 +188,25 @@ def _make(call: Call, t: float, h: float) -> int:
     return call.fn(call.component, call.vr, call.n, call.buffer)
 
 
-def _completed(plan: Plan, row: int) -> bool:
+def _completed(plan: Plan) -> bool:
     """After a step's calls: False if an output is non-finite, else the step's row tapped."""
     if plan.check is not None and not np.isfinite(plan.check).all():
         return False
-    if len(plan.tap):
-        plan.taps[row] = plan.check[plan.tap]
+    plan.taps.append(plan.check)
     return True
 
 
 def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
     """Steps ``n_from .. n_to - 1`` of ``plan``, each doStep at ``t0 + n*h``."""
-    row = plan.filled - n_from
     for n in range(n_from, n_to):
         t = t0 + n * h
         for call in plan.calls:
             status = _make(call, t, h)
             if status > 1:
-                return _tapped(plan, Outcome(n - n_from, call, status))
-        if not _completed(plan, row + n):
-            return _tapped(plan, Outcome(n - n_from, nonfinite=True))
-    return _tapped(plan, Outcome(n_to - n_from))
+                return Outcome(n - n_from, call, status)
+        if not _completed(plan):
+            return Outcome(n - n_from, nonfinite=True)
+    return Outcome(n_to - n_from)
 
 
 def finish_step(plan: Plan, after: Call, t: float, h: float, accept) -> Outcome:
@@ -179,15 +218,9 @@ def finish_step(plan: Plan, after: Call, t: float, h: float, accept) -> Outcome:
         status = _make(call, t, h)
         if status > 1 and not accept(call, status):
             return Outcome(0, call, status)
-    if not _completed(plan, plan.filled):
+    if not _completed(plan):
         return Outcome(0, nonfinite=True)
-    return _tapped(plan, Outcome(1))
-
-
-def _tapped(plan: Plan, outcome: Outcome) -> Outcome:
-    if len(plan.tap):
-        plan.filled += outcome.steps
-    return outcome
+    return Outcome(1)
 
 
 def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outcome:
@@ -196,25 +229,26 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
     The call keeps the GIL: Python FMUs take it for nearly all of a step anyway, and
     handing it back and forth for each of a step's calls costs about 3 % of paper-a.
     Other threads and signal handlers run between calls (the master makes one call per
-    at most 256 steps).
+    at most 256 steps) and, where a Python FMU runs in this interpreter, inside its calls.
     """
-    ops, nops, check, ncheck, tap, ntap, taps, done, failed, status = plan.native_args()
+    ops, nops, check, ncheck, tap, ntap, done, failed, status = plan.native_args()
     rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, tap, ntap,
-                                 taps + plan.filled * ntap * 8, byref(done), byref(failed),
+                                 plan.taps.next_row_address(), byref(done), byref(failed),
                                  byref(status))
+    plan.taps.written(done.value)
     if rc == FAILED:
-        return _tapped(plan, Outcome(done.value, plan.calls[failed.value], status.value))
-    return _tapped(plan, Outcome(done.value, nonfinite=rc == NONFINITE))
+        return Outcome(done.value, plan.calls[failed.value], status.value)
+    return Outcome(done.value, nonfinite=rc == NONFINITE)
 
 
 def runner():
     """:func:`run_native` if the library compiles and loads here (once per machine), else
-    :func:`run_python` (with a warning)."""
+    :func:`run_python` (with a warning on the logger ``puma_cosim.master.stepping``)."""
     try:
         _library()
         return run_native
     except RuntimeError as exc:
-        warnings.warn(f"{exc}; the master steps in Python instead (slower, same results)")
+        logger.warning("%s; the master steps in Python instead (slower, same results)", exc)
         return run_python
 
 

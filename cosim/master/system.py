@@ -10,10 +10,11 @@ import shutil
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Union
+from typing import Mapping
 
-Value = Union[float, int, bool, str]
-"""A start value."""
+Value = float | int | bool | str
+"""A variable's value: a start value, or what is set (Real, Integer or Enumeration,
+Boolean, String)."""
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ docs/reproduction.md and the figures in docs/figures/reproduction/.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import shutil
 import time
@@ -42,6 +43,8 @@ import numpy as np
 from puma_cosim.components.scaling import PAPER_THRESHOLD
 
 from puma_cosim.study import metrics, scenarios
+
+logger = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "reproduction.md"
@@ -123,9 +126,12 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
 
 
 def _quiet(instance, status, category, message) -> None:
-    """FMU messages of status ERROR and worse only (not the feedback-cycle notes)."""
+    """The log callback of the study's runs: messages of status ERROR and worse only (not
+    the feedback-cycle notes), to ``logging`` (:func:`puma_cosim.master.fmi.log_message`)."""
+    from puma_cosim.master.fmi import log_message
+
     if status not in ("OK", "WARNING"):
-        print(f"[{status}] {instance}: {message}")
+        log_message(instance, status, category, message)
 
 
 def recovery_time(data: np.ndarray, pulse_end: float, level: float = RECOVERY_LEVEL) -> float:
@@ -493,10 +499,13 @@ def replace_blocks(text: str, blocks: dict[str, str]) -> str:
 # --------------------------------------------------------------------------- main
 def compare(out: Path = Path("results/compare"), quick: bool = False, stop: float | None = None,
             step: float | None = None, variants=None, docs: bool = False,
-            log=print) -> dict:
-    """Run everything (module docstring); returns the data written to compare.json."""
+            log=None) -> dict:
+    """Run everything (module docstring); returns the data written to compare.json.
+    ``log(text)`` says what is running (default: the logger ``puma_cosim.study.compare``,
+    level INFO)."""
     from puma_cosim.study import calm_study, fuzzy_design, pd_design, plots
 
+    log = log or logger.info
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     step = step or scenarios.DEFAULT_STEP

@@ -3,7 +3,8 @@
  * instantiates it once and makes the calls named on the command line, in order,
  * printing the status of each.  Used by tests/fmus/test_hosts.py to check the
  * native shim's call discipline (wrong calls -> fmi2Error, nothing after a
- * fatal error reaches pythonfmu, no crash).
+ * fatal error reaches pythonfmu, no crash), and by tests/fmus/test_memcheck.py and
+ * test_sanitizers.py (normal use and misuse under valgrind and ASan).
  *
  * usage: fmi2_calls UNZIPPED_DIR MODEL_IDENTIFIER GUID CALL...
  *   setup:T0            fmi2SetupExperiment(startTime = T0, no tolerance, no stop time)
@@ -12,14 +13,21 @@
  *   terminate | reset   fmi2Terminate, fmi2Reset
  *   getreal:VR          fmi2GetReal, prints the value (%.17g)
  *   setreal:VR:V        fmi2SetReal
+ *   getinteger:VR       fmi2GetInteger, prints the value
+ *   setinteger:VR:V     fmi2SetInteger
  *   setstring:VR:S      fmi2SetString (S: the rest of the argument)
  *   getstate:K          fmi2GetFMUstate into slot K (0..15)
  *   setstate:K          fmi2SetFMUstate(slot K)
  *   freestate:K         fmi2FreeFMUstate(&slot K)
+ *   freestate-keep:K    fmi2FreeFMUstate on a copy of slot K: the slot keeps the freed pointer
+ *   statesize:K         fmi2SerializedFMUstateSize(slot K), prints the size
  *   roundtrip:K:J       serialize slot K (size, serialize), deserialize into slot J
  *   setstate-bogus      fmi2SetFMUstate with a pointer no FMUstate call made
  *   null-step           fmi2DoStep with a NULL component
- *   free                fmi2FreeInstance (later calls would use a freed component)
+ *   free                fmi2FreeInstance (later calls use the freed component)
+ *   instantiate:1       a second instance, "calls1" (instance 0, "calls", is made at the start)
+ *   use:K | use:foreign the component of the calls that follow: instance K (0, 1; freed ones
+ *                       too), or the address of a zeroed local buffer (never an fmi2Component)
  * stdout: one line "CALL -> STATUS[ value]" per call, and every logger message as
  *         "log [STATUS][CATEGORY] INSTANCE: MESSAGE", in call order; "done" at the end.
  * exit:   0 after the last call, 1 usage, 2 dlopen/dlsym failed, 3 fmi2Instantiate
@@ -43,6 +51,8 @@ typedef fmi2EnterInitializationModeTYPE *fComp;
 typedef fmi2DoStepTYPE *fDoStep;
 typedef fmi2GetRealTYPE *fGetReal;
 typedef fmi2SetRealTYPE *fSetReal;
+typedef fmi2GetIntegerTYPE *fGetInt;
+typedef fmi2SetIntegerTYPE *fSetInt;
 typedef fmi2SetStringTYPE *fSetString;
 typedef fmi2GetFMUstateTYPE *fGetState;
 typedef fmi2SetFMUstateTYPE *fSetState;
@@ -116,6 +126,8 @@ int main(int argc, char **argv)
     fDoStep doStep = (fDoStep)sym(lib, "fmi2DoStep");
     fGetReal getReal = (fGetReal)sym(lib, "fmi2GetReal");
     fSetReal setReal = (fSetReal)sym(lib, "fmi2SetReal");
+    fGetInt getInteger = (fGetInt)sym(lib, "fmi2GetInteger");
+    fSetInt setInteger = (fSetInt)sym(lib, "fmi2SetInteger");
     fSetString setString = (fSetString)sym(lib, "fmi2SetString");
     fGetState getState = (fGetState)sym(lib, "fmi2GetFMUstate");
     fSetState setState = (fSetState)sym(lib, "fmi2SetFMUstate");
@@ -125,7 +137,8 @@ int main(int argc, char **argv)
     fDeSerialize deserialize = (fDeSerialize)sym(lib, "fmi2DeSerializeFMUstate");
 
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = instantiate("calls", fmi2CoSimulation, argv[3], resources, &cb, 0, 0);
+    fmi2Component comps[2] = {instantiate("calls", fmi2CoSimulation, argv[3], resources, &cb, 0, 0), NULL};
+    fmi2Component c = comps[0];
     if (!c) {
         printf("instantiate -> NULL\n");
         return 3;
@@ -135,6 +148,7 @@ int main(int argc, char **argv)
 
     fmi2FMUstate states[16] = {0};
     int bogus_target = 0;
+    _Alignas(16) char foreign[1024] = {0}; /* use:foreign: an address that was never a component */
     for (int i = 4; i < argc; i++) {
         char *call = argv[i], *arg = strchr(call, ':');
         char name[64];
@@ -169,6 +183,16 @@ int main(int argc, char **argv)
             fmi2ValueReference vr = (fmi2ValueReference)strtoul(arg, &end, 10);
             fmi2Real v = strtod(end + 1, NULL);
             st = setReal(c, &vr, 1, &v);
+        } else if (!strcmp(name, "getinteger")) {
+            fmi2ValueReference vr = (fmi2ValueReference)strtoul(arg, NULL, 10);
+            fmi2Integer v = 0;
+            st = getInteger(c, &vr, 1, &v);
+            snprintf(extra, sizeof extra, " %d", (int)v);
+        } else if (!strcmp(name, "setinteger")) {
+            char *end;
+            fmi2ValueReference vr = (fmi2ValueReference)strtoul(arg, &end, 10);
+            fmi2Integer v = (fmi2Integer)strtol(end + 1, NULL, 10);
+            st = setInteger(c, &vr, 1, &v);
         } else if (!strcmp(name, "setstring")) {
             char *end;
             fmi2ValueReference vr = (fmi2ValueReference)strtoul(arg, &end, 10);
@@ -180,6 +204,13 @@ int main(int argc, char **argv)
             st = setState(c, states[slot(arg)]);
         } else if (!strcmp(name, "freestate")) {
             st = freeState(c, &states[slot(arg)]);
+        } else if (!strcmp(name, "freestate-keep")) {
+            fmi2FMUstate copy = states[slot(arg)];
+            st = freeState(c, &copy);
+        } else if (!strcmp(name, "statesize")) {
+            size_t size = 0;
+            st = stateSize(c, states[slot(arg)], &size);
+            snprintf(extra, sizeof extra, " %zu", size);
         } else if (!strcmp(name, "roundtrip")) {
             int k = slot(arg), j = slot(strchr(arg, ':') + 1);
             size_t size = 0;
@@ -197,6 +228,16 @@ int main(int argc, char **argv)
         } else if (!strcmp(name, "free")) {
             freeInstance(c);
             printf("free -> done\n");
+            fflush(stdout);
+            continue;
+        } else if (!strcmp(name, "instantiate") && arg && !strcmp(arg, "1")) {
+            comps[1] = instantiate("calls1", fmi2CoSimulation, argv[3], resources, &cb, 0, 0);
+            printf("%s -> %s\n", call, comps[1] ? "OK" : "NULL");
+            fflush(stdout);
+            continue;
+        } else if (!strcmp(name, "use") && arg) {
+            c = !strcmp(arg, "foreign") ? (fmi2Component)foreign : comps[atoi(arg) == 1];
+            printf("%s -> %p\n", call, c);
             fflush(stdout);
             continue;
         } else {

@@ -131,6 +131,54 @@ def test_interrupt_writes_summary_saying_where_the_run_stopped(chain_ssp, tmp_pa
     assert not (out / ".lock").exists()
 
 
+def test_a_second_interrupt_stops_between_recorded_rows_not_inside_an_fmu(chain_ssp, tmp_path):
+    """The first SIGINT stops at the next recorded row (100 s of simulated time away, ~2 s
+    of wall here); a second one stops at once, where the master is back from the stepping
+    loop: the Python slaves, which run in the CLI's interpreter, never see an exception
+    (which would be fmi2Fatal), and the run ends as interrupted, with its results."""
+    out = tmp_path / "out"
+    proc = start(["run", chain_ssp, "--step", "1e-3", "--stop", "1e5", "--output-interval",
+                  "100", "--no-figures", "--out", out])
+    wait_for_rows(out / "results.csv", proc, size=60)          # rows t = 0 and 100 s
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.3)                                             # two signals, not one
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    [line] = stderr.splitlines()                                # no [FATAL] line, no traceback
+    assert line.startswith("interrupted by SIGINT at t = ") and line.endswith(
+        f"; results so far in {out}"), line
+    summary = json.loads((out / "summary.json").read_text())
+    data = read_results(out / "results.csv")
+    assert summary["status"] == "interrupted" and list(data["time"]) == [0.0, 100.0]
+    assert 100.0 < summary["time_reached_s"] < 200.0            # before the next row
+    assert summary["message"] == (f"interrupted by SIGINT at t = "
+                                  f"{summary['time_reached_s']:.12g} s after "
+                                  f"{summary['steps']} of 100000000 steps")
+
+
+def test_a_second_signal_asks_for_a_stop_at_once_and_gives_a_third_the_default_action():
+    from puma_cosim.cli.common import StopOnSignal
+
+    class Sim:
+        def __init__(self):
+            self.stops = []
+
+        def request_stop(self, reason):
+            self.stops.append(reason)
+
+    sim, before = Sim(), signal.getsignal(signal.SIGINT)
+    with StopOnSignal(sim, interval=1000) as stop:
+        assert signal.getsignal(signal.SIGTERM) == stop._handle
+        stop._handle(signal.SIGINT, None)                  # noted, the observer stops
+        assert stop.signum == signal.SIGINT and sim.stops == []
+        stop._handle(signal.SIGTERM, None)                 # at the end of the block
+        assert sim.stops == ["interrupted by SIGINT"]
+        assert signal.getsignal(signal.SIGINT) == signal.getsignal(signal.SIGTERM) \
+            == signal.SIG_DFL
+    assert signal.getsignal(signal.SIGINT) == before
+
+
 def test_fmu_exception_mid_run_keeps_results_up_to_the_fault(faulty_ssp, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(CLI + ["run", str(faulty_ssp), "--step", "1e-3", "--stop", "2",

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 from c_host import clean_env, compile_c_host
+from fmu_driver import close_slave
 
 from puma_cosim.study.scenarios import start_angles
 
@@ -107,10 +108,8 @@ def fmpy_lines(fmu: Path, dest: Path, settings: dict, ramps: dict, outputs: list
                 value = (slave.getInteger if kind == "Integer" else slave.getReal)([vr])[0]
                 row.append(_fmt(value, kind))
             lines.append(" ".join(row))
-        slave.terminate()
     finally:
-        slave.freeInstance()
-        slave.freeLibrary()
+        close_slave(slave)
     return lines
 
 
@@ -320,8 +319,7 @@ def test_fmpy_teardown_after_a_fatal_error_does_not_crash(shimmed_faulty, tmp_pa
                 print("no exception")
             except FMICallException as e:
                 print("status", str(e).split("status ")[1][0])
-        s.freeInstance()
-        s.freeLibrary()
+        s.freeInstance()                 # also unloads the library (once)
         print("status survived")
     """)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from puma_cosim.building import BuildError
 from puma_cosim.building.builder import build_isolated_fmu, rewrite_imports
 from puma_cosim.building.shim import runtime_module
 from puma_cosim.study.scenarios import start_angles
@@ -69,7 +70,7 @@ def test_rewrite_imports_moves_vendored_modules_into_the_package():
         def f():
             from pkg_1.slave_support import declare
     """)
-    with pytest.raises(ValueError, match="write 'from components import"):
+    with pytest.raises(BuildError, match="write 'from components import"):
         rewrite_imports("import components.plant\n", ["components"], "pkg_1")
 
 

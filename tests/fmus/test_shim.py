@@ -16,8 +16,9 @@ from pathlib import Path
 
 import pytest
 from c_host import can_hide_python, clean_env, compile_c_host, without_python
+from fmu_driver import close_slave
 
-from puma_cosim.building import bundle
+from puma_cosim.building import BuildError, bundle
 from puma_cosim.building.shim import compile_shim, install_shim, runtime_module
 
 HERE = Path(__file__).parents[1]
@@ -99,10 +100,8 @@ def fmpy_lines(fmu: Path, dest: Path, n=N_STEPS, names=OUTPUTS) -> list[str]:
                 else:
                     row.append("%.17g" % slave.getReal([vr])[0])
             lines.append(" ".join(row))
-        slave.terminate()
     finally:
-        slave.freeInstance()
-        slave.freeLibrary()
+        close_slave(slave)
     return lines
 
 
@@ -257,8 +256,7 @@ def _set_step_reset_trace(fmu: Path, dest: Path) -> list[float]:
             slave.terminate()
             slave.reset()
     finally:
-        slave.freeInstance()
-        slave.freeLibrary()
+        close_slave(slave, terminate=False)
     return trace
 
 
@@ -363,5 +361,5 @@ def test_no_compiler_is_a_clear_error(shim_fmus, tmp_path):
 def test_unknown_python_variant_is_refused(shim_fmus, tmp_path):
     fmu = tmp_path / shim_fmus[0].name
     shutil.copy2(shim_fmus[0], fmu)
-    with pytest.raises(ValueError, match="python='all': one of stdlib, traced"):
+    with pytest.raises(BuildError, match="python='all': one of stdlib, traced"):
         install_shim(fmu, cc="gcc", python="all")

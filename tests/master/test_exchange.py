@@ -8,6 +8,8 @@ Expected sequences are derived by hand in each test; every test runs the compile
 stepping loop and the Python one, which must agree bit for bit.
 """
 import math
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ import pytest
 from puma_cosim.master import (Connection, Manipulator, Observer, RunStatus, Simulation,
                                SimulationError, StepObserver, System, default_order)
 from puma_cosim.master import stepping
-from fake_fmu import FakeBackend
+from fake_fmu import MODELS, Counter, FakeBackend
 
 RUNNERS = {"native": stepping.run_native, "python": stepping.run_python}
 
@@ -260,6 +262,33 @@ def test_a_stop_request_ends_the_run_at_the_next_hook_call(runner):
     assert (result.status, result.steps, result.message) == (RunStatus.STOPPED, 8, "enough")
     assert len(s.t) == 9                                   # rows n = 0..8: the last is the last step
     assert backend.instances["a1"].calls[-2:] == [("fmi2Terminate",), ("fmi2FreeInstance",)]
+
+
+def test_a_stop_requested_inside_an_fmus_call_ends_the_run_at_the_end_of_the_block(runner):
+    """As the CLI's second Ctrl-C: a signal handler that runs inside an FMU's doStep (a
+    Python FMU runs in this interpreter) asks to stop; the call ends normally and the run
+    stops where the master is back between two calls of the stepping loop (256 steps
+    each), not at a hook call (there is none before the end)."""
+    class Signalling(Counter):
+        finished = False
+
+        def step(self, t, h):
+            status = super().step(t, h)
+            if self.v["n"] == 300:
+                os.kill(os.getpid(), signal.SIGINT)     # its handler runs in this call
+                Signalling.finished = True
+            return status
+
+    backend = FakeBackend({**MODELS, "Counter": Signalling})
+    sim = Simulation(chain(1), 1e-3, 10.0, runner=runner, backend=backend, log=lambda *a: None)
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: sim.request_stop("interrupted"))
+    try:
+        result = sim.run()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert Signalling.finished
+    assert (result.status, result.steps, result.message) == (RunStatus.STOPPED, 512, "interrupted")
+    assert backend.instances["src"].calls[-2:] == [("fmi2Terminate",), ("fmi2FreeInstance",)]
 
 
 # ----------------------------------------------------------------------------- failures

@@ -36,12 +36,15 @@ def test_native_equals_python_on_the_paper_scenarios(project_fmus, name, algorit
     assert native.tobytes() == python.tobytes()
 
 
-def test_without_a_compiler_the_master_steps_in_python(monkeypatch, tmp_path):
+def test_without_a_compiler_the_master_steps_in_python(monkeypatch, tmp_path, caplog):
     monkeypatch.setattr(stepping, "_LIB", None)
     monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path))
     monkeypatch.setattr(stepping.shutil, "which", lambda name: None)
-    with pytest.warns(UserWarning, match="no C compiler"):
+    with caplog.at_level("WARNING", logger="puma_cosim"):
         assert stepping.runner() is stepping.run_python
+    [record] = caplog.records
+    assert record.name == "puma_cosim.master.stepping" and record.levelname == "WARNING"
+    assert record.getMessage().startswith("no C compiler (cc) to build ")
 
 
 def test_the_library_is_compiled_once_into_the_cache(monkeypatch, tmp_path):

@@ -22,10 +22,12 @@ static long elapsed_ns(const struct timespec *t0)
     return (t.tv_sec - t0->tv_sec) * 1000000000L + (t.tv_nsec - t0->tv_nsec);
 }
 
+/* The peer never writes: its end readable (EOF), hung up or invalid means it is gone.
+ * A failed poll (EINTR: a signal to this thread) says nothing: the wait goes on. */
 static int peer_gone(int sock)
 {
-    struct pollfd p = {sock, POLLIN, 0}; /* the peer never writes: readable means closed */
-    return poll(&p, 1, 0) != 0;
+    struct pollfd p = {sock, POLLIN, 0};
+    return poll(&p, 1, 0) > 0 && (p.revents & (POLLIN | POLLHUP | POLLERR | POLLNVAL)) != 0;
 }
 
 int channel_wait(_Atomic uint32_t *counter, uint32_t seen, _Atomic uint32_t *sleeps, int sock, long spin_ns)

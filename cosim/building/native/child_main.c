@@ -13,133 +13,124 @@
 #define _GNU_SOURCE
 #endif
 #include <dirent.h>
+#include <errno.h>
 #include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include "channel.h"
 #include "shim.h"
+#include "wire.h"
 
 #define CHILD_SPIN_NS 200000L /* the next request of a stepping host comes within it */
+#ifndef SYS_close_range
+#define SYS_close_range 436 /* Linux 5.9; older kernels answer ENOSYS */
+#endif
 
-static char logs[CHANNEL_DATA / 2];
-static size_t log_used;
+static char logs[WIRE_CAP];
+static wire log_out;
 
 /* The slave's messages (slave.c's forward_log), kept for the reply. */
-void shim_emit(shim_instance *s, fmi2Status status, const char *category, const char *msg)
+static void collect(shim_instance *s, fmi2Status status, const char *category, const char *msg)
 {
     (void)s;
-    size_t a = strlen(category ? category : "") + 1, b = strlen(msg) + 1;
-    if (log_used + 4 + a + b > sizeof logs) return;
-    int32_t st = status;
-    memcpy(logs + log_used, &st, 4);
-    memcpy(logs + log_used + 4, category ? category : "", a);
-    memcpy(logs + log_used + 4 + a, msg, b);
-    log_used += 4 + a + b;
+    wire_put_log(&log_out, status, category, msg); /* what does not fit is dropped */
 }
 
+static int close_between(unsigned first, unsigned last)
+{
+    return first > last ? 0 : (int)syscall(SYS_close_range, first, last, 0u);
+}
+
+/* Closes every descriptor above 2 but `keep1` and `keep2`: close_range where the
+ * kernel has it, else each one /proc/self/fd lists, until none is left. */
 static void close_other_fds(int keep1, int keep2)
 {
-    DIR *d = opendir("/proc/self/fd");
-    if (!d) return;
-    int mine = dirfd(d), fds[256], n = 0;
-    for (struct dirent *e; (e = readdir(d)) && n < 256;) {
-        int fd = atoi(e->d_name);
-        if (fd > 2 && fd != keep1 && fd != keep2 && fd != mine) fds[n++] = fd;
-    }
-    closedir(d);
-    for (int k = 0; k < n; k++) close(fds[k]);
-}
-
-static void reply_handle(struct channel *ch, const void *state)
-{
-    uint64_t handle = (uint64_t)(uintptr_t)state;
-    memcpy(ch->data, &handle, 8);
-    ch->len = 8;
-}
-
-static fmi2FMUstate request_handle(const struct channel *ch)
-{
-    uint64_t handle;
-    memcpy(&handle, ch->data, 8);
-    return (fmi2FMUstate)(uintptr_t)handle;
-}
-
-/* The value references of the Reals the layer may queue (fast slots, settable). */
-static void reply_settable(shim_instance *s, struct channel *ch)
-{
-    uint32_t n = 0;
-    for (size_t vr = 0; vr < s->nslots && 4 + 4 * (n + 1) <= CHANNEL_DATA / 2; vr++)
-        if (s->slots[vr].list && s->slots[vr].settable) {
-            uint32_t v = (uint32_t)vr;
-            memcpy(ch->data + 4 + 4 * n++, &v, 4);
+    unsigned lo = (unsigned)(keep1 < keep2 ? keep1 : keep2), hi = (unsigned)(keep1 < keep2 ? keep2 : keep1);
+    if (keep1 > 2 && keep2 > 2 && close_between(3, lo - 1) == 0 && close_between(lo + 1, hi - 1) == 0 &&
+        close_between(hi + 1, ~0u) == 0)
+        return;
+    for (int closed = 1; closed;) { /* a pass closes at most 256; the next pass finds the rest */
+        DIR *d = opendir("/proc/self/fd");
+        if (!d) return;
+        int mine = dirfd(d), fds[256], n = 0;
+        for (struct dirent *e; (e = readdir(d)) && n < 256;) {
+            int fd = atoi(e->d_name);
+            if (fd > 2 && fd != keep1 && fd != keep2 && fd != mine) fds[n++] = fd;
         }
-    memcpy(ch->data, &n, 4);
-    ch->len = 4 + 4 * n;
+        closedir(d);
+        for (int k = 0; k < n; k++) close(fds[k]);
+        closed = n;
+    }
 }
 
-static fmi2Status get_values(shim_instance *s, struct channel *ch, char *why, size_t whylen)
+static enum wire_kind kind_of(uint32_t method)
+{
+    return method == M_GET_REAL || method == M_SET_REAL ? WIRE_F64
+           : method == M_GET_STRING || method == M_SET_STRING ? WIRE_STRING : WIRE_I32;
+}
+
+static fmi2Status bad_request(struct channel *ch, char *why, size_t whylen)
+{
+    snprintf(why, whylen, "malformed request %u from the FMI layer", ch->op);
+    return fmi2Fatal;
+}
+
+/* The value references in a request, copied (aligned) into a fresh array. */
+static fmi2ValueReference *take_refs(wire *w, uint32_t *n)
+{
+    const char *raw;
+    if (wire_take_refs(w, &raw, n) != 0) return NULL;
+    fmi2ValueReference *vr = malloc(4 * (*n ? *n : 1));
+    if (vr) memcpy(vr, raw, 4 * (size_t)*n);
+    return vr;
+}
+
+static fmi2Status get_values(shim_instance *s, struct channel *ch, wire *in, char *why, size_t whylen)
 {
     uint32_t n;
-    memcpy(&n, ch->data, 4);
-    fmi2ValueReference *vr = malloc(4 * (n ? n : 1));
+    fmi2ValueReference *vr = take_refs(in, &n);
+    if (!vr) return bad_request(ch, why, whylen);
     void *out = malloc(8 * (n ? n : 1));
-    fmi2Status st = fmi2Error;
-    if (vr && out) {
-        memcpy(vr, ch->data + 4, 4 * n);
-        st = local_slave.get(s, ch->arg, vr, n, out, why, whylen);
-    }
-    ch->len = 0;
-    if (st <= fmi2Warning && ch->arg == M_GET_STRING) {
-        for (uint32_t i = 0; i < n; i++) {
-            const char *text = ((fmi2String *)out)[i] ? ((fmi2String *)out)[i] : "";
-            size_t k = strlen(text) + 1;
-            if (ch->len + k > CHANNEL_DATA / 2) {
-                snprintf(why, whylen, "the strings of one fmi2GetString exceed %u bytes", CHANNEL_DATA / 2);
-                st = fmi2Error;
-                break;
-            }
-            memcpy(ch->data + ch->len, text, k);
-            ch->len += k;
-        }
-    } else if (st <= fmi2Warning) {
-        ch->len = (ch->arg == M_GET_REAL ? 8 : 4) * (size_t)n;
-        memcpy(ch->data, out, ch->len);
-    }
+    fmi2Status st = out ? local_slave.get(s, ch->arg, vr, n, out, why, whylen) : fmi2Error;
+    if (!out) snprintf(why, whylen, "out of memory");
+    wire reply = wire_out(ch);
+    if (st <= fmi2Warning && wire_put_values(&reply, kind_of(ch->arg), out, n, why, whylen) != 0)
+        st = fmi2Error;
+    ch->len = reply.len;
     free(vr);
     free(out);
     return st;
 }
 
-static fmi2Status set_values(shim_instance *s, struct channel *ch, char *why, size_t whylen)
+static fmi2Status set_values(shim_instance *s, struct channel *ch, wire *in, char *why, size_t whylen)
 {
     uint32_t n;
-    memcpy(&n, ch->data, 4);
-    const char *values = ch->data + 4 + 4 * (size_t)n;
-    fmi2String *texts = NULL;
-    if (ch->arg == M_SET_STRING) { /* NUL-separated in the request */
-        texts = malloc(sizeof *texts * (n ? n : 1));
-        for (uint32_t i = 0; texts && i < n; i++) {
-            texts[i] = values;
-            values += strlen(values) + 1;
-        }
-        if (!texts) return fmi2Error;
-        values = (const char *)texts;
-    }
-    fmi2Status st = local_slave.set(s, ch->arg, (const fmi2ValueReference *)(ch->data + 4), n, values, why,
-                                    whylen);
-    free(texts);
-    ch->len = 0;
+    fmi2ValueReference *vr = take_refs(in, &n);
+    void *values = vr ? malloc(8 * (n ? n : 1)) : NULL; /* doubles, int32s or string pointers */
+    fmi2Status st = bad_request(ch, why, whylen);
+    if (values && wire_take_values(in, kind_of(ch->arg), values, n) == 0)
+        st = local_slave.set(s, ch->arg, vr, n, values, why, whylen);
+    free(vr);
+    free(values);
+    return st;
+}
+
+static fmi2Status reply_handle(struct channel *ch, fmi2Status st, fmi2FMUstate state)
+{
+    wire reply = wire_out(ch);
+    wire_put_handle(&reply, (uint64_t)(uintptr_t)state);
+    ch->len = reply.len;
     return st;
 }
 
 static fmi2Status serve(shim_instance *s, struct channel *ch, char *why, size_t whylen)
 {
-    double v[5];
     fmi2FMUstate state = NULL;
     fmi2Status st = fmi2OK;
     s->mode = ch->mode;
@@ -148,60 +139,67 @@ static fmi2Status serve(shim_instance *s, struct channel *ch, char *why, size_t 
         ch->npending = 0;
         if (st > fmi2Warning) return st;
     }
-    size_t len = ch->len;
+    wire in = wire_in(ch);
     ch->len = 0;
+    const char *name, *resources, *bytes;
+    wire_setup a;
+    double t, h;
+    uint64_t handle;
+    size_t n;
     switch ((enum channel_op)ch->op) {
     case OP_CREATE: {
-        size_t a = strlen(ch->data) + 1;
-        s->name = strdup(ch->data);
-        s->resources = strndup(ch->data + a, len - a);
+        if (wire_take_create(&in, &name, &resources) != 0) return bad_request(ch, why, whylen);
+        s->name = strdup(name);
+        s->resources = strdup(resources);
         s->visible = (int)ch->arg;
         if (!s->name || !s->resources || local_slave.create(s, why, whylen) != 0) return fmi2Fatal;
-        reply_settable(s, ch);
-        return fmi2OK;
+        uint32_t *vrs = malloc(4 * (s->nslots ? s->nslots : 1)), count = 0;
+        for (size_t vr = 0; vrs && vr < s->nslots; vr++)
+            if (s->slots[vr].list && s->slots[vr].settable) vrs[count++] = (uint32_t)vr;
+        wire reply = wire_out(ch);
+        st = vrs && wire_put_refs(&reply, vrs, count, why, whylen) == 0 ? fmi2OK : fmi2Fatal;
+        ch->len = reply.len;
+        free(vrs);
+        return st;
     }
     case OP_RENEW:
         return local_slave.create(s, why, whylen) == 0 ? fmi2OK : fmi2Fatal;
     case OP_SETUP:
-        memcpy(v, ch->data, sizeof v);
-        return local_slave.setup(s, v[0], v[1] != 0.0, v[2], v[3] != 0.0, v[4], why, whylen);
+        if (wire_take_setup(&in, &a) != 0) return bad_request(ch, why, whylen);
+        return local_slave.setup(s, a.start, a.stop_defined, a.stop, a.tol_defined, a.tol, why, whylen);
     case OP_LIFECYCLE:
         return local_slave.lifecycle(s, ch->arg, why, whylen);
     case OP_DO_STEP:
-        memcpy(v, ch->data, 2 * sizeof *v);
-        return local_slave.do_step(s, v[0], v[1], why, whylen);
+        if (wire_take_step(&in, &t, &h) != 0) return bad_request(ch, why, whylen);
+        return local_slave.do_step(s, t, h, why, whylen);
     case OP_GET:
-        return get_values(s, ch, why, whylen);
+        return get_values(s, ch, &in, why, whylen);
     case OP_SET:
-        return set_values(s, ch, why, whylen);
+        return set_values(s, ch, &in, why, whylen);
     case OP_GET_STATE:
         st = local_slave.get_state(s, &state, why, whylen);
-        reply_handle(ch, state);
-        return st;
+        return reply_handle(ch, st, state);
     case OP_SET_STATE:
-        return local_slave.set_state(s, request_handle(ch), why, whylen);
     case OP_FREE_STATE:
-        local_slave.free_state(s, request_handle(ch));
-        return fmi2OK;
-    case OP_STATE_BYTES: {
-        char *bytes = NULL;
-        size_t n = 0;
-        st = local_slave.state_bytes(s, request_handle(ch), &bytes, &n, why, whylen);
-        if (st <= fmi2Warning && n > CHANNEL_DATA / 2) {
-            snprintf(why, whylen, "a serialized state of %zu bytes exceeds the %u a reply carries", n,
-                     CHANNEL_DATA / 2);
-            st = fmi2Error;
-        } else if (st <= fmi2Warning) {
-            memcpy(ch->data, bytes, n);
-            ch->len = n;
+    case OP_STATE_BYTES:
+        if (wire_take_handle(&in, &handle) != 0) return bad_request(ch, why, whylen);
+        state = (fmi2FMUstate)(uintptr_t)handle;
+        if (ch->op == OP_SET_STATE) return local_slave.set_state(s, state, why, whylen);
+        if (ch->op == OP_FREE_STATE) {
+            local_slave.free_state(s, state);
+            return fmi2OK;
         }
-        free(bytes);
+        char *serialized = NULL;
+        st = local_slave.state_bytes(s, state, &serialized, &n, why, whylen);
+        wire reply = wire_out(ch);
+        if (st <= fmi2Warning && wire_put_bytes(&reply, serialized, n, why, whylen) != 0) st = fmi2Error;
+        ch->len = reply.len;
+        free(serialized);
         return st;
-    }
     case OP_STATE_FROM_BYTES:
-        st = local_slave.state_from_bytes(s, (const fmi2Byte *)ch->data, len, &state, why, whylen);
-        reply_handle(ch, state);
-        return st;
+        wire_take_bytes(&in, &bytes, &n);
+        st = local_slave.state_from_bytes(s, (const fmi2Byte *)bytes, n, &state, why, whylen);
+        return reply_handle(ch, st, state);
     default:
         snprintf(why, whylen, "unknown request %u", ch->op);
         return fmi2Fatal;
@@ -225,12 +223,13 @@ int main(int argc, char **argv)
     int started = python_start_bundled(argv[1], err, sizeof err) == 0;
     shim_instance s = {0};
     s.log_on = 1; /* every message goes back: the layer filters */
+    s.emit = collect;
     for (uint32_t seen = 0;;) {
         if (channel_wait(&ch->request, seen, &ch->child_sleeps, sock, CHILD_SPIN_NS) != 0) return 0;
         seen = ch->request;
         if (ch->op == OP_QUIT) return 0;
         char why[2048] = "";
-        log_used = 0;
+        log_out = wire_buffer(logs, sizeof logs, 0);
         if (started) {
             ch->status = serve(&s, ch, why, sizeof why);
         } else { /* every request is answered with why the bundled Python did not start */
@@ -239,9 +238,8 @@ int main(int argc, char **argv)
             snprintf(why, sizeof why, "%s", err);
         }
         snprintf(ch->why, sizeof ch->why, "%s", why);
-        if (ch->len + log_used > CHANNEL_DATA) log_used = 0;
-        memcpy(ch->data + ch->len, logs, log_used);
-        ch->log_len = log_used;
+        memcpy(ch->data + ch->len, logs, log_out.len); /* payload and logs: at most WIRE_CAP each */
+        ch->log_len = log_out.len;
         channel_post(&ch->reply, &ch->layer_sleeps);
     }
 }

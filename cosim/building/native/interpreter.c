@@ -16,7 +16,8 @@
  *      RTLD_GLOBAL); an isolated interpreter is started (PyConfig: home = the bundle,
  *      module search path = its stdlib zip and lib-dynload, no site, no signal
  *      handlers), the GIL released; it is never finalised.
- * $PUMA_COSIM_FMU_PROCESS=child runs every slave in a child process, =in-process never.
+ * $PUMA_COSIM_FMU_PROCESS=child runs every slave in a child process, =in-process never
+ * (the rule of puma_cosim.master.fmu_process, compiled into shim_config.h).
  */
 #ifndef SHIM_NO_PYTHON_H
 #define PY_SSIZE_T_CLEAN
@@ -226,12 +227,26 @@ const char *shim_binaries(void)
 static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
 static int place = RUN_FAILED, decided; /* decided: set (release) once `place` is final */
 
+/* The index of $PUMA_COSIM_FMU_PROCESS in SHIM_PROCESS_CHOICES ("auto", "child",
+ * "in-process": puma_cosim.master.fmu_process, the same rule); unset or empty: 0; -1:
+ * another value. */
+static int process_choice(const char *wish)
+{
+    static const char choices[] = SHIM_PROCESS_CHOICES;
+    if (!wish || !*wish) return 0;
+    int k = 0;
+    for (const char *p = choices; p < choices + sizeof choices; p += strlen(p) + 1, k++)
+        if (strcmp(p, wish) == 0) return k;
+    return -1;
+}
+
 static int decide(const char *binaries, char *err, size_t errlen)
 {
-    const char *wish = getenv("PUMA_COSIM_FMU_PROCESS");
-    int child = wish && strcmp(wish, "child") == 0, in_process = wish && strcmp(wish, "in-process") == 0;
-    if (wish && *wish && !child && !in_process && strcmp(wish, "auto") != 0) {
-        snprintf(err, errlen, "PUMA_COSIM_FMU_PROCESS is '%.40s': use auto, child or in-process", wish);
+    const char *wish = getenv(SHIM_PROCESS_VARIABLE);
+    int choice = process_choice(wish), child = choice == SHIM_PROCESS_CHILD,
+        in_process = choice == SHIM_PROCESS_IN_PROCESS;
+    if (choice < 0) {
+        snprintf(err, errlen, SHIM_PROCESS_REFUSAL, wish);
         return RUN_FAILED;
     }
     if (!py_symbol("Py_IsInitialized")) { /* no Python here: the bundle's */

@@ -12,9 +12,16 @@
  *   interpreter.c   choosing where the slave runs; loading and starting the bundled Python
  *   slave.c         one instance's Python slave in this process: every call into Python
  *   channel.c       the shared-memory channel between the layer and a child process
+ *   wire.c          the channel's payloads, packed and unpacked for both sides
  *   child_client.c  one instance's slave in a child process: every call forwarded
- *   fmi2_api.c      the exported FMI 2.0 functions: the calling rules, the FMU's time,
- *                   its states, log forwarding
+ *   child_spawn.c   starting and ending that child process
+ *   registry.c      the live instances: a host's pointer is looked up, never read through
+ *   instance.c      making and freeing an instance (resources folder, logging switch)
+ *   messages.c      messages to the host, refusals and the answers of the slave
+ *   states.c        an instance's FMUstates and their serialized header
+ *   calls.c         the FMI operations both APIs share: arguments, the slave, state and time
+ *   fmi2_api.c      the exported FMI 2.0 functions: the calling rules
+ *   fmi3_api.c      (an FMI 3.0 FMU's layer instead) the exported FMI 3.0 functions
  *   child_main.c    (the child executable only) serving one instance's calls
  *
  * Two headers are written at build time (cosim/building/shim.py): fmi_rules.h (the
@@ -107,8 +114,10 @@ typedef struct {
     int settable;   /* an input without an on_set hook */
 } fast_slot;
 
+/* One FMUstate of an instance: the host holds `handle` (never a pointer into memory). */
 typedef struct {
-    fmi2FMUstate state; /* the Python object of the slave's state (owned) */
+    fmi2FMUstate handle;
+    fmi2FMUstate state; /* the slave's state: its Python object (owned), or the child's handle */
     double time;
     int time_known;
     int mode;
@@ -141,13 +150,19 @@ struct slave_ops {
 extern const struct slave_ops local_slave, child_slave;
 
 typedef struct shim_instance {
-    unsigned magic;
+    void *handle;       /* what the host holds (registry.c) */
+    int fmi3;           /* called through the FMI 3.0 API: a refusal leaves it terminated, not in
+                           an error state, and messages name the fmi3 functions */
     const struct slave_ops *ops;
+    /* the host's logger, called by messages.c: the FMI 2.0 one of fmi2_api.c, or the
+     * child's collector (child_main.c); `msg` is plain text, not a format */
+    void (*emit)(struct shim_instance *s, fmi2Status status, const char *category, const char *msg);
     char *name;
     char *resources;    /* the resources folder (a path) */
     int visible;
-    fmi2CallbackLogger logger;
-    fmi2ComponentEnvironment env;
+    fmi2CallbackLogger logger;   /* FMI 2.0: the host's logger */
+    void (*logger3)(void);       /* FMI 3.0: its fmi3LogMessageCallback (fmi3_api.c casts it back) */
+    fmi2ComponentEnvironment env; /* the host's componentEnvironment / instanceEnvironment */
     int mode;           /* enum fmi_state */
     double time;
     int time_known;
@@ -170,10 +185,82 @@ typedef struct shim_instance {
 /* slave.c: the local_slave operations (the GIL taken and released in each, the
  * slave's log messages forwarded); and the fast-path test: are these Reals served? */
 int slave_serves(const shim_instance *s, const fmi2ValueReference vr[], size_t n, int for_set);
-int slave_category_enabled(const shim_instance *s, const char *category);
 
-/* fmi2_api.c: messages through the instance's logger ('%' escaped: the host sees a format) */
+/* registry.c: the live instances, by the handle the host holds. A handle is a number
+ * never given out before in this process (no address is reused for it); a lookup
+ * compares it with the live ones and reads nothing through it. */
+void *registry_add(shim_instance *s);          /* the new handle, NULL: out of memory */
+shim_instance *registry_find(const void *handle);
+shim_instance *registry_remove(const void *handle); /* the instance, now unknown */
+void *registry_new_handle(void);               /* a fresh handle (FMUstates) */
+/* The instance behind a host's handle, or NULL (message on stderr: there is no logger). */
+shim_instance *instance_of(const void *handle, const char *func);
+
+/* instance.c */
+/* A new instance, registered, its slave not yet made; NULL with a message in err. */
+shim_instance *instance_new(const char *name, const char *resource_location, int visible, int logging_on,
+                            char *err, size_t errlen);
+/* Releases the slave (if made), every FMUstate and the instance; unregistered first. */
+void instance_free(shim_instance *s);
+/* The debug-logging switch and its categories (for the slave's messages); -1: out of memory. */
+int instance_set_logging(shim_instance *s, int on, size_t n, const char *const categories[]);
+/* The folder of a resource location: a file URI ("file://" [host] path, %XX decoded) or a path. */
+char *resource_folder(const char *location);
+
+/* messages.c */
 void shim_emit(shim_instance *s, fmi2Status status, const char *category, const char *msg);
-void shim_log(shim_instance *s, fmi2Status status, const char *fmt, ...);
+void shim_log(shim_instance *s, fmi2Status status, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+/* Is a message of the slave in `category` wanted (the debug-logging switch)? */
+int instance_category_enabled(const shim_instance *s, const char *category);
+/* A call that must not reach the slave: fmi2Error and the error state (fmi2Fatal if fatal). */
+fmi2Status refuse(shim_instance *s, const char *func, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* 0 if `func` may be called in the current state (`allowed`: fmi_rules.h), else the refusal. */
+int check_state(shim_instance *s, const char *func, unsigned allowed, fmi2Status *out);
+/* The answer of a call that reached the slave: fmi2Fatal sets the fatal state, fmi2Error the error state. */
+fmi2Status answered(shim_instance *s, const char *func, fmi2Status st, const char *why);
+
+/* states.c */
+saved_state *state_find(shim_instance *s, fmi2FMUstate handle);
+/* Keeps the slave's fresh `state` as the host's *target: a handle of this instance is
+ * overwritten (its old state freed), another value gets a new handle. -1: out of memory
+ * (`state` freed). */
+int state_keep(shim_instance *s, fmi2FMUstate *target, fmi2FMUstate state, double time, int known, int mode);
+void state_forget(shim_instance *s, saved_state *rec);
+void states_clear(shim_instance *s);
+/* Serialized FMUstate: STATE_HEADER_SIZE bytes of header, then the slave's bytes. */
+#define STATE_HEADER_SIZE 32
+void state_header_write(fmi2Byte *bytes, const saved_state *rec);
+/* 1: our header read into rec (mode, time); 0: not our header (another layer's bytes);
+ * -1: our header, corrupt. */
+int state_header_read(const fmi2Byte *bytes, size_t size, saved_state *rec);
+
+/* states.c: the FMUstate calls (FMI 2.0 and 3.0) */
+fmi2Status call_get_state(shim_instance *s, const char *func, fmi2FMUstate *handle);
+fmi2Status call_set_state(shim_instance *s, const char *func, fmi2FMUstate handle);
+fmi2Status call_free_state(shim_instance *s, const char *func, fmi2FMUstate *handle);
+fmi2Status call_state_size(shim_instance *s, const char *func, fmi2FMUstate handle, size_t *size);
+fmi2Status call_serialize(shim_instance *s, const char *func, fmi2FMUstate handle, fmi2Byte bytes[], size_t size);
+fmi2Status call_deserialize(shim_instance *s, const char *func, const fmi2Byte bytes[], size_t size,
+                            fmi2FMUstate *handle);
+
+/* calls.c: the operations FMI 2.0 and 3.0 share, on an instance found and state-checked */
+/* A new instance (registered, its slave ops chosen), or NULL with a message in err. */
+shim_instance *call_new(const char *name, const char *folder, int visible, int logging_on, char *err,
+                        size_t errlen);
+/* Makes its slave; -1: the instance is freed and err says why (`func` first). */
+int call_create(shim_instance *s, const char *func, char *err, size_t errlen);
+fmi2Status call_set_logging(shim_instance *s, const char *func, int on, size_t n, const char *const cat[]);
+fmi2Status call_setup(shim_instance *s, const char *func, int tol_defined, double tol, double t0,
+                      int stop_defined, double t1);
+fmi2Status call_enter_initialization(shim_instance *s, const char *func);
+fmi2Status call_exit_initialization(shim_instance *s, const char *func);
+fmi2Status call_terminate(shim_instance *s, const char *func);
+fmi2Status call_reset(shim_instance *s, const char *func);
+fmi2Status call_do_step(shim_instance *s, const char *func, double t, double h);
+fmi2Status call_get(shim_instance *s, const char *func, enum slave_method m, const fmi2ValueReference vr[],
+                    size_t n, void *out);
+fmi2Status call_set(shim_instance *s, const char *func, enum slave_method m, const fmi2ValueReference vr[],
+                    size_t n, const void *values);
 
 #endif

@@ -30,15 +30,6 @@ static void drop(PyObj **p)
     *p = NULL;
 }
 
-int slave_category_enabled(const shim_instance *s, const char *category)
-{
-    if (!s->log_on) return 0;
-    if (s->ncategories == 0) return 1;
-    for (size_t k = 0; k < s->ncategories; k++)
-        if (strcmp(s->categories[k], category) == 0) return 1;
-    return 0;
-}
-
 /* The slave's pending log messages to the host (GIL held): warnings and worse always,
  * the others as fmi2SetDebugLogging asked. */
 static void forward_log(shim_instance *s)
@@ -51,7 +42,7 @@ static void forward_log(shim_instance *s)
         fmi2Status status = (fmi2Status)py.LongAsLong(py.TupleGetItem(m, 0));
         const char *category = py.UnicodeAsUTF8(py.TupleGetItem(m, 1));
         const char *text = py.UnicodeAsUTF8(py.TupleGetItem(m, 2));
-        if (category && text && (status >= fmi2Warning || slave_category_enabled(s, category)))
+        if (category && text && (status >= fmi2Warning || instance_category_enabled(s, category)))
             shim_emit(s, status, *category ? category : NULL, text);
     }
     if (messages) py.DecRef(messages);
@@ -239,18 +230,26 @@ static fmi2Status slave_get(shim_instance *s, enum slave_method m, const fmi2Val
     PyObj *vrs = vr_list(vr, n);
     PyObj *values = vrs ? py.CallFunctionObjArgs(s->methods[m], vrs, NULL) : NULL;
     if (vrs) py.DecRef(vrs);
-    if (values && py.ListSize(values) == (ptrdiff_t)n) {
-        if (m == M_GET_STRING) {        /* the pointers stay valid until the next call */
-            drop(&s->strings);
-            s->strings = values;
-            py.IncRef(values);
-        }
-        for (size_t i = 0; i < n; i++) {
-            PyObj *x = py.ListGetItem(values, (ptrdiff_t)i);
-            if (m == M_GET_REAL) ((fmi2Real *)out)[i] = py.FloatAsDouble(x);
-            else if (m == M_GET_STRING) ((fmi2String *)out)[i] = py.BytesAsString(x);
-            else ((fmi2Integer *)out)[i] = (fmi2Integer)py.LongAsLong(x);
-        }
+    ptrdiff_t got = values ? py.ListSize(values) : -1;
+    if (values && got != (ptrdiff_t)n) { /* a slave's bug: nothing is filled in */
+        py.DecRef(values);
+        if (py.ErrOccurred()) py.ErrClear();
+        snprintf(why, whylen, "%s of the Python slave returned %zd values for %zu value references",
+                 method_names[m], got, n);
+        forward_log(s);
+        py.GILRelease(g);
+        return fmi2Error;
+    }
+    if (values && m == M_GET_STRING) { /* the pointers stay valid until the next call */
+        drop(&s->strings);
+        s->strings = values;
+        py.IncRef(values);
+    }
+    for (size_t i = 0; values && i < n; i++) {
+        PyObj *x = py.ListGetItem(values, (ptrdiff_t)i);
+        if (m == M_GET_REAL) ((fmi2Real *)out)[i] = py.FloatAsDouble(x);
+        else if (m == M_GET_STRING) ((fmi2String *)out)[i] = py.BytesAsString(x);
+        else ((fmi2Integer *)out)[i] = (fmi2Integer)py.LongAsLong(x);
     }
     if (values && py.ErrOccurred()) {
         py.DecRef(values);

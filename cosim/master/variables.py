@@ -1,0 +1,97 @@
+"""The variables of a run's instances by name, ``instance.variable``: find, read, set,
+their units, and the start values of a system.
+
+Exchanged outputs are read from the master's output arrays (no FMI call); any other
+variable with one batched get or set call per instance and type.
+"""
+from __future__ import annotations
+
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from puma_cosim.master.fmi import KIND_OF, Instance
+from puma_cosim.master.run_result import SimulationError
+from puma_cosim.master.system import Value
+from puma_cosim.master.validate import enumeration_items
+from puma_cosim.master.wiring import Wiring
+
+
+def find(instances: Sequence[Instance], name: str):
+    """``(instance, model variable)`` of ``name``; SimulationError if either is unknown."""
+    inst_name, _, var_name = name.partition(".")
+    inst = next((i for i in instances if i.name == inst_name), None)
+    if inst is None:
+        raise SimulationError(f"unknown instance in '{name}' (or not initialized)")
+    var = inst.variables.get(var_name)
+    if var is None:
+        raise SimulationError(f"instance '{inst_name}' has no variable '{var_name}'")
+    return inst, var
+
+
+def reader(instances: Sequence[Instance], wiring: Wiring,
+           names: Sequence[str]) -> Callable[[], np.ndarray]:
+    """A function returning the current values of ``names`` as floats (a new array)."""
+    out = np.empty(len(names))
+    from_arrays: dict[str, tuple[list[int], list[int]]] = {}
+    direct: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+    for i, name in enumerate(names):
+        if name in wiring.position:
+            kind, pos = wiring.position[name]
+            idx, where = from_arrays.setdefault(kind, ([], []))
+        else:
+            inst, var = find(instances, name)
+            kind = KIND_OF.get(var.type)
+            if kind is None:
+                raise SimulationError(f"cannot read {name}: {var.type} variables are not supported")
+            idx, where = direct.setdefault((inst.name, kind), ([], []))
+            pos = var.valueReference
+        idx.append(i)
+        where.append(pos)
+    arrays = [(np.array(i), np.array(p), wiring.arrays[k]) for k, (i, p) in from_arrays.items()]
+    by_name = {inst.name: inst for inst in instances}
+    calls = [(np.array(i), by_name[n], k, vrs) for (n, k), (i, vrs) in direct.items()]
+
+    def read() -> np.ndarray:
+        for idx, pos, y in arrays:
+            out[idx] = y[pos]
+        for idx, inst, kind, vrs in calls:
+            out[idx] = inst.get_values(kind, vrs)
+        return out.copy()
+    return read
+
+
+def set_value(instances: Sequence[Instance], wiring: Wiring, name: str, value: Value) -> None:
+    """Set ``name`` now; SimulationError for an input a connection drives."""
+    if name in wiring.driven:
+        raise SimulationError(f"cannot set {name}: it is driven by a connection")
+    inst, var = find(instances, name)
+    inst.set_values(KIND_OF.get(var.type, var.type), [var.valueReference], [value])
+
+
+def unit(instances: Sequence[Instance], name: str) -> str:
+    """Declared unit of ``name`` ('' if none), its own or its declared type's."""
+    var = find(instances, name)[1]
+    return (var.unit or (var.declaredType.unit if var.declaredType else None)) or ""
+
+
+def apply_start_values(instances: Sequence[Instance], parameters: Mapping[str, Mapping[str, Value]],
+                       overrides: Mapping[str, Value]) -> None:
+    """Set the system's start values ``parameters`` (``{instance: {variable: value}}``),
+    then ``overrides`` (``{"instance.variable": value}``), with one set call per instance
+    and type; an Enumeration may be given by an item name (SSP 1.0)."""
+    values: dict[str, dict[str, Value]] = {n: dict(v) for n, v in parameters.items()}
+    for full, value in overrides.items():
+        inst, _, var = full.partition(".")
+        values.setdefault(inst, {})[var] = value
+    for inst in instances:
+        grouped: dict[str, tuple[list, list]] = {}
+        for var_name, value in values.get(inst.name, {}).items():
+            var = inst.variables[var_name]
+            if var.type == "Enumeration" and isinstance(value, str):
+                value = enumeration_items(var)[value]
+            vrs, vals = grouped.setdefault(KIND_OF.get(var.type, var.type), ([], []))
+            vrs.append(var.valueReference)
+            vals.append(value)
+        for kind, (vrs, vals) in grouped.items():
+            inst.set_values(kind, vrs, vals)
