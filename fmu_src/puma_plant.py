@@ -139,7 +139,8 @@ class PumaPlant(Fmi2Slave):
         if bad is not None:
             self.clock.log_error(f"the plant state turned non-finite ({bad}) in the step "
                                  f"from t = {current_time!r} s (h = {step_size!r} s); "
-                                 "state kept at the step's start")
+                                 "state kept at the step's start; a smaller communication step "
+                                 f"or more substeps (now {self.substeps[0]}) keep RK4 stable")
             return False
         self.x[:] = x_new
         self.clock.time = current_time + step_size

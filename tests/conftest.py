@@ -49,6 +49,20 @@ def project_fmus(tmp_path_factory) -> dict[str, Path]:
     return build_all(tmp_path_factory.mktemp("project_fmus"))
 
 
+@pytest.fixture(scope="session")
+def project_fmus3(project_fmus, tmp_path_factory) -> dict[str, Path]:
+    """The project's four FMUs as FMI 3.0 FMUs: copies of :func:`project_fmus` made FMI 3.0
+    by ``install_shim(fmi_version=3)``, as ``build_all(fmi_version=3)`` makes them."""
+    from puma_cosim.building.shim import install_shim
+
+    dest = tmp_path_factory.mktemp("project_fmus3")
+    made = {}
+    for model, fmu in project_fmus.items():
+        made[model] = Path(shutil.copy2(fmu, dest / fmu.name))
+        install_shim(made[model], fmi_version=3)
+    return made
+
+
 @pytest.fixture
 def instance(project_fmus):
     """A factory ``instance(model, start_values=None)`` of initialized instances."""

@@ -15,6 +15,12 @@ def close_slave(slave, terminate: bool = True) -> None:
         slave.freeInstance()
 
 
+def unload_library(slave) -> None:
+    """Unload the library of an fmpy slave whose instance was never made, or was freed
+    through the raw FMI function (not ``freeInstance``): once, as :func:`close_slave` does."""
+    slave.freeLibrary()
+
+
 class Instance:
     """One FMU instance driven directly through fmpy, its log messages collected."""
 

@@ -88,6 +88,12 @@ RANGES: dict[str, dict[str, tuple[float | None, float | None]]] = {
 }
 
 
+DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "2", "stepSize": "0.0001"}
+"""Every FMU's DefaultExperiment: the paper's 2 s at its 0.1 ms communication step, where
+the plant's RK4 is stable with its default substeps; a tool that runs an FMU alone with
+its defaults takes these (fmpy.simulate_fmu with no options: tests/fmus/test_fmi3.py)."""
+
+
 def _bound(value: float, kind: str) -> str:
     return str(int(value)) if kind == "Integer" else f"{value:.16g}"
 
@@ -95,7 +101,8 @@ def _bound(value: float, kind: str) -> str:
 def complete_model_description(xml: bytes,
                                ranges: Mapping[str, tuple[float | None, float | None]] = {}
                                ) -> bytes:
-    """Add UnitDefinitions, ModelStructure/InitialUnknowns and ``ranges`` to ``xml``.
+    """Add UnitDefinitions, the DefaultExperiment, ModelStructure/InitialUnknowns and
+    ``ranges`` to ``xml``.
 
     ``ranges`` maps a variable name to ``(min, max)``; a bound the variable already
     declares is kept.
@@ -126,6 +133,9 @@ def complete_model_description(xml: bytes,
         position = list(root).index(root.find("CoSimulation")) + 1
         root.insert(position, units)
 
+    if root.find("DefaultExperiment") is None:     # FMI 2.0.5 2.2.5: before ModelVariables
+        root.insert(list(root).index(root.find("ModelVariables")),
+                    ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
     structure = root.find("ModelStructure")
     for old in structure.findall("InitialUnknowns"):
         structure.remove(old)
@@ -327,10 +337,22 @@ def bytecode(entries) -> list[tuple[str, bytes]]:
     return out
 
 
-def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "stdlib") -> Path:
+FMI_VERSIONS = (2, 3)
+"""The FMI versions the FMUs are built as (2: the default)."""
+
+
+def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "stdlib",
+              fmi_version: int = 2) -> Path:
     """Build one FMU of :data:`FMUS` into ``out_dir``; returns its path. ``native=False``
     keeps pythonfmu's own Linux binary instead of the project's layer (for comparisons);
-    ``python``: what of the stdlib the FMU carries (``stdlib``, ``traced``: install_shim)."""
+    ``python``: what of the stdlib the FMU carries (``stdlib``, ``traced``: install_shim);
+    ``fmi_version`` 3: an FMI 3.0 Co-Simulation FMU (the same slave, through the layer's
+    FMI 3.0 functions; it needs the layer, so a C compiler)."""
+    if fmi_version not in FMI_VERSIONS:
+        raise BuildError(f"FMI version {fmi_version!r}: the FMUs are built as FMI 2.0 or 3.0")
+    if fmi_version == 3 and not (native and shutil.which("cc")):
+        raise BuildError("FMI 3.0 FMUs need the project's native layer: a C compiler 'cc' on PATH "
+                         "(install gcc, e.g. 'apt-get install gcc')")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = build_isolated_fmu(
@@ -338,7 +360,7 @@ def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "std
         needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _finish_fmu(Path(fmu), model)
     if native and shutil.which("cc"):
-        install_shim(fmu, python=python)
+        install_shim(fmu, python=python, fmi_version=fmi_version)
     elif native:
         logger.warning("no C compiler 'cc' on PATH: %s.fmu keeps pythonfmu's binary and "
                        "loads only in Python hosts (docs/native-hosts.md)", model)
@@ -346,10 +368,10 @@ def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "std
 
 
 def build_all(out_dir: Path, models: list[str] | None = None, native: bool = True,
-              python: str = "stdlib") -> dict[str, Path]:
+              python: str = "stdlib", fmi_version: int = 2) -> dict[str, Path]:
     """Build the FMUs named in ``models`` (default: every one whose source exists)."""
     names = models or [m for m, script in FMUS.items() if (FMU_SOURCES / script).exists()]
-    return {name: build_fmu(name, out_dir, native, python) for name in names}
+    return {name: build_fmu(name, out_dir, native, python, fmi_version) for name in names}
 
 
 def source_digest() -> str:
@@ -373,16 +395,25 @@ def source_digest() -> str:
     return digest.hexdigest()[:16]
 
 
-def cached_fmus(cache_dir: Path | None = None) -> Path:
-    """The folder of FMUs built from the current sources, building them on first use.
-
-    The cache lives in :func:`puma_cosim.cache.root` (or ``cache_dir``), one sub-folder
-    per :func:`source_digest`, so an edited source never runs stale.
-    """
+def cached_fmus_folder(cache_dir: Path | None = None, fmi_version: int = 2) -> Path:
+    """Where :func:`cached_fmus` keeps the FMUs of the current sources: ``fmus-<digest>``
+    (FMI 2.0) or ``fmus3-<digest>`` (FMI 3.0) in :func:`puma_cosim.cache.root` or
+    ``cache_dir``."""
     from puma_cosim import cache
 
     root = Path(cache_dir) if cache_dir else cache.root()
-    folder = root / f"fmus-{source_digest()}"
+    return root / f"fmus{'' if fmi_version == 2 else fmi_version}-{source_digest()}"
+
+
+def cached_fmus(cache_dir: Path | None = None, fmi_version: int = 2) -> Path:
+    """The folder of FMUs built from the current sources, building them on first use.
+
+    The cache lives in :func:`puma_cosim.cache.root` (or ``cache_dir``), one sub-folder
+    per :func:`source_digest` (and FMI version: ``fmus-*`` 2.0, ``fmus3-*`` 3.0), so an
+    edited source never runs stale.
+    """
+    folder = cached_fmus_folder(cache_dir, fmi_version)
+    root = folder.parent
     remove_stale(root, "building")                  # builds killed before they finished
     if all((folder / f"{model}.fmu").is_file() for model in FMUS):
         return folder
@@ -393,7 +424,7 @@ def cached_fmus(cache_dir: Path | None = None) -> Path:
         raise BuildError(f"cannot write the FMU cache {root}: {error.strerror or error}; "
                          "set PUMA_COSIM_CACHE to a writable folder") from None
     try:
-        build_all(staging)
+        build_all(staging, fmi_version=fmi_version)
         staging.rename(folder)
     except OSError:
         shutil.rmtree(staging, ignore_errors=True)

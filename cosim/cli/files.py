@@ -13,6 +13,9 @@ def add_parsers(sub) -> None:
     build.add_argument("--python", choices=("stdlib", "traced"), default="stdlib",
                        help="the Python each FMU carries: the whole stdlib (default), or only the "
                             "modules its slave imported in a trace (3.5 MB instead of 8.5 MB per FMU)")
+    build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                       help="the FMUs as FMI 2.0 (default) or FMI 3.0 Co-Simulation FMUs; the SSP "
+                            "files use them either way")
     build.set_defaults(command=build_main)
     validate = sub.add_parser("validate", help="check an SSP file and report every problem")
     validate.add_argument("file", type=Path, metavar="FILE.ssp")
@@ -26,7 +29,7 @@ def build_main(args) -> int:
     from puma_cosim.study import scenarios
 
     writable_folder(args.out)
-    for path in build_all(args.out, python=args.python).values():
+    for path in build_all(args.out, python=args.python, fmi_version=args.fmi_version).values():
         print(path)
     for name in scenarios.SCENARIOS:
         system = scenarios.system(scenarios.scenario(name), args.out)

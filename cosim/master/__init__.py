@@ -1,13 +1,18 @@
-"""The generic FMI 2.0 co-simulation master: no part of it knows the paper's study.
+"""The generic co-simulation master of FMI 2.0 and FMI 3.0 Co-Simulation FMUs, alone or
+mixed: no part of it knows the paper's study.
 
 Roles, one module each (docs/architecture.md):
 
 * ``system``, ``ssp``: the system model (instances, connections, start values) and
-  its SSP 1.0 files;
+  its SSP 1.0 and 2.0 files;
 * ``validate``: every problem of a system against its FMUs' model descriptions;
 * ``ordering``: the Gauss-Seidel order and what it means for feedback cycles;
-* ``fmi_rules``: the FMI 2.0 calling rules, shared with the project's FMUs;
-* ``fmi``: the FMI layer (statuses, errors, callbacks, one FMU instance, backends);
+* ``fmi_rules``: the FMI 2.0 and 3.0 calling rules, shared with the project's FMUs;
+* ``fmi``: the FMI layer (statuses, errors, callbacks, one FMI 2.0 instance, backends);
+* ``fmi3``: one FMI 3.0 Co-Simulation instance, and what the master does not run;
+* ``kinds``: how each FMI type is stored, got and set, and which connections keep
+  every value;
+* ``arrays``: FMI 3.0 array variables as elements ``name[i,j]``;
 * ``wiring``: the typed exchange tables (output arrays, input reads and writes);
 * ``algorithms``: Jacobi and Gauss-Seidel, each the plan of one step's FMI calls;
 * ``stepping``: that plan repeated, in compiled C or in Python;

@@ -26,19 +26,21 @@ ALGORITHMS = ("jacobi", "gauss-seidel")
 def reads(wiring: Wiring, inst: Instance) -> list[Call]:
     """``inst``'s get calls into the output arrays."""
     return [Call(GET, inst.name, r.function, inst.function(r.function), inst.component, r.vr,
-                 r.values) for r in wiring.reads.get(inst.name, ())]
+                 r.values, fmi3=r.fmi3) for r in wiring.reads.get(inst.name, ())]
 
 
 def writes(wiring: Wiring, inst: Instance) -> list[Call]:
     """``inst``'s set calls of its connected inputs."""
     return [Call(SET, inst.name, w.function, inst.function(w.function), inst.component, w.vr,
-                 w.values, w.source, w.index, w.factor, w.offset)
+                 w.values, w.source, w.index, w.factor, w.offset, fmi3=w.fmi3)
             for w in wiring.writes.get(inst.name, ())]
 
 
 def step(inst: Instance) -> Call:
-    """``inst``'s doStep."""
-    return Call(STEP, inst.name, "fmi2DoStep", inst.function("fmi2DoStep"), inst.component)
+    """``inst``'s doStep (fmi2DoStep, or fmi3DoStep writing into its step outputs)."""
+    outputs = getattr(inst, "step_outputs", None)
+    return Call(STEP, inst.name, inst.DO_STEP, inst.function(inst.DO_STEP), inst.component,
+                fmi3=outputs is not None, outputs=outputs)
 
 
 class Algorithm(Protocol):
@@ -77,10 +79,13 @@ class GaussSeidel:
                           *reads(wiring, by_name[name]))]
 
 
-def propagation_calls(wiring: Wiring, instances: Sequence[Instance]) -> list[Call]:
-    """Every output read, then every input set from them."""
+def propagation_calls(wiring: Wiring, instances: Sequence[Instance],
+                      setting: Sequence[Instance] | None = None) -> list[Call]:
+    """Every output read, then the inputs of the instances ``setting`` (default: all)
+    set from them."""
+    setting = instances if setting is None else setting
     return ([c for i in instances for c in reads(wiring, i)]
-            + [c for i in instances for c in writes(wiring, i)])
+            + [c for i in setting for c in writes(wiring, i)])
 
 
 def algorithm(name: str, order: Sequence[str]) -> Algorithm:

@@ -1,4 +1,5 @@
-"""Fixed-step FMI 2.0 co-simulation: the construction and the lifecycle of a run.
+"""Fixed-step co-simulation of FMI 2.0 and 3.0 FMUs: the construction and the lifecycle
+of a run.
 
 Semantics (see ``docs/master.md``): communication points are ``t_n = t0 + n*h``, computed,
 never accumulated. ``doStep(t_n, h)`` of an FMU reads the inputs it holds and yields its
@@ -26,11 +27,11 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from puma_cosim.master import failure_policy, hooks, stepping, variables
+from puma_cosim.errors import one_line
+from puma_cosim.master import arrays, failure_policy, hooks, stepping, variables
 from puma_cosim.master.algorithms import ALGORITHMS, algorithm as make_algorithm, propagation_calls
-from puma_cosim.master.fmi import (Backend, FmiCallError, FmuFiles, Instance, LogCallback,
-                                   fmi_callbacks, log_message)
-from puma_cosim.master.fmi_rules import State
+from puma_cosim.master.fmi import (Backend, Callbacks, FmiCallError, FmuFiles, Instance,
+                                   LogCallback, log_message)
 from puma_cosim.master.ordering import default_order, order_notes
 from puma_cosim.master.requested_end import end_request
 from puma_cosim.master.run_result import RunResult, RunStatus, SimulationError
@@ -46,7 +47,7 @@ _TAP_ROWS = 2048        # steps the step observers get at once (at most)
 
 
 class Simulation:
-    """A fixed-step co-simulation of an FMI 2.0 system.
+    """A fixed-step co-simulation of a system of FMI 2.0 and 3.0 Co-Simulation FMUs.
 
     Parameters
     ----------
@@ -96,12 +97,18 @@ class Simulation:
         self.log = log
         self.runner = runner
         problems = validate(system, self.model_descriptions, self.overrides)
-        errors = [str(p) for p in problems if p.severity == ERROR]
+        errors = [one_line(p.message) for p in problems if p.severity == ERROR]
         if errors:
             raise SimulationError(f"invalid system: {errors[0]}" if len(errors) == 1 else
                                   "invalid system:\n  " + "\n  ".join(errors))
         for p in problems:
             log("master", "WARNING", "validation", p.message)
+        named = {name: {v.name: v for v in md.modelVariables}
+                 for name, md in self.model_descriptions.items()}
+        self.connections = arrays.canonical_connections(
+            arrays.element_connections(system.connections, named)[0], named)
+        """The system's connections, a whole-array one as one per element, an alias by
+        its variable's name."""
         names = list(system.components)
         if order is None:
             order = default_order(system)
@@ -119,7 +126,7 @@ class Simulation:
         """Set once the run has ended (failed, stopped, or :meth:`close` called)."""
         self.instances: list[Instance] = []
         self.wiring: Wiring | None = None
-        self._callbacks = fmi_callbacks(self._on_message)
+        self._callbacks = Callbacks(self._on_message)
         self._closed = False
         self._failed_during = ""
         self._stop_requested = ""
@@ -127,6 +134,7 @@ class Simulation:
         self._step_observers: list[tuple[hooks.StepObserver, np.ndarray]] = []
         self._step_plan: Plan | None = None
         self._propagation: Plan | None = None
+        self._settling: Plan | None = None
 
     # ------------------------------------------------------------------ public API
 
@@ -137,7 +145,8 @@ class Simulation:
 
     @property
     def output_names(self) -> list[str]:
-        """``instance.variable`` of every exchanged (Real, Integer, Boolean) output."""
+        """``instance.variable`` of every exchanged output (numbers, Booleans,
+        Enumerations; an FMI 3.0 array as its elements ``y[1]``, ...)."""
         return [] if self.wiring is None else self.wiring.output_names
 
     def __enter__(self) -> "Simulation":
@@ -163,17 +172,17 @@ class Simulation:
         try:
             for inst in self.instances:
                 inst.instantiate(self._callbacks)
-                inst.call("fmi2SetupExperiment", 0, 0.0, t0, 1, self.stop)  # no tolerance
-            self.wiring = Wiring(self.instances, self.system.connections)
+                inst.setup_experiment(t0, self.stop)
+            self.wiring = Wiring(self.instances, self.connections)
             self._make_plans()
             variables.apply_start_values(self.instances, self.system.parameters, self.overrides)
             for inst in self.instances:
-                inst.call("fmi2EnterInitializationMode")
+                inst.enter_initialization()
             for _ in self.instances:  # repeated so that chains of outputs settle
-                self._propagate()
+                self._propagate(self._propagation)
             for inst in self.instances:
-                inst.call("fmi2ExitInitializationMode")
-            self._propagate()
+                inst.exit_initialization()
+            self._propagate(self._settling)
         except FmiCallError as exc:
             return self._fail(exc)
         self._failed_during = ""
@@ -266,11 +275,10 @@ class Simulation:
         if self.result is None:
             self.result = RunResult(RunStatus.OK, self.time, self.n)
         for inst in self.instances:
-            if inst.state is State.INITIALIZED and inst.may("fmi2Terminate"):
-                try:
-                    inst.call("fmi2Terminate")
-                except FmiCallError as exc:
-                    self.log(inst.name, exc.status.name, "master", str(exc))
+            try:
+                inst.terminate()
+            except FmiCallError as exc:
+                self.log(inst.name, exc.status.name, "master", str(exc))
             inst.free()
         # after fmi2Fatal the libraries stay loaded, and so their folders
         self.backend.close(keep_files=self.result.status is RunStatus.FATAL)
@@ -317,12 +325,18 @@ class Simulation:
         self.manipulators = tuple(hooks.manipulator(m) for m in self.manipulators)
 
     def _make_plans(self) -> None:
-        """The calls of one step under the algorithm, and of one propagation."""
-        check = self.wiring.arrays.get("Real")
+        """The calls of one step under the algorithm, of one propagation, and of the one
+        after initialization: outputs read, the inputs of FMI 2.0 instances set (an FMI
+        3.0 instance's are set just before its first doStep: in Step Mode, a get after a
+        set needs a doStep between, FMI 3.0.2 section 4.2.1)."""
+        check = self.wiring.arrays.get("Float64")
         check = check if check is not None and len(check) else None
         calls = make_algorithm(self.algorithm, self.order).step_calls(self.wiring, self.instances)
-        self._step_plan = Plan(calls, check, self._tap_columns(), _TAP_ROWS)
+        self._step_plan = Plan(calls, check, self._tap_columns(), _TAP_ROWS,
+                               self.wiring.arrays.get("Float32"))
         self._propagation = Plan(propagation_calls(self.wiring, self.instances), None)
+        self._settling = Plan(propagation_calls(
+            self.wiring, self.instances, [i for i in self.instances if i.FMI_VERSION == 2]), None)
         if self.runner is None:
             self.runner = stepping.runner()
 
@@ -335,9 +349,9 @@ class Simulation:
         for obs in observers:
             names = list(obs.step_variables(self))
             for name in names:
-                if self.wiring.position.get(name, (None,))[0] != "Real":
-                    raise SimulationError(f"{name} is not an exchanged Real output: "
-                                          "it cannot be observed every step")
+                if self.wiring.position.get(name, (None,))[0] != "Float64":
+                    raise SimulationError(f"{name} is not an exchanged Real output (Float64 "
+                                          "in FMI 3.0): it cannot be observed every step")
                 union.setdefault(name, len(union))
             self._step_observers.append((obs, np.array([union[m] for m in names], np.intp)))
         return np.array([self.wiring.position[m][1] for m in union], np.intp)
@@ -352,9 +366,9 @@ class Simulation:
         for obs, columns in self._step_observers:
             obs.on_steps(self, self.n - len(rows) + 1, rows[:, columns])
 
-    def _propagate(self) -> None:
-        """Every output read, then every input set from them."""
-        done = self.runner(self._propagation, self.start, self.step, 0, 1)
+    def _propagate(self, plan: Plan) -> None:
+        """A propagation ``plan``: outputs read, then inputs set from them."""
+        done = self.runner(plan, self.start, self.step, 0, 1)
         if not done.ok:
             failure_policy.follow_failed_call(done, self._instance)
         done.raise_failure()

@@ -2,10 +2,13 @@
 instances may still be called, and how the end is reported.
 
 An FMI status of Discard, Error or Fatal ends the run at the last communication point
-with consistent results (an FMU's request to end it, a Discard with fmi2Terminated, is
-:mod:`puma_cosim.master.requested_end`). Discard: every instance may still be
-terminated and freed. Error: the failing instance is only freed (its state says so,
-:mod:`puma_cosim.master.fmi_rules`). Fatal (or Pending, which this master cannot
+with consistent results (an FMU's request to end it, a Discard with fmi2Terminated or an
+fmi3DoStep's terminateSimulation, is :mod:`puma_cosim.master.requested_end`). Discard:
+every instance may still be terminated and freed (FMI 3.0.2 section 2.2.4: "the FMU is
+in the same state as before the call"). Error: the failing instance is only freed (its
+state says so, :mod:`puma_cosim.master.fmi_rules`); an fmi3DoStep that signalled
+eventHandlingNeeded or earlyReturn, which it must not here, is an error too, its
+instance still terminated (it answered OK). Fatal (or Pending, which this master cannot
 serve): the computations of every instance are corrupted (FMI 2.0.5 section 2.1.3), so
 no instance is called again.
 """

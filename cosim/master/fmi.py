@@ -1,9 +1,13 @@
 """The FMI layer: statuses, the error of a failed call, callbacks, one FMU instance.
 
-:class:`Instance` is one FMU instance seen through its raw FMI 2.0 functions (typed
-ctypes functions, as FMPy's ``fmpy.fmi2`` binds them). It knows its state
+:class:`Instance` is one FMI 2.0 FMU instance seen through its raw functions (typed
+ctypes functions, as FMPy's ``fmpy.fmi2`` binds them); its FMI 3.0 sibling is
+:class:`puma_cosim.master.fmi3.Fmi3Instance`. An instance knows its state
 (:mod:`puma_cosim.master.fmi_rules`) from the answers of the calls made through it, and
-refuses to make a call the rules forbid in that state. Where instances come from is a
+refuses to make a call the rules forbid in that state; the master drives either version
+through the same lifecycle methods (:meth:`Instance.setup_experiment`,
+:meth:`~Instance.enter_initialization`, ...) and typed :meth:`~Instance.get` and
+:meth:`~Instance.set` (:mod:`puma_cosim.master.kinds`). Where instances come from is a
 :class:`Backend`: :class:`FmuFiles` extracts FMU archives and loads their binaries;
 the master's tests give the master in-memory instances instead.
 """
@@ -27,26 +31,23 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 from puma_cosim.errors import CosimError
 from puma_cosim.files import temporary_folder
-from puma_cosim.master import fmi_rules
+from puma_cosim.master import arrays, fmi_rules, kinds
 from puma_cosim.master.fmi_rules import State
 from puma_cosim.master.fmu_process import fmu_process
+from puma_cosim.master.run_result import SimulationError
 from puma_cosim.master.system import Value
 
 LogCallback = Callable[[str, str, str, str], None]
 """``log(instance, status, category, message)``; status is ``OK``, ``WARNING``, ..."""
 
-# exchange kind -> (ctypes element, FMI getter, FMI setter)
-KINDS = {
-    "Real": (c_double, "fmi2GetReal", "fmi2SetReal"),
-    "Integer": (c_int, "fmi2GetInteger", "fmi2SetInteger"),
-    "Boolean": (c_int, "fmi2GetBoolean", "fmi2SetBoolean"),
-}
-KIND_OF = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
-"""The exchange kind of each FMI variable type (Enumeration values are Integers)."""
+
+def fmi_version(md) -> int:
+    """The major FMI version of a model description (2 or 3; 1 for FMI 1.0)."""
+    return int(str(md.fmiVersion).split(".")[0] or 0)
 
 
 class FmiStatus(IntEnum):
-    """``fmi2Status`` return codes."""
+    """``fmi2Status`` and ``fmi3Status`` return codes (the same numbers)."""
 
     OK = 0
     WARNING = 1
@@ -66,12 +67,14 @@ class FmiCallError(CosimError):
     status : the returned :class:`FmiStatus`
     """
 
-    def __init__(self, instance: str, function: str, status: int):
+    def __init__(self, instance: str, function: str, status: int, detail: str = ""):
         self.instance = instance
         self.function = function
         self.status = FmiStatus(status) if status in FmiStatus._value2member_map_ else status
         label = self.status.name if isinstance(self.status, FmiStatus) else str(status)
-        super().__init__(f"instance '{instance}': {function} returned fmi2{label.capitalize()}")
+        prefix = function[:4] if function.startswith(("fmi2", "fmi3")) else "fmi2"
+        super().__init__(f"instance '{instance}': {function} "
+                         f"{detail or f'returned {prefix}{label.capitalize()}'}")
 
 
 class FmuFileError(CosimError):
@@ -121,13 +124,35 @@ def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
     return callbacks
 
 
+class Callbacks:
+    """Where instances send their log messages, ``on_message(instance, status, category,
+    text)``: FMI 2.0 instances through one :func:`fmi_callbacks` structure (made on first
+    use), FMI 3.0 ones through a logMessage callback of their own. Keep it alive as
+    long as any instance made with it."""
+
+    def __init__(self, on_message: LogCallback):
+        self.on_message = on_message
+        self._fmi2 = None
+
+    @property
+    def fmi2(self) -> fmi2CallbackFunctions:
+        """The FMI 2.0 callback structure."""
+        if self._fmi2 is None:
+            self._fmi2 = fmi_callbacks(self.on_message)
+        return self._fmi2
+
+
 class Instance:
-    """One FMU instance: its model description, raw FMI functions and state.
+    """One FMI 2.0 FMU instance: its model description, raw FMI functions and state.
 
     Subclasses provide :meth:`function` (the typed ctypes function of an FMI name),
     :meth:`_instantiate` and :meth:`_release`; every call goes through :meth:`call`,
-    which checks the rules and follows the state.
+    which checks the rules and follows the state. ``variables``: the master's variables
+    by name (array elements for FMI 3.0 arrays, :mod:`puma_cosim.master.arrays`).
     """
+
+    FMI_VERSION = 2
+    DO_STEP = "fmi2DoStep"
 
     def __init__(self, name: str, md):
         self.name = name
@@ -141,21 +166,50 @@ class Instance:
         """The FMI function ``name`` of this instance's binary (ctypes, argtypes set)."""
         raise NotImplementedError
 
-    def _instantiate(self, callbacks: fmi2CallbackFunctions):
+    def _instantiate(self, callbacks: Callbacks):
         """fmi2Instantiate; the component or None."""
         raise NotImplementedError
 
     def _release(self) -> None:
         """After fmi2FreeInstance: unload what belongs to this instance."""
 
-    # -- the calls -------------------------------------------------------
-    def instantiate(self, callbacks: fmi2CallbackFunctions) -> None:
+    # -- the lifecycle ---------------------------------------------------
+    def instantiate(self, callbacks: Callbacks) -> None:
         """fmi2Instantiate as co-simulation slave, invisible, with logging on."""
         self.component = self._instantiate(callbacks)
         if not self.component:
-            raise FmiCallError(self.name, "fmi2Instantiate", FmiStatus.ERROR)
+            raise FmiCallError(self.name, f"fmi{self.FMI_VERSION}Instantiate"
+                               + ("CoSimulation" if self.FMI_VERSION == 3 else ""),
+                               FmiStatus.ERROR)
         self.state = State.INSTANTIATED
 
+    def setup_experiment(self, start: float, stop: float) -> None:
+        """fmi2SetupExperiment: start and stop time [s], no tolerance."""
+        self.call("fmi2SetupExperiment", 0, 0.0, start, 1, stop)
+
+    def enter_initialization(self) -> None:
+        """fmi2EnterInitializationMode."""
+        self.call("fmi2EnterInitializationMode")
+
+    def exit_initialization(self) -> None:
+        """fmi2ExitInitializationMode: stepping may start."""
+        self.call("fmi2ExitInitializationMode")
+
+    def terminate(self) -> None:
+        """fmi2Terminate, if the instance is stepping (FmiCallError if it fails)."""
+        function = f"fmi{self.FMI_VERSION}Terminate"
+        if self.state is State.INITIALIZED and self.may(function):
+            self.call(function)
+
+    def free(self) -> None:
+        """fmi2FreeInstance, unless the rules forbid any call (after fmi2Fatal)."""
+        function = f"fmi{self.FMI_VERSION}FreeInstance"
+        if self.component is not None and self.may(function):
+            self.function(function)(self.component)
+            self.component, self.state = None, None
+            self._release()
+
+    # -- the calls -------------------------------------------------------
     def may(self, function: str) -> bool:
         """May ``function`` be called now (fmi_rules)?"""
         return self.state is not None and fmi_rules.allowed(self.state, function)
@@ -174,11 +228,15 @@ class Instance:
         the stepping loop)."""
         self.state = fmi_rules.after(self.state, name, status)
 
-    def end_requested(self) -> tuple[bool, float | None]:
-        """After fmi2DoStep answered fmi2Discard: does the slave ask to end the simulation
-        (``fmi2GetBooleanStatus(fmi2Terminated)``), and its ``fmi2LastSuccessfulTime``
-        [s] (None if it gives none)? FMI 2.0.5 section 4.2.3; a status the slave cannot
-        give counts as no."""
+    def end_requested(self, status: int, t_next: float) -> tuple[bool, float | None]:
+        """After this instance's doStep to ``t_next`` [s] answered ``status``: does it
+        ask to end the simulation, and at which time [s] (None if it gives none)?
+
+        FMI 2.0.5 section 4.2.3: an fmi2Discard with
+        ``fmi2GetBooleanStatus(fmi2Terminated)`` = true, at ``fmi2LastSuccessfulTime``;
+        a status the slave cannot give counts as no."""
+        if status != FmiStatus.DISCARD:
+            return False, None
         wants, last = c_int(0), c_double(0.0)
         try:
             self.call("fmi2GetBooleanStatus", fmi_rules.TERMINATED, byref(wants))
@@ -192,31 +250,68 @@ class Instance:
             return True, None
         return True, last.value
 
-    def set_values(self, kind: str, vrs: Sequence[int], values: Sequence[Value]) -> None:
-        """Set variables of FMI type ``kind`` (Real, Integer, Boolean, String)."""
-        n = len(vrs)
-        vr = (c_uint * n)(*vrs)
-        if kind == "String":
-            self.call("fmi2SetString", vr, n, (ctypes.c_char_p * n)(*(str(v).encode()
-                                                                      for v in values)))
-        else:
-            ctype, _, setter = KINDS[kind]
-            self.call(setter, vr, n, (ctype * n)(*values))
+    # -- values ----------------------------------------------------------
+    def access(self, var) -> kinds.Access:
+        """How ``var`` is got and set; SimulationError for a type the master cannot reach."""
+        how = kinds.access(self.FMI_VERSION, var.type)
+        if how is None:
+            raise SimulationError(f"{self.name}.{var.name}: the master cannot get or set "
+                                  f"{var.type} variables")
+        return how
 
-    def get_values(self, kind: str, vrs: Sequence[int]) -> list:
-        """Values of variables of exchange kind ``kind``."""
-        n = len(vrs)
-        ctype, getter, _ = KINDS[kind]
-        buf = (ctype * n)()
-        self.call(getter, (c_uint * n)(*vrs), n, buf)
-        return list(buf)
+    def get(self, variables: Sequence) -> list:
+        """Current values of ``variables`` (this instance's: scalars or array elements),
+        with one get call per FMI type, every array got whole."""
+        out: list = [None] * len(variables)
+        for how, (vrs, sizes, where) in self._layout(variables).items():
+            values = self._get_values(how, vrs, sizes)
+            for i, position in where:
+                out[i] = values[position]
+        return out
 
-    def free(self) -> None:
-        """fmi2FreeInstance, unless the rules forbid any call (after fmi2Fatal)."""
-        if self.component is not None and self.may("fmi2FreeInstance"):
-            self.function("fmi2FreeInstance")(self.component)
-            self.component, self.state = None, None
-            self._release()
+    def set(self, variables: Sequence, values: Sequence[Value]) -> None:
+        """Set ``variables`` to ``values``, with one set call per FMI type; an array is set
+        whole, its elements not given keeping their current values."""
+        for how, (vrs, sizes, where) in self._layout(variables).items():
+            full: list = [_UNSET] * sum(sizes)
+            for i, position in where:
+                full[position] = values[i]
+            if _UNSET in full:
+                current = self._current_values(how, vrs, sizes)
+                full = [c if f is _UNSET else f for f, c in zip(full, current)]
+            self._set_values(how, vrs, sizes, full)
+
+    def _layout(self, variables: Sequence) -> dict:
+        """``{Access: (value references, their sizes, [(index in variables, position in
+        the serialized values)])}``, value references in order of first appearance."""
+        layout: dict = {}
+        for i, var in enumerate(variables):
+            vrs, sizes, where = layout.setdefault(self.access(var), ([], [], []))
+            if var.valueReference not in vrs:
+                vrs.append(var.valueReference)
+                sizes.append(arrays.size(var.array) if isinstance(var, arrays.Element) else 1)
+            k = vrs.index(var.valueReference)
+            where.append((i, sum(sizes[:k]) + getattr(var, "offset", 0)))
+        return layout
+
+    def _current_values(self, how: kinds.Access, vrs: list, sizes: list) -> list:
+        """The values of the arrays ``vrs`` now (for a set of some of their elements)."""
+        return self._get_values(how, vrs, sizes)
+
+    def _values_call(self, function: str, vrs: list, values, n: int) -> None:
+        """One fmi2Get/Set call (FMI 3.0: with ``nValues``, Binary with value sizes)."""
+        self.call(function, (c_uint * len(vrs))(*vrs), len(vrs), values)
+
+    def _get_values(self, how: kinds.Access, vrs: list, sizes: list) -> list:
+        buffer = kinds.empty_buffer(how, sum(sizes))
+        self._values_call(how.getter, vrs, buffer, sum(sizes))
+        return kinds.buffer_values(how, buffer)
+
+    def _set_values(self, how: kinds.Access, vrs: list, sizes: list, values: list) -> None:
+        self._values_call(how.setter, vrs, kinds.filled_buffer(how, values), sum(sizes))
+
+
+_UNSET = object()
 
 
 class Backend(Protocol):
@@ -248,12 +343,19 @@ def _served_here(fmu) -> str | None:
     return facts.get("bundle")
 
 
-def extract_for_here(fmu) -> str:
-    """Extract ``fmu`` into a new temporary folder (:func:`puma_cosim.files.temporary_folder`),
-    without other platforms' binaries, the documentation (a third less to write for our
-    FMUs) and the Python it carries where this one serves; the folder is removed again if
-    extracting fails."""
-    mine, carried = f"binaries/{fmpy.platform}/", _served_here(fmu)
+def binaries_folder(version: int) -> str:
+    """``binaries/<platform>/`` of this platform in an FMU of FMI ``version``: FMI 2.0.5
+    section 2.3 names it ``linux64``, FMI 3.0.2 section 2.5.1.4 by its platform tuple
+    ``x86_64-linux``."""
+    return f"binaries/{fmpy.platform_tuple if version >= 3 else fmpy.platform}/"
+
+
+def extract_for_here(fmu, version: int = 2) -> str:
+    """Extract ``fmu`` (of FMI ``version``) into a new temporary folder
+    (:func:`puma_cosim.files.temporary_folder`), without other platforms' binaries, the
+    documentation (a third less to write for our FMUs) and the Python it carries where
+    this one serves; the folder is removed again if extracting fails."""
+    mine, carried = binaries_folder(version), _served_here(fmu)
 
     def include(name: str) -> bool:
         if name.startswith("binaries/"):
@@ -283,7 +385,7 @@ class FmuInstance(Instance):
     def _instantiate(self, callbacks):
         resources = Path(self.unzipdir, "resources").as_uri().encode()
         return self.fmu.fmi2Instantiate(self.name.encode(), 1, self.md.guid.encode(),
-                                        resources, byref(callbacks), 0, 1)
+                                        resources, byref(callbacks.fmi2), 0, 1)
 
     def _release(self) -> None:
         self.fmu.freeLibrary()
@@ -303,23 +405,29 @@ class FmuFiles:
         self.folders: dict[Path, str] = {}
 
     def model_description(self, fmu: Path):
-        """The model description of ``fmu``, read once (FmuFileError if unreadable)."""
+        """The model description of ``fmu``, read once (FmuFileError if unreadable),
+        FMI 3.0 arrays as their elements (:func:`puma_cosim.master.arrays.expand`)."""
         from fmpy import read_model_description
 
         key = Path(fmu).resolve()
         if key not in self.descriptions:
             try:
-                self.descriptions[key] = read_model_description(str(fmu))
+                self.descriptions[key] = arrays.expand(read_model_description(str(fmu)))
             except Exception as exc:  # fmpy raises bare Exception, zipfile, lxml errors
                 reason = " ".join(str(exc).split()) or type(exc).__name__
                 raise FmuFileError(f"{fmu} is not a readable FMU ({reason})") from None
         return self.descriptions[key]
 
-    def instance(self, name: str, fmu: Path, md) -> FmuInstance:
-        """An instance of ``fmu``, extracted on first use."""
+    def instance(self, name: str, fmu: Path, md) -> Instance:
+        """An instance of ``fmu`` (FMI 2.0 or 3.0), extracted on first use."""
         key = Path(fmu).resolve()
+        version = fmi_version(md)
         if key not in self.folders:
-            self.folders[key] = extract_for_here(key)
+            self.folders[key] = extract_for_here(key, version)
+        if version >= 3:
+            from puma_cosim.master.fmi3 import Fmu3Instance
+
+            return Fmu3Instance(name, md, self.folders[key])
         return FmuInstance(name, md, self.folders[key])
 
     def close(self, keep_files: bool = False) -> None:

@@ -1,11 +1,24 @@
-"""SSP 1.0 system descriptions: read and write ``.ssp`` archives (``SystemStructure.ssd``).
+"""SSP 1.0 and 2.0 system descriptions: read and write ``.ssp`` archives
+(``SystemStructure.ssd``).
 
-The in-memory model is :class:`puma_cosim.master.system.System`: named FMU instances, connections between their
-variables, start values per instance and the default experiment. Supported subset of
-SSP 1.0: one flat ``ssd:System`` of FMU components, connections between component
-connectors (optionally with ``ssc:LinearTransformation``), inline or ``source``-referenced
-``ssv`` parameter sets. Anything else that changes the meaning of the system (nested
-systems, system-level connectors, parameter mappings) is rejected with :class:`SspError`.
+The in-memory model is :class:`puma_cosim.master.system.System`: named FMU instances,
+connections between their variables, start values per instance, the default experiment
+and the connectors the file declares. Supported subset: one flat ``ssd:System`` of FMU
+components, connections between component connectors (optionally with
+``ssc:LinearTransformation``), inline or ``source``-referenced ``ssv`` parameter sets.
+Anything else that changes the meaning of the system (nested systems, system-level
+connectors, parameter mappings, other transformations, a component whose
+``implementation`` is not Co-Simulation) is rejected with :class:`SspError`.
+
+SSP 2.0 (``version="2.0"``, the same namespaces as 1.0): its connector and parameter
+types (SSP 2.0 sections 4.5.1 and 6.2: Real, Float64, Float32, Integer, Int8 ... UInt64,
+Boolean, String, Enumeration, Binary), array connectors (``ssc:Dimension``, section
+4.5.3) and array parameters (a row-major value list, or ``ssv:Value`` elements, with
+their Dimensions, which the reader turns into the elements ``name[i,j]`` of
+:mod:`puma_cosim.master.arrays`), and connections of whole array connectors or of the
+elements that ``startIndices``/``endIndices`` name (one index per dimension, read
+1-based as the element names are; the standard leaves the base open). :func:`write_ssp`
+writes SSP 2.0 when a system holds an FMI 3.0 FMU, SSP 1.0 otherwise.
 """
 from __future__ import annotations
 
@@ -18,7 +31,10 @@ from lxml import etree
 
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.files import temporary_folder
-from puma_cosim.master.system import Connection, DefaultExperiment, System, Unpacked, Value
+from puma_cosim.master.arrays import element_name
+from puma_cosim.master.kinds import INTEGER_RANGES
+from puma_cosim.master.system import (Connection, Connector, DefaultExperiment, System,
+                                      Unpacked, Value)
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -30,6 +46,10 @@ FMU_MIME = "application/x-fmu-sharedlibrary"
 
 _SSD, _SSC, _SSV, _OSP = (f"{{{ns}}}" for ns in (NS_SSD, NS_SSC, NS_SSV, NS_OSP))
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+_TYPES_2 = (*_TYPES, "Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+            "UInt32", "Int64", "UInt64", "Binary")
+"""The types of SSP 1.0's connectors and parameters, and of SSP 2.0's (Clock aside)."""
+_FLOATS = ("Real", "Float64", "Float32")
 
 
 class SspError(CosimError, ValueError):
@@ -185,6 +205,7 @@ def _parse_ssd(data: bytes, file: str, resolve) -> System:
 
     components: dict[str, Path] = {}
     parameters: dict[str, dict[str, Value]] = {}
+    connectors: dict[str, dict[str, Connector]] = {}
     elements = system.find(_SSD + "Elements")
     for el in elements if elements is not None else ():
         if not isinstance(el.tag, str):
@@ -197,7 +218,14 @@ def _parse_ssd(data: bytes, file: str, resolve) -> System:
         kind = el.get("type", FMU_MIME)
         if kind != FMU_MIME:
             raise SspError(f"{_where(file, el)}: component '{name}' of type '{kind}' is not an FMU")
+        implementation = el.get("implementation", "any")
+        if implementation not in ("any", "CoSimulation"):
+            raise SspError(f"{_where(file, el)}: component '{name}' asks for its "
+                           f"{implementation} implementation; this master runs Co-Simulation")
         components[name] = resolve(_attr(el, "source", file), _where(file, el))
+        declared = _read_connectors(el, file)
+        if declared:
+            connectors[name] = declared
         values = _read_bindings(el, file, resolve)
         if values:
             parameters[name] = values
@@ -217,10 +245,45 @@ def _parse_ssd(data: bytes, file: str, resolve) -> System:
                 raise SspError(f"{_where(file, tr)}: only LinearTransformation is supported")
             factor = _float(tr, "factor", file, 1.0)
             offset = _float(tr, "offset", file, 0.0)
+        for k, attr in ((1, "startIndices"), (3, "endIndices")):
+            if el.get(attr) is not None:
+                ends[k] = element_name(ends[k], [i - 1 for i in _indices(el, attr, file)])
         connections.append(Connection(*ends, factor=factor, offset=offset))
 
     return System(components, tuple(connections), parameters,
-                  _read_default_experiment(root, file), _attr(system, "name", file))
+                  _read_default_experiment(root, file), _attr(system, "name", file),
+                  connectors=connectors)
+
+
+def _indices(el: etree._Element, attr: str, file: str) -> list[int]:
+    """The 1-based indices of an SSP 2.0 connection's ``startIndices``/``endIndices``."""
+    text = el.get(attr, "")
+    try:
+        indices = [int(token) for token in text.split()]
+    except ValueError:
+        indices = []
+    if not indices or min(indices) < 1:
+        raise SspError(f"{_where(file, el)}: {attr}='{text}' is not a list of indices 1, 2, ...")
+    return indices
+
+
+def _read_connectors(component: etree._Element, file: str) -> dict[str, Connector]:
+    """The connectors a component declares: kind, ssc type and dimensions."""
+    declared = {}
+    for con in component.iterfind(f"{_SSD}Connectors/{_SSD}Connector"):
+        name = _attr(con, "name", file)
+        typed = [t for t in con if isinstance(t.tag, str) and etree.QName(t).namespace == NS_SSC
+                 and etree.QName(t).localname in (*_TYPES_2, "Clock")]
+        shape = []
+        for dim in con.iterfind(_SSC + "Dimension"):
+            size = dim.get("size")
+            if size is not None and not size.isdigit():
+                raise SspError(f"{_where(file, dim)}: size='{size}' is not a whole number")
+            shape.append(None if size is None else int(size))
+        declared[name] = Connector(con.get("kind"),
+                                   etree.QName(typed[0]).localname if typed else None,
+                                   tuple(shape))
+    return declared
 
 
 def _read_default_experiment(root: etree._Element, file: str) -> DefaultExperiment:
@@ -260,7 +323,8 @@ def _read_bindings(component: etree._Element, file: str, resolve) -> dict[str, V
             raise SspError(f"{_where(ssv_file, pset)} is not an ssv:ParameterSet")
         prefix = binding.get("prefix", "")     # SSP 1.0: prepended to the set's names
         for par in pset.iterfind(f"{_SSV}Parameters/{_SSV}Parameter"):
-            values[prefix + _attr(par, "name", ssv_file)] = _parameter_value(par, ssv_file)
+            name = prefix + _attr(par, "name", ssv_file)
+            values.update(_parameter_values(par, name, ssv_file))
     return values
 
 
@@ -272,45 +336,94 @@ def _is_integer(text: str) -> bool:
     return True
 
 
-def _parameter_value(par: etree._Element, file: str) -> Value:
+def _parameter_values(par: etree._Element, name: str, file: str) -> dict[str, Value]:
+    """``{name: value}`` of one ssv:Parameter; of an SSP 2.0 array parameter (with
+    ``ssv:Dimension`` elements), one per element ``name[i,j]`` in row-major order."""
     for typed in par:
         if not isinstance(typed.tag, str) or etree.QName(typed).namespace != NS_SSV:
             continue
         kind = etree.QName(typed).localname
-        if kind not in _TYPES:
+        if kind not in _TYPES_2:
             continue
-        text = _attr(typed, "value", file)
-        try:
-            if kind == "Real":
-                value = float(text)
-                if not math.isfinite(value):
-                    raise ValueError
-                return value
-            if kind == "Enumeration" and not _is_integer(text):
-                if not text.strip():
-                    raise ValueError
-                return text          # an item name (SSP 1.0), checked against the FMU
-            if kind in ("Integer", "Enumeration"):
-                value = int(text)
-                if not -2**31 <= value < 2**31:  # fmi2Integer is a 32-bit int
-                    raise ValueError
-                return value
-            if kind == "Boolean":
-                return {"true": True, "false": False, "1": True, "0": False}[text]
-            return text
-        except (ValueError, KeyError):
-            raise SspError(f"{_where(file, typed)}: value='{text}' is not a valid {kind}") from None
+        shape = _parameter_shape(par, file)
+        if not shape:
+            return {name: _typed_value(typed, kind, _attr(typed, "value", file), file)}
+        texts = [_attr(v, "value", file) for v in typed.iterfind(_SSV + "Value")]
+        if not texts:
+            text = _attr(typed, "value", file)
+            texts = text.split() if kind not in ("String", "Enumeration", "Binary") else [text]
+        count = 1
+        for n in shape:
+            count *= n
+        if len(texts) != count:
+            raise SspError(f"{_where(file, typed)}: {len(texts)} values for an array of "
+                           f"{'x'.join(map(str, shape))} = {count} elements")
+        indices = _row_major(shape)
+        return {element_name(name, index): _typed_value(typed, kind, text, file)
+                for index, text in zip(indices, texts)}
     raise SspError(f"{_where(file, par)} '{par.get('name')}' has no typed value")
+
+
+def _parameter_shape(par: etree._Element, file: str) -> tuple[int, ...]:
+    """The dimensions of an SSP 2.0 array parameter (each must give its size)."""
+    shape = []
+    for dim in par.iterfind(_SSV + "Dimension"):
+        size = dim.get("size", "")
+        if not size.isdigit() or int(size) < 1:
+            raise SspError(f"{_where(file, dim)}: a parameter's Dimension needs a size >= 1")
+        shape.append(int(size))
+    return tuple(shape)
+
+
+def _row_major(shape: tuple[int, ...]) -> list[tuple[int, ...]]:
+    """Every 0-based index of an array of ``shape``, in row-major order."""
+    indices: list[tuple[int, ...]] = [()]
+    for n in shape:
+        indices = [index + (i,) for index in indices for i in range(n)]
+    return indices
+
+
+def _typed_value(typed: etree._Element, kind: str, text: str, file: str) -> Value:
+    """One value of the ssv type ``kind`` from its text."""
+    try:
+        if kind in _FLOATS:
+            value = float(text)
+            if not math.isfinite(value):
+                raise ValueError
+            return value
+        if kind == "Enumeration" and not _is_integer(text):
+            if not text.strip():
+                raise ValueError
+            return text          # an item name (SSP 1.0), checked against the FMU
+        if kind in INTEGER_RANGES or kind == "Enumeration":
+            value = int(text)
+            # SSP 2.0 section 4.5.1: an Enumeration's underlying type is Integer's
+            low, high = INTEGER_RANGES["Integer" if kind == "Enumeration" else kind]
+            if not low <= value <= high:
+                raise ValueError
+            return value
+        if kind == "Boolean":
+            return {"true": True, "false": False, "1": True, "0": False}[text]
+        if kind == "Binary":
+            return bytes.fromhex(text)
+        return text
+    except (ValueError, KeyError):
+        raise SspError(f"{_where(file, typed)}: value='{text}' is not a valid {kind}") from None
 
 
 # ----------------------------------------------------------------------------- writing
 
 def write_ssp(system: System, path: str | Path) -> Path:
-    """Write ``system`` as an SSP 1.0 archive with its FMUs under ``resources/``.
+    """Write ``system`` as an SSP archive with its FMUs under ``resources/``: SSP 2.0 if
+    it holds an FMI 3.0 FMU, else SSP 1.0.
 
     Connectors are declared for every input, output and parameter of each FMU (kind,
-    type and unit from its model description), so other SSP tools (libcosim) can check
-    the connections. ``default_experiment.step`` becomes the OSP fixed-step annotation.
+    type and unit from its model description; an FMI 3.0 array as one array connector
+    with its dimensions), so other SSP tools (libcosim) can check the connections.
+    Start values of every element of an FMI 3.0 array become one array parameter, those
+    of some elements one parameter per element; a connection to an element names the
+    array connector and the element's ``startIndices``/``endIndices``.
+    ``default_experiment.step`` becomes the OSP fixed-step annotation.
     """
     from fmpy import read_model_description
 
@@ -334,11 +447,17 @@ def write_ssp(system: System, path: str | Path) -> Path:
     return path
 
 
-def _format(value: Value, var_type: str | None = None) -> tuple[str, str]:
+def _format(value: Value, var_type: str | None = None, version: str = "1.0") -> tuple[str, str]:
     """SSV type name and text of a start value (repr keeps floats bit-exact); a value of
-    an Enumeration variable is an ssv:Enumeration (its item name, or integer)."""
+    an Enumeration variable is an ssv:Enumeration (its item name, or integer); in SSP 2.0
+    a value of an FMI 3.0 variable has the variable's type."""
     if var_type == "Enumeration" and isinstance(value, (int, str)) and not isinstance(value, bool):
         return "Enumeration", str(value)
+    if version == "2.0" and var_type in _TYPES_2 and var_type not in _TYPES:
+        if var_type == "Binary":
+            return "Binary", (bytes(value) if isinstance(value, (bytes, bytearray))
+                              else bytes.fromhex(str(value))).hex()
+        return var_type, repr(float(value)) if var_type in _FLOATS else str(int(value))
     if isinstance(value, bool):
         return "Boolean", "true" if value else "false"
     if isinstance(value, int):
@@ -350,46 +469,70 @@ def _format(value: Value, var_type: str | None = None) -> tuple[str, str]:
     raise SspError(f"start value {value!r} has unsupported type {type(value).__name__}")
 
 
+def _connector_kinds(version: str) -> tuple[str, ...]:
+    base = ("input", "output", "parameter", "calculatedParameter")
+    return (*base, "structuralParameter") if version == "2.0" else base
+
+
 def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
     E = etree.Element
     S = etree.SubElement
+    version = "2.0" if any(str(md.fmiVersion).startswith("3") for md in descriptions.values()) \
+        else "1.0"
     nsmap = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
     if system.default_experiment.step is not None:
         nsmap["osp"] = NS_OSP  # on the root: libcosim reads xmlns attributes as elements
-    root = E(_SSD + "SystemStructureDescription", nsmap=nsmap, name=system.name, version="1.0")
+    root = E(_SSD + "SystemStructureDescription", nsmap=nsmap, name=system.name, version=version)
     sys_el = S(root, _SSD + "System", name=system.name)
     elements = S(sys_el, _SSD + "Elements")
     enumerations: dict[str, object] = {}      # declared type name -> fmpy SimpleType
+    array_of: dict[str, dict[str, tuple[str, list[int]]]] = {}   # element -> (array, index)
+    types = _TYPES_2 if version == "2.0" else _TYPES
     for name, fmu in system.components.items():
         comp = S(elements, _SSD + "Component", name=name, type=FMU_MIME, source=sources[fmu])
         connectors = S(comp, _SSD + "Connectors")
-        for var in descriptions[fmu].modelVariables:
-            if var.causality not in ("input", "output", "parameter", "calculatedParameter"):
+        md = descriptions[fmu]
+        by_vr = {v.valueReference: v for v in md.modelVariables}
+        arrays_here = array_of[name] = {}
+        for var in md.modelVariables:
+            if var.causality not in _connector_kinds(version) or getattr(var, "alias", None):
+                continue
+            if var.type == "Clock":
                 continue
             con = S(connectors, _SSD + "Connector", name=var.name, kind=var.causality)
-            kind = var.type if var.type in _TYPES else "Real"
+            kind = var.type if var.type in types else "Real"
             typed = S(con, _SSC + kind)
-            if kind == "Real" and var.unit:
+            if kind in _FLOATS and var.unit:
                 typed.set("unit", var.unit)
             if kind == "Enumeration" and var.declaredType is not None:
                 typed.set("name", var.declaredType.name)
                 enumerations[var.declaredType.name] = var.declaredType
+            for dim in var.dimensions:
+                if dim.start is not None:
+                    S(con, _SSC + "Dimension", size=str(dim.start))
+                else:
+                    S(con, _SSC + "Dimension", sizeConnector=by_vr[dim.valueReference].name)
+            if var.dimensions:
+                for index in _row_major(tuple(int(d) for d in var.shape)):
+                    arrays_here[element_name(var.name, index)] = (var.name, [i + 1 for i in index])
         values = system.parameters.get(name)
-        types = {v.name: v.type for v in descriptions[fmu].modelVariables}
         if values:
             binding = S(S(comp, _SSD + "ParameterBindings"), _SSD + "ParameterBinding")
             pset = S(S(binding, _SSD + "ParameterValues"), _SSV + "ParameterSet",
-                     version="1.0", name=f"{name}_start_values")
-            params = S(pset, _SSV + "Parameters")
-            for var_name, value in values.items():
-                kind, text = _format(value, types.get(var_name))
-                S(S(params, _SSV + "Parameter", name=var_name), _SSV + kind, value=text)
+                     version=version, name=f"{name}_start_values")
+            _write_parameters(S(pset, _SSV + "Parameters"), values, md, version)
     if system.connections:
         conns = S(sys_el, _SSD + "Connections")
         for c in system.connections:
             el = S(conns, _SSD + "Connection", startElement=c.start_element,
                    startConnector=c.start_connector, endElement=c.end_element,
                    endConnector=c.end_connector)
+            for element, connector, attr in ((c.start_element, c.start_connector, "start"),
+                                             (c.end_element, c.end_connector, "end")):
+                array = array_of.get(element, {}).get(connector)
+                if array is not None:
+                    el.set(f"{attr}Connector", array[0])
+                    el.set(f"{attr}Indices", " ".join(map(str, array[1])))
             if (c.factor, c.offset) != (1.0, 0.0):
                 S(el, _SSC + "LinearTransformation", factor=repr(float(c.factor)),
                   offset=repr(float(c.offset)))
@@ -408,3 +551,56 @@ def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
         algo = S(ann, _OSP + "Algorithm")
         S(algo, _OSP + "FixedStepAlgorithm", baseStepSize=repr(float(de.step)))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _write_parameters(params: etree._Element, values: dict[str, Value], md, version: str) -> None:
+    """The ssv:Parameter elements of one component's start values: an FMI 3.0 array whose
+    every element has a value (given, or its start value) as one array parameter."""
+    S = etree.SubElement
+    types = {v.name: v.type for v in md.modelVariables}
+    written: set[str] = set()
+    for var in md.modelVariables:
+        if not var.dimensions or getattr(var, "alias", None):
+            continue
+        indices = _row_major(tuple(int(d) for d in var.shape))
+        names = [element_name(var.name, index) for index in indices]
+        if not any(n in values for n in names):
+            continue
+        starts = str(var.start).split() if var.start is not None else []
+        if var.type in ("String", "Binary") or not (
+                all(n in values for n in names) or len(starts) == len(names)):
+            continue                    # written element by element below
+        par = S(params, _SSV + "Parameter", name=var.name)
+        texts = []
+        for k, n in enumerate(names):
+            value = values[n] if n in values else _start_value(var.type, starts[k])
+            kind, text = _format(value, var.type, version)
+            texts.append(text)
+        if kind in ("String", "Enumeration", "Binary"):
+            typed = S(par, _SSV + kind)
+            for text in texts:
+                S(typed, _SSV + "Value", value=text)
+        else:
+            S(par, _SSV + kind, value=" ".join(texts))
+        for d in var.shape:
+            S(par, _SSV + "Dimension", size=str(int(d)))
+        written.update(names)
+    for var_name, value in values.items():
+        if var_name in written:
+            continue
+        kind, text = _format(value, types.get(var_name, _element_type(var_name, types)), version)
+        S(S(params, _SSV + "Parameter", name=var_name), _SSV + kind, value=text)
+
+
+def _start_value(var_type: str, text: str) -> Value:
+    """A start attribute's element value as a Python value of ``var_type``."""
+    if var_type in _FLOATS:
+        return float(text)
+    if var_type == "Boolean":
+        return text in ("true", "1")
+    return int(text)
+
+
+def _element_type(name: str, types: dict[str, str]) -> str | None:
+    """The type of the array an element name ``a[i]`` belongs to (None if none)."""
+    return types.get(name.split("[", 1)[0]) if "[" in name else None

@@ -1,7 +1,9 @@
 """The FMI calls of one communication step as a plan, and two ways to repeat it.
 
 :class:`Plan` holds the calls of one step in order (see ``cosim/master/native/exchange.c``):
-set (gathered from the output arrays), doStep, get (into the output arrays). The master
+set (gathered from the output arrays), doStep, get (into the output arrays), each with
+the signature of its FMI version (FMI 3.0: ``nValues``, and fmi3DoStep's outputs into
+the instance's :class:`~puma_cosim.master.fmi3.StepOutputs`). The master
 builds one plan per algorithm and one for the initial propagation. :func:`run_native`
 repeats a plan in compiled C, one ctypes call for many steps; :func:`run_python` does
 the same in Python and is used where no C compiler is available. Both give the same
@@ -30,7 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from puma_cosim import cache
-from puma_cosim.master.fmi import FmiCallError
+from puma_cosim.master.fmi import FmiCallError, FmiStatus
+from puma_cosim.master.fmi3 import protocol_problem
+from puma_cosim.master.kinds import STORAGE, STORAGE_CODES
 
 logger = logging.getLogger(__name__)
 
@@ -43,8 +47,10 @@ CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fvisibility=hidden")
 @dataclass
 class Call:
     """One FMI call of a step. ``values`` is what a set passes / where a get writes;
-    a set with ``source`` first gathers ``values[:] = source[index]`` (then
-    ``values *= factor; values += offset`` if ``factor`` is not None)."""
+    a set with ``source`` first gathers ``values[:] = source[index]`` (converted to the
+    type of ``values``; then ``values *= factor; values += offset`` if ``factor`` is not
+    None). ``fmi3``: FMI 3.0's signature (``nValues`` after the values); ``outputs``:
+    where an fmi3DoStep writes its outputs."""
 
     kind: int
     instance: str
@@ -57,10 +63,33 @@ class Call:
     index: np.ndarray | None = None
     factor: np.ndarray | None = None
     offset: np.ndarray | None = None
+    fmi3: bool = False
+    outputs: object = None           # fmi3.StepOutputs of a STEP of FMI 3.0
 
     def __post_init__(self):
         self.n = 0 if self.values is None else len(self.values)
-        self.buffer = None if self.values is None else np.ctypeslib.as_ctypes(self.values)
+        self.nvr = 0 if self.vr is None else len(self.vr)
+        self.buffer = None if self.values is None else _as_ctypes(self.values)
+        if self.outputs is not None:         # pointers to its four fields
+            o = self.outputs
+            self.output_refs = tuple(
+                ctypes.pointer(ctype.from_buffer(o, getattr(type(o), field).offset))
+                for field, ctype in (("event_handling_needed", ctypes.c_bool),
+                                     ("terminate_simulation", ctypes.c_bool),
+                                     ("early_return", ctypes.c_bool),
+                                     ("last_successful_time", ctypes.c_double)))
+
+    def stops(self, status: int) -> bool:
+        """Does the stepping stop after this call answered ``status``: worse than
+        fmi2Warning, or an fmi3DoStep that set one of its flags?"""
+        return status > 1 or (self.outputs is not None and self.outputs.stops())
+
+
+def _as_ctypes(values: np.ndarray):
+    """A ctypes view of ``values`` (NumPy's bool as ctypes' one-byte bool)."""
+    if values.dtype == np.bool_:
+        return (ctypes.c_bool * len(values)).from_buffer(values)
+    return np.ctypeslib.as_ctypes(values)
 
 
 @dataclass
@@ -79,9 +108,15 @@ class Outcome:
         return self.failed is None and not self.nonfinite
 
     def raise_failure(self) -> None:
-        """FmiCallError for the failed call, if one failed."""
-        if self.failed is not None:
-            raise FmiCallError(self.failed.instance, self.failed.function, self.status)
+        """FmiCallError for the failed call, if one failed; an fmi3DoStep that stopped
+        with a flag it must not set counts as fmi3Error (:func:`fmi3.protocol_problem`)."""
+        call = self.failed
+        if call is None:
+            return
+        if self.status <= FmiStatus.WARNING and call.outputs is not None:
+            problem = protocol_problem(call.outputs) or "returned terminateSimulation = true"
+            raise FmiCallError(call.instance, call.function, FmiStatus.ERROR, problem)
+        raise FmiCallError(call.instance, call.function, self.status)
 
 
 class TapBuffer:
@@ -132,14 +167,16 @@ class TapBuffer:
 
 
 class Plan:
-    """The calls of one step; ``check``: the Real outputs tested for finiteness;
-    ``taps``: the :class:`TapBuffer` of the outputs at ``tap`` (indices into ``check``),
-    ``rows`` steps long."""
+    """The calls of one step; ``check``, ``check32``: the Float64 (Real) and Float32
+    outputs tested for finiteness; ``taps``: the :class:`TapBuffer` of the outputs at
+    ``tap`` (indices into ``check``), ``rows`` steps long."""
 
     def __init__(self, calls: list[Call], check: np.ndarray | None,
-                 tap: np.ndarray | None = None, rows: int = 1):
+                 tap: np.ndarray | None = None, rows: int = 1,
+                 check32: np.ndarray | None = None):
         self.calls = calls
         self.check = check
+        self.check32 = check32 if check32 is not None and len(check32) else None
         self.taps = TapBuffer(tap, rows)
         self._native = None
 
@@ -149,48 +186,70 @@ class Plan:
         if self._native is None:
             ops = (_Op * max(1, len(self.calls)))()
             for op, call in zip(ops, self.calls):
-                op.kind = call.kind
-                op.real = int(call.values is None or call.values.dtype == np.float64)
+                op.kind = call.kind + (_FMI3_KINDS if call.fmi3 else 0)
                 op.fn = ctypes.cast(call.fn, c_void_p)
                 op.component = call.component
                 op.vr = ctypes.cast(call.vr, POINTER(c_uint)) if call.vr is not None else None
+                op.nvr = call.nvr
                 op.n = call.n
                 op.values = ctypes.cast(call.buffer, c_void_p) if call.buffer is not None else None
+                if call.values is not None:
+                    op.type = _CODE[call.values.dtype]
                 if call.source is not None:
+                    op.source_type = _CODE[call.source.dtype]
+                    same = op.type == op.source_type
+                    op.gather = (0 if same and op.type == STORAGE_CODES["Float64"] else
+                                 1 if same and op.type == STORAGE_CODES["Int32"] else 2)
                     op.source = call.source.ctypes.data
                     op.index = call.index.ctypes.data
                     if call.factor is not None:
                         op.factor = call.factor.ctypes.data
                         op.offset = call.offset.ctypes.data
-            check, tap = self.check, self.taps.index
+                if call.outputs is not None:
+                    op.outputs = ctypes.addressof(call.outputs)
+            check, check32, tap = self.check, self.check32, self.taps.index
             self._native = (ops, len(self.calls), None if check is None else check.ctypes.data,
-                            0 if check is None else len(check), tap.ctypes.data, len(tap),
+                            0 if check is None else len(check),
+                            None if check32 is None else check32.ctypes.data,
+                            0 if check32 is None else len(check32), tap.ctypes.data, len(tap),
                             c_int64(), c_int64(), c_int32())
         return self._native
 
 
+_CODE = {np.dtype(dtype): STORAGE_CODES[kind] for kind, (_, dtype) in STORAGE.items()}
+"""NumPy dtype -> the storage type's number in exchange.c."""
+_FMI3_KINDS = 3     # EXCHANGE_SET3 - EXCHANGE_SET: an FMI 3.0 call's kind in exchange.c
+
+
 class _Op(Structure):
-    _fields_ = [("kind", c_int32), ("real", c_int32), ("fn", c_void_p), ("component", c_void_p),
-                ("vr", POINTER(c_uint)), ("n", c_size_t), ("values", c_void_p),
+    _fields_ = [("kind", c_int32), ("gather", c_int32), ("fn", c_void_p), ("component", c_void_p),
+                ("vr", POINTER(c_uint)), ("nvr", c_size_t), ("n", c_size_t),
+                ("values", c_void_p), ("type", c_int32), ("source_type", c_int32),
                 ("source", c_void_p), ("index", c_void_p), ("factor", c_void_p),
-                ("offset", c_void_p)]
+                ("offset", c_void_p), ("outputs", c_void_p)]
 
 
 def _make(call: Call, t: float, h: float) -> int:
-    """Make one call of the step from ``t``; its fmi2Status."""
+    """Make one call of the step from ``t``; its fmi2Status (fmi3Status)."""
     if call.kind == STEP:
+        if call.outputs is not None:
+            return call.fn(call.component, t, h, True, *call.output_refs)
         return call.fn(call.component, t, h, 1)
     if call.source is not None:
         call.values[:] = call.source[call.index]
         if call.factor is not None:
             call.values *= call.factor
             call.values += call.offset
+    if call.fmi3:
+        return call.fn(call.component, call.vr, call.nvr, call.buffer, call.n)
     return call.fn(call.component, call.vr, call.n, call.buffer)
 
 
 def _completed(plan: Plan) -> bool:
     """After a step's calls: False if an output is non-finite, else the step's row tapped."""
     if plan.check is not None and not np.isfinite(plan.check).all():
+        return False
+    if plan.check32 is not None and not np.isfinite(plan.check32).all():
         return False
     plan.taps.append(plan.check)
     return True
@@ -202,7 +261,7 @@ def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
         t = t0 + n * h
         for call in plan.calls:
             status = _make(call, t, h)
-            if status > 1:
+            if status > 1 or (call.outputs is not None and call.outputs.stops()):
                 return Outcome(n - n_from, call, status)
         if not _completed(plan):
             return Outcome(n - n_from, nonfinite=True)
@@ -211,12 +270,12 @@ def run_python(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
 
 def finish_step(plan: Plan, after: Call, t: float, h: float, accept) -> Outcome:
     """The calls of the step from ``t`` that follow ``after`` (which failed), then the
-    step's finiteness check and row; a call answering worse than fmi2Warning ends it
-    unless ``accept(call, status)``. One step on success."""
+    step's finiteness check and row; a call that stops the stepping (:meth:`Call.stops`)
+    ends it unless ``accept(call, status)``. One step on success."""
     first = next(k for k, call in enumerate(plan.calls) if call is after) + 1
     for call in plan.calls[first:]:
         status = _make(call, t, h)
-        if status > 1 and not accept(call, status):
+        if call.stops(status) and not accept(call, status):
             return Outcome(0, call, status)
     if not _completed(plan):
         return Outcome(0, nonfinite=True)
@@ -231,10 +290,11 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
     Other threads and signal handlers run between calls (the master makes one call per
     at most 256 steps) and, where a Python FMU runs in this interpreter, inside its calls.
     """
-    ops, nops, check, ncheck, tap, ntap, done, failed, status = plan.native_args()
-    rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, tap, ntap,
-                                 plan.taps.next_row_address(), byref(done), byref(failed),
-                                 byref(status))
+    ops, nops, check, ncheck, check32, ncheck32, tap, ntap, done, failed, status = \
+        plan.native_args()
+    rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, check32,
+                                 ncheck32, tap, ntap, plan.taps.next_row_address(),
+                                 byref(done), byref(failed), byref(status))
     plan.taps.written(done.value)
     if rc == FAILED:
         return Outcome(done.value, plan.calls[failed.value], status.value)
@@ -268,8 +328,8 @@ def _library():
             lib.exchange_run.restype = ctypes.c_int
             lib.exchange_run.argtypes = [POINTER(_Op), c_size_t, c_double, c_double, c_int64,
                                          c_int64, c_void_p, c_size_t, c_void_p, c_size_t,
-                                         c_void_p, POINTER(c_int64), POINTER(c_int64),
-                                         POINTER(c_int32)]
+                                         c_void_p, c_size_t, c_void_p, POINTER(c_int64),
+                                         POINTER(c_int64), POINTER(c_int32)]
             _LIB = lib
     if isinstance(_LIB, RuntimeError):
         raise _LIB

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-Value = float | int | bool | str
-"""A variable's value: a start value, or what is set (Real, Integer or Enumeration,
-Boolean, String)."""
+Value = float | int | bool | str | bytes
+"""A variable's value: a start value, or what is set (a float for Real, Float64 and
+Float32, an int for Integer, FMI 3.0's integer types and Enumeration (or an item name),
+a bool, a str for String, bytes (or hexadecimal digits) for FMI 3.0's Binary)."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,18 @@ class Connection:
 
     def __str__(self) -> str:
         return f"{self.source} -> {self.target}"
+
+
+@dataclass(frozen=True)
+class Connector:
+    """A component's connector as an SSP file declares it: ``kind`` (input, output,
+    parameter, ...), ``type`` (the ssc type element: Real, Float64, Int8, ...; None if
+    not given) and ``shape`` (an array connector's dimensions, None for a size not given
+    there; () for a scalar)."""
+
+    kind: str | None = None
+    type: str | None = None
+    shape: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -81,6 +94,8 @@ class System:
     name : system name written to the SSD
     unpacked : the folder the FMUs were extracted to from an SSP archive, if so: it lives
         as long as the system
+    connectors : the connectors an SSP file declares, ``{instance: {name: Connector}}``
+        (checked against the FMUs by validation; written from the FMUs, not from here)
     """
 
     components: Mapping[str, Path]
@@ -89,6 +104,8 @@ class System:
     default_experiment: DefaultExperiment = DefaultExperiment()
     name: str = "system"
     unpacked: Unpacked | None = field(default=None, compare=False, repr=False)
+    connectors: Mapping[str, Mapping[str, Connector]] = field(default_factory=dict,
+                                                              compare=False, repr=False)
 
     def __post_init__(self):
         setter = object.__setattr__  # frozen: normalise once, then never mutate

@@ -2,7 +2,9 @@
 their units, and the start values of a system.
 
 Exchanged outputs are read from the master's output arrays (no FMI call); any other
-variable with one batched get or set call per instance and type.
+variable with one batched get or set call per instance and FMI type
+(:meth:`puma_cosim.master.fmi.Instance.get`). An FMI 3.0 array is named by its
+elements, ``A[1,2]`` (:mod:`puma_cosim.master.arrays`).
 """
 from __future__ import annotations
 
@@ -10,7 +12,9 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from puma_cosim.master.fmi import KIND_OF, Instance
+from puma_cosim.master import kinds
+from puma_cosim.master.fmi import Instance
+from puma_cosim.master.fmi3 import STRUCTURAL_PARAMETER
 from puma_cosim.master.run_result import SimulationError
 from puma_cosim.master.system import Value
 from puma_cosim.master.validate import enumeration_items
@@ -31,42 +35,48 @@ def find(instances: Sequence[Instance], name: str):
 
 def reader(instances: Sequence[Instance], wiring: Wiring,
            names: Sequence[str]) -> Callable[[], np.ndarray]:
-    """A function returning the current values of ``names`` as floats (a new array)."""
+    """A function returning the current values of ``names`` as floats (a new array).
+
+    Results are float64: Int64 and UInt64 values beyond 2**53 are rounded (the
+    exchange between FMUs keeps them exact)."""
     out = np.empty(len(names))
     from_arrays: dict[str, tuple[list[int], list[int]]] = {}
-    direct: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+    direct: dict[str, tuple[list[int], list]] = {}
     for i, name in enumerate(names):
         if name in wiring.position:
             kind, pos = wiring.position[name]
             idx, where = from_arrays.setdefault(kind, ([], []))
-        else:
-            inst, var = find(instances, name)
-            kind = KIND_OF.get(var.type)
-            if kind is None:
-                raise SimulationError(f"cannot read {name}: {var.type} variables are not supported")
-            idx, where = direct.setdefault((inst.name, kind), ([], []))
-            pos = var.valueReference
+            idx.append(i)
+            where.append(pos)
+            continue
+        inst, var = find(instances, name)
+        if not kinds.exchangeable(inst.FMI_VERSION, var.type):
+            raise SimulationError(f"cannot read {name}: {var.type} variables are not supported")
+        idx, variables = direct.setdefault(inst.name, ([], []))
         idx.append(i)
-        where.append(pos)
+        variables.append(var)
     arrays = [(np.array(i), np.array(p), wiring.arrays[k]) for k, (i, p) in from_arrays.items()]
     by_name = {inst.name: inst for inst in instances}
-    calls = [(np.array(i), by_name[n], k, vrs) for (n, k), (i, vrs) in direct.items()]
+    calls = [(np.array(i), by_name[n], variables) for n, (i, variables) in direct.items()]
 
     def read() -> np.ndarray:
         for idx, pos, y in arrays:
             out[idx] = y[pos]
-        for idx, inst, kind, vrs in calls:
-            out[idx] = inst.get_values(kind, vrs)
+        for idx, inst, variables in calls:
+            out[idx] = inst.get(variables)
         return out.copy()
     return read
 
 
 def set_value(instances: Sequence[Instance], wiring: Wiring, name: str, value: Value) -> None:
-    """Set ``name`` now; SimulationError for an input a connection drives."""
+    """Set ``name`` now; SimulationError for an input a connection drives and for an FMI
+    3.0 structural parameter."""
     if name in wiring.driven:
         raise SimulationError(f"cannot set {name}: it is driven by a connection")
     inst, var = find(instances, name)
-    inst.set_values(KIND_OF.get(var.type, var.type), [var.valueReference], [value])
+    if var.causality == "structuralParameter":
+        raise SimulationError(f"cannot set {name}: {STRUCTURAL_PARAMETER}")
+    inst.set([var], [value])
 
 
 def unit(instances: Sequence[Instance], name: str) -> str:
@@ -79,19 +89,18 @@ def apply_start_values(instances: Sequence[Instance], parameters: Mapping[str, M
                        overrides: Mapping[str, Value]) -> None:
     """Set the system's start values ``parameters`` (``{instance: {variable: value}}``),
     then ``overrides`` (``{"instance.variable": value}``), with one set call per instance
-    and type; an Enumeration may be given by an item name (SSP 1.0)."""
+    and FMI type; an Enumeration may be given by an item name (SSP 1.0)."""
     values: dict[str, dict[str, Value]] = {n: dict(v) for n, v in parameters.items()}
     for full, value in overrides.items():
         inst, _, var = full.partition(".")
         values.setdefault(inst, {})[var] = value
     for inst in instances:
-        grouped: dict[str, tuple[list, list]] = {}
+        chosen, given = [], []
         for var_name, value in values.get(inst.name, {}).items():
             var = inst.variables[var_name]
             if var.type == "Enumeration" and isinstance(value, str):
                 value = enumeration_items(var)[value]
-            vrs, vals = grouped.setdefault(KIND_OF.get(var.type, var.type), ([], []))
-            vrs.append(var.valueReference)
-            vals.append(value)
-        for kind, (vrs, vals) in grouped.items():
-            inst.set_values(kind, vrs, vals)
+            chosen.append(var)
+            given.append(value)
+        if chosen:
+            inst.set(chosen, given)

@@ -4,7 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from puma_cosim.building.shim import FMI2_HEADERS
+from puma_cosim.building.shim import FMI2_HEADERS, FMI3_HEADERS
 
 HERE = Path(__file__).parent
 
@@ -13,6 +13,7 @@ def compile_c_host(name: str, exe: Path, *flags: str) -> Path:
     """``tests/c_host/<name>.c`` compiled with gcc into ``exe``; no fused multiply-add, so
     the hosts' arithmetic matches Python's bit for bit."""
     subprocess.run(["gcc", "-O2", "-ffp-contract=off", "-Wall", *flags, "-I", str(FMI2_HEADERS),
+                    "-I", str(FMI3_HEADERS),
                     "-o", str(exe), str(HERE / f"{name}.c"), "-ldl"], check=True)
     return exe
 

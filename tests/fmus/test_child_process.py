@@ -59,7 +59,9 @@ def other_fmpy() -> list[str]:
     for exe in _other_pythons()[:2]:
         venv = cache.root() / "hosts" / f"fmpy-{exe.parent.parent.name}-{fmpy.__version__}"
         python = venv / "bin" / "python"
-        if not python.exists():
+        if not python.exists():     # said once: pytest shows no output of a passing test
+            print(f"\nbuilding fmpy {fmpy.__version__} for {exe} into {venv} (once, about 210 MB)",
+                  file=sys.__stderr__, flush=True)
             subprocess.run([str(exe), "-m", "venv", "--clear", str(venv)], capture_output=True)
             pip = subprocess.run([str(python), "-m", "pip", "install", "-q", f"fmpy=={fmpy.__version__}"],
                                  capture_output=True, text=True) if python.exists() else None
@@ -144,17 +146,27 @@ def test_a_killed_host_leaves_no_child(project_fmus, how):
     assert _all_gone(started["children"])
 
 
+def _line_within(stream, seconds: float) -> str:
+    """The next line of ``stream``, or "" if none comes within ``seconds``."""
+    import selectors
+
+    with selectors.DefaultSelector() as selector:
+        selector.register(stream, selectors.EVENT_READ)
+        return stream.readline() if selector.select(seconds) else ""
+
+
 def test_ctrl_c_is_for_the_host_not_its_children(project_fmus):
     """SIGINT to the host's process group (a Ctrl-C): the host goes on stepping its slave."""
     env = {**os.environ, "PUMA_COSIM_FMU_PROCESS": "child"}
     args = json.dumps({"fmu": str(project_fmus["PumaPlant"]), "h": H})
     host = subprocess.Popen([sys.executable, str(DRIVER), "hang", args], stdout=subprocess.PIPE, text=True,
-                            env=env, start_new_session=True)
-    try:
+                            env=env, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:  # SIG_DFL: a shell's background job starts with SIGINT ignored, and Python keeps that
         started = json.loads(host.stdout.readline())
         time.sleep(0.2)
         os.killpg(host.pid, signal.SIGINT)
-        after = json.loads(host.stdout.readline())
+        after = json.loads(_line_within(host.stdout, 60))
         assert host.wait(timeout=10) == 0
     finally:
         if host.poll() is None:

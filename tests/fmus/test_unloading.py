@@ -1,7 +1,8 @@
 """Each FMU library is unloaded once: fmpy's ``FMU2Slave.freeInstance`` already unloads
 it, and a second ``dlclose`` on a freed link map can corrupt the heap silently (the
 cause of an abort at pytest's exit). The tests close fmpy slaves through one helper,
-:func:`fmu_driver.close_slave`, and no test calls ``freeLibrary`` itself."""
+:func:`fmu_driver.close_slave` (:func:`fmu_driver.unload_library` where the instance was
+freed by the raw function), and no test calls ``freeLibrary`` itself."""
 from __future__ import annotations
 
 import re
@@ -17,7 +18,8 @@ TESTS = Path(__file__).parents[1]
 def test_no_test_unloads_a_library_itself():
     calls = [f"{path.relative_to(TESTS)}:{n}" for path in TESTS.rglob("*.py")
              for n, line in enumerate(path.read_text().splitlines(), 1)
-             if re.search(r"\.freeLibrary\(", line) and path.name != Path(__file__).name]
+             if re.search(r"\.freeLibrary\(", line)
+             and path.name not in (Path(__file__).name, "fmu_driver.py")]
     assert calls == []
 
 

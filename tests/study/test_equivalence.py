@@ -12,25 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from puma_cosim import master
-from puma_cosim.study import reference, scenarios
-from puma_cosim.master.recorders import MemoryRecorder
+from samples import COLUMNS, fmi_samples
+
+from puma_cosim.study import reference
 
 
 TOL = 1e-12
-COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in
-           (("trajectory", ("pos_ref", "vel_ref", "pos_dist")),
-            ("plant", ("q", "dq", "i", "pos", "vel")), ("controller", ("v", "dq_err")))
-           for var in names for k in (1, 2, 3)]
-
-
-def fmi_samples(fmu_dir, name, algorithm, step, stop, variant):
-    memory = MemoryRecorder(COLUMNS, interval=1)
-    spec = scenarios.scenario(name, variant=variant)
-    sim = master.Simulation(scenarios.system(spec, fmu_dir), step=step, stop=stop,
-                            algorithm=algorithm, observers=[memory], log=lambda *a: None)
-    assert sim.run().ok
-    return np.column_stack([memory.table()[c] for c in COLUMNS])
 
 
 @pytest.mark.parametrize("name, algorithm, step, stop, variant", [
