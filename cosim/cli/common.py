@@ -1,5 +1,7 @@
 """What every command shares: exit codes, one-line errors and warnings, argument types,
-``--set``, the console log, the progress line and the orderly stop on a signal."""
+``--set``, output folders and the configuration they hold, the scenarios' FMUs, the
+console log, the progress line, and signals: the orderly stop of a run, the one line of
+an interrupt elsewhere."""
 from __future__ import annotations
 
 import argparse
@@ -44,8 +46,17 @@ def writable_folder(folder, option: str = "--out"):
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as error:
-        raise UsageError(f"{option} {folder}: {error.strerror or error}") from None
+        raise folder_error(folder, error, option) from None
     return folder
+
+
+def folder_error(folder, error: OSError, option: str = "--out") -> UsageError:
+    """The one-line UsageError for an output folder that cannot be made or written."""
+    from pathlib import Path
+
+    why = ("is a file, not a folder" if Path(folder).is_file()
+           else error.strerror or str(error))
+    return UsageError(f"{option} {folder}: {why}")
 
 
 def system_file(args):
@@ -56,6 +67,10 @@ def system_file(args):
     from puma_cosim.study.scenarios import SCENARIOS
 
     path = Path(args.system)
+    if path.suffix.lower() == ".fmu":
+        raise UsageError(f"{path} is a single FMU: {args.name} takes a system (a scenario or "
+                         "an .ssp file); run an FMU alone in fmpy (fmpy.simulate_fmu, "
+                         "docs/user-guide.md)")
     if path.suffix.lower() not in (".ssp", ".ssd"):
         raise UsageError(f"unknown scenario '{args.system}' (built-in: "
                          f"{', '.join(SCENARIOS)}) and not an .ssp file")
@@ -69,6 +84,102 @@ def system_file(args):
 def seconds(t: float) -> str:
     """A time [s] for a message: 12 significant digits (29.272, not 29.272000000000002)."""
     return f"{t:.12g}"
+
+
+def shown(value) -> str:
+    """A configuration value for a message: ``none`` for None, else its repr."""
+    return "none" if value is None else repr(value)
+
+
+def refuse_other_configuration(out, config: dict, force: bool, file: str = "summary.json"
+                               ) -> None:
+    """UsageError if ``out/file`` records another configuration than ``config`` (unless
+    ``force``); the fields an older file lacks are not compared."""
+    import json
+    from pathlib import Path
+
+    try:
+        previous = json.loads((Path(out) / file).read_text())
+    except (OSError, ValueError):
+        return
+    if not isinstance(previous, dict) or force:
+        return
+    differ = [k for k in config if k in previous and previous[k] != config[k]]
+    if differ:
+        raise UsageError(f"--out {out} holds the results of another configuration ("
+                         + ", ".join(f"{k}: {shown(previous[k])} instead of {shown(config[k])}"
+                                     for k in differ)
+                         + "); choose another --out, or --force to replace them")
+
+
+BUILD_TIME = "about 30 s"   # the four FMUs (20-38 s measured on 2 shared cores)
+
+
+def scenario_fmus():
+    """The scenarios' FMUs (:func:`puma_cosim.building.builder.cached_fmus`), saying so on
+    stderr first when they are to be built; a Ctrl-C while building says that too."""
+    from puma_cosim.building.builder import FMUS, cached_fmus, cached_fmus_folder
+
+    folder = cached_fmus_folder()
+    if not all((folder / f"{model}.fmu").is_file() for model in FMUS) and writable(folder.parent):
+        print(f"puma-cosim: building the FMUs into {folder} (once for these sources, "
+              f"{BUILD_TIME})", file=sys.stderr, flush=True)
+    try:
+        return cached_fmus()
+    except KeyboardInterrupt as stop:
+        raise interrupted(stop, "while building the FMUs; nothing was kept, the next run "
+                          "builds them again") from None
+
+
+def writable(folder) -> bool:
+    """Whether ``folder`` exists (made if need be) and can be written."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(folder, os.W_OK)
+
+
+def interrupted(stop: KeyboardInterrupt, doing: str) -> KeyboardInterrupt:
+    """``stop`` (a Ctrl-C or a SIGTERM: :func:`signal_name`) again, saying what it
+    interrupted (``doing``), for the line :func:`puma_cosim.cli.main.main` prints."""
+    return KeyboardInterrupt(signal_name(stop), doing)
+
+
+def signal_name(stop: KeyboardInterrupt) -> str:
+    """The signal behind ``stop``: the name it carries (:func:`interrupt_on`), else
+    ``SIGINT``."""
+    return stop.args[0] if stop.args and str(stop.args[0]).startswith("SIG") else "SIGINT"
+
+
+@contextlib.contextmanager
+def interrupt_on(*signums: int):
+    """Each of ``signums`` raises ``KeyboardInterrupt(<its name>)`` in the block, as a
+    Ctrl-C normally does (and does again, with SIGINT among them, when this process
+    started with it ignored); a run's :class:`StopOnSignal` stops orderly instead."""
+    def handle(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.signal(signum, handle) for signum in signums}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def say_at_once(text: str) -> None:
+    """``text`` as a line on stderr from a signal handler: straight to the file descriptor,
+    so that it cannot collide with a write to ``sys.stderr`` that the signal interrupted
+    (on a terminal, on a line of its own beside a progress bar)."""
+    start = "\n" if sys.stderr.isatty() else ""
+    try:
+        os.write(sys.stderr.fileno(), f"{start}{text}\n".encode())
+    except (OSError, ValueError):     # no usable stderr (a test's capture): say nothing
+        pass
 
 
 class ConsoleLog(logging.Handler):
@@ -98,6 +209,8 @@ class ConsoleLog(logging.Handler):
         if status == "OK" or (record.instance == "master" and record.category == "master"):
             return
         line = f"[{status}] {record.getMessage()}"
+        if record.instance == "master" and record.category == "order":
+            line = f"[INFO] {collapse_elements(record.getMessage())}"   # expected, not a fault
         if self.holding:
             self.held.append(line)
         else:
@@ -117,6 +230,26 @@ class ConsoleLog(logging.Handler):
         """The handler :func:`console_log` installed (a new one, installed nowhere,
         outside it)."""
         return next((h for h in LIBRARY_LOG.handlers if isinstance(h, cls)), None) or cls()
+
+
+def collapse_elements(text: str) -> str:
+    """Runs of connections of consecutive vector elements in ``text`` as one:
+    ``c.v[1] -> p.v[1]; c.v[2] -> p.v[2]`` as ``c.v[1..2] -> p.v[1..2]``."""
+    import re
+
+    link = re.compile(r"(\S+)\[(\d+)\] -> (\S+)\[(\d+)\]")
+
+    def collapse(run: re.Match) -> str:
+        links = [link.fullmatch(part).groups() for part in run.group(0).split("; ")]
+        first, last = links[0], links[-1]
+        same = all((a, c) == (first[0], first[2]) and int(b) == int(d) == int(first[1]) + i
+                   for i, (a, b, c, d) in enumerate(links))
+        if not same:
+            return run.group(0)
+        return f"{first[0]}[{first[1]}..{last[1]}] -> {first[2]}[{first[3]}..{last[3]}]"
+
+    return re.sub(r"\S+\[\d+\] -> \S+\[\d+\](?:; \S+\[\d+\] -> \S+\[\d+\])+", collapse,
+                  text)
 
 
 LIBRARY_LOG = logging.getLogger("puma_cosim")
@@ -282,7 +415,11 @@ class StopOnSignal(Observer):
     def _handle(self, signum, frame) -> None:
         if self.signum is None:
             self.signum = signum
+            say_at_once(f"{self.name}: stopping at the next recorded row and writing the "
+                        "results so far (again: stop at once)")
             return
+        say_at_once(f"{signal.Signals(signum).name} again: stopping at once (a third ends "
+                    "the process)")
         self.sim.request_stop(f"interrupted by {self.name}")
         for each in self._previous:
             signal.signal(each, signal.SIG_DFL)

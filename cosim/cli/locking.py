@@ -109,11 +109,11 @@ class OutLock:
 
 def lock_out(folder: Path) -> OutLock:
     """``folder`` locked for one command (acquired), or a one-line UsageError saying why not."""
-    from puma_cosim.cli.common import UsageError
+    from puma_cosim.cli.common import UsageError, folder_error
 
     try:
         return OutLock(folder).acquire()
     except LockError as error:
         raise UsageError(str(error)) from None
     except OSError as error:
-        raise UsageError(f"--out {folder}: {error.strerror or error}") from None
+        raise folder_error(folder, error) from None

@@ -14,12 +14,14 @@ share.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from puma_cosim import __version__
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.cli import files, run, study
-from puma_cosim.cli.common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, console_log
+from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser,
+                                   console_log, interrupt_on, signal_name)
 
 EPILOG = """\
 examples:
@@ -64,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv``); the exit code."""
     args = make_parser().parse_args(argv)
     try:
-        with console_log():                   # the library's messages, one line each
-            return args.command(args)
+        with console_log(), interrupt_on(signal.SIGTERM):   # messages one line each;
+            return args.command(args)                       # SIGTERM as Ctrl-C
     except (CosimError, OSError) as error:    # bad input, a file that cannot be read or written
         if args.debug:
             raise
@@ -73,8 +75,11 @@ def main(argv: list[str] | None = None) -> int:
                 and error.filename and error.strerror else one_line(str(error)))
         print(f"puma-cosim: error: {text}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as stop:         # outside a run's orderly stop
+        name = signal_name(stop)
+        doing = f" {stop.args[1]}" if len(stop.args) > 1 else ""
+        print(f"puma-cosim: interrupted by {name}{doing}", file=sys.stderr)
+        return EXIT_TERMINATED if name == "SIGTERM" else EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

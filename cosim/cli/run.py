@@ -1,10 +1,11 @@
 """``puma-cosim run``: one co-simulation of a built-in scenario or an SSP file.
 
-Outputs go to ``--out`` or to ``results/NAME[-...]``, a folder named by what differs from
-the system's defaults (controller, parameter set, algorithm, step, stop, and a short
-digest of ``--set``, ``--order`` and the recording options), so two configurations never
-share a default folder; a folder holding another configuration's results is refused
-unless ``--force`` (a rerun of the same configuration replaces its own results).
+Outputs go to ``--out`` or to ``results/NAME[-...]`` (NAME: the scenario, or the SSP
+file's name with its ``.ssp``), a folder named by what differs from the system's defaults
+(controller, parameter set, algorithm, step, stop, and a short digest of ``--set``, a
+Gauss-Seidel ``--order`` and the recording options), so two configurations never share a
+default folder; a folder holding another configuration's results is refused unless
+``--force`` (a rerun of the same configuration replaces its own results).
 """
 from __future__ import annotations
 
@@ -18,16 +19,13 @@ from pathlib import Path
 
 from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED, EXIT_TERMINATED,
                                    ConsoleLog, Progress, StopOnSignal, UsageError, number,
-                                   parse_set, positive, seconds, system_file, variant_help,
-                                   warn)
+                                   parse_set, positive, refuse_other_configuration,
+                                   scenario_fmus, seconds, system_file, variant_help, warn)
 from puma_cosim.cli.locking import lock_out
 from puma_cosim.files import write_atomic
 
 FIGURE_NAMES = ("path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
                 "scaling_joint3.png", "voltages.png")  # puma_cosim.study.plots.write_figures
-CONFIGURATION = ("system", "controller", "variant", "algorithm", "order", "step_s", "stop_s",
-                 "overrides", "output_interval_s", "output_variables", "results")
-"""The summary fields that say which configuration a results folder holds."""
 
 
 def add_parser(sub) -> None:
@@ -71,8 +69,9 @@ def add_parser(sub) -> None:
 
 
 def load_system(args: argparse.Namespace):
-    """The system to run, its display name and the controller (None for a file)."""
-    from puma_cosim.building.builder import cached_fmus
+    """The system to run, its name (a scenario's, or the file's with its ``.ssp``), the
+    controller (None for a file) and what the summary's ``system`` records (the name, or
+    the file's absolute path)."""
     from puma_cosim.master.ssp import SspError, read_ssp
     from puma_cosim.study import scenarios
 
@@ -83,10 +82,10 @@ def load_system(args: argparse.Namespace):
             warn(f"the parameter set '{variant.name}' drives the voltages into a limit "
                  f"cycle ({variant.chatters}); see docs/reproduction.md")
         spec = scenarios.scenario(args.system, controller, variant.name)
-        return scenarios.system(spec, cached_fmus()), args.system, controller
+        return scenarios.system(spec, scenario_fmus()), args.system, controller, args.system
     path = system_file(args)
     try:
-        return read_ssp(path), path.stem, None
+        return read_ssp(path), path.name, None, str(path.resolve())
     except SspError as error:
         raise UsageError(str(error)) from error
 
@@ -97,8 +96,10 @@ def main(args: argparse.Namespace) -> int:
     from puma_cosim.master import Simulation
     from puma_cosim.study import workspace
 
-    system, name, controller = load_system(args)
     overrides = parse_set(args.set)
+    if args.out:                      # usable (and not in use) before the FMUs are built
+        lock_out(args.out).release()
+    system, name, controller, origin = load_system(args)
     if args.order and args.algorithm != "gauss-seidel":
         warn("--order applies to --algorithm gauss-seidel; it is ignored under jacobi")
     if args.variant and controller == "pd":
@@ -125,7 +126,7 @@ def main(args: argparse.Namespace) -> int:
             raise UsageError(f"{violation}; refused before the run "
                              "(--no-workspace-check runs it anyway)")
     recording = recording_options(args, sim)
-    config = configuration(args, name, controller, sim, overrides, recording)
+    config = configuration(args, origin, controller, sim, overrides, recording)
     out = args.out or default_out(name, controller, args, sim, config)
     with lock_out(out):
         refuse_other_configuration(out, config, args.force)
@@ -168,12 +169,13 @@ def recording_options(args, sim) -> dict:
     return {"interval": interval, "period": period, "variables": variables, "file": file}
 
 
-def configuration(args, name, controller, sim, overrides, recording) -> dict:
-    """What the results depend on, as the summary records it (:data:`CONFIGURATION`)."""
+def configuration(args, origin, controller, sim, overrides, recording) -> dict:
+    """What the results depend on, as the summary records it: the fields that say which
+    configuration a results folder holds."""
     from puma_cosim.study.scenarios import DEFAULT_VARIANT
 
     fuzzy = controller in ("fuzzy", "fuzzy-fixed")
-    return {"system": name, "controller": controller,
+    return {"system": origin, "controller": controller,
             "variant": (args.variant or DEFAULT_VARIANT) if fuzzy else None,
             "algorithm": sim.algorithm,
             "order": sim.order if sim.algorithm == "gauss-seidel" else None,
@@ -185,7 +187,8 @@ def configuration(args, name, controller, sim, overrides, recording) -> dict:
 def default_out(name, controller, args, sim, config) -> Path:
     """``results/NAME`` plus what differs from the system's defaults (module docstring)."""
     de = sim.system.default_experiment
-    words = [w for w in (controller, args.variant) if w not in (None, "fuzzy")]
+    variant = args.variant if config["variant"] else None     # ignored with pd
+    words = [w for w in (controller, variant) if w not in (None, "fuzzy")]
     if sim.algorithm == "gauss-seidel":
         words.append("gs")
     if args.step is not None and sim.step != de.step:
@@ -194,27 +197,12 @@ def default_out(name, controller, args, sim, config) -> Path:
         words.append(f"t{sim.stop:g}")
     rest = {k: config[k] for k in ("overrides", "order", "output_interval_s",
                                     "output_variables", "results")}
-    if args.set or args.order or args.output_interval or args.output_variables \
+    order_given = args.order and sim.algorithm == "gauss-seidel"   # else ignored
+    if args.set or order_given or args.output_interval or args.output_variables \
             or args.output_file != "results.csv":
         digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode())
         words.append(digest.hexdigest()[:6])
     return Path("results") / "-".join([name, *words])
-
-
-def refuse_other_configuration(out: Path, config: dict, force: bool) -> None:
-    """UsageError if ``out`` holds the results of another configuration (unless ``force``);
-    the fields an older summary lacks are not compared."""
-    try:
-        previous = json.loads((out / "summary.json").read_text())
-    except (OSError, ValueError):
-        return
-    if not isinstance(previous, dict) or force:
-        return
-    differ = [k for k in CONFIGURATION if k in previous and previous[k] != config[k]]
-    if differ:
-        raise UsageError(f"--out {out} holds the results of another configuration "
-                         f"({', '.join(f'{k}: {previous[k]!r}' for k in differ)}); choose "
-                         "another --out, or --force to replace them")
 
 
 def clear_previous_results(out: Path) -> None:
@@ -242,6 +230,7 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     from puma_cosim.master import RunStatus
     from puma_cosim.master.recorders import Recorder, RecordingError, StepEnvelope, read_results
     from puma_cosim.study import metrics, plots
+    from puma_cosim.study.metrics import significant
     from puma_cosim.study.scenarios import VARIANTS
 
     interval = recording["interval"]
@@ -290,7 +279,7 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
                         else f"interrupted by {stop_on_signal.name} at {where}" if interrupted
                         else result.message),
             "ended_by": None if interrupted or failure else result.ended_by,
-            "output_interval": interval, "metrics_from": "every communication step",
+            "output_interval_steps": interval, "metrics_from": "every communication step",
         }
         summary.update(tracking.result())
         data = read_results(path) if path.is_file() else None
@@ -327,8 +316,9 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     if result.status is RunStatus.ENDED:
         line += f"; {result.message}"
     if "rms_error_m" in summary:
-        line += (f"; task-space error rms {summary['rms_error_m'] * 1e3:.3f} mm, "
-                 f"steady state max {summary['steady_state_max_error_m'] * 1e3:.3f} mm")
+        line += (f"; task-space error rms {significant(summary['rms_error_m'] * 1e3)} mm, "
+                 f"steady state max {significant(summary['steady_state_max_error_m'] * 1e3)}"
+                 " mm")
     if summary.get("voltage_step_rms_V"):
         steps = ", ".join(f"{x:.3g}" for x in summary["voltage_step_rms_V"])
         line += f"\nvoltages: {summary['voltage_verdict']} (RMS change per step {steps} V)"

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
-from puma_cosim.cli.common import (EXIT_OK, UsageError, count, parse_set, positive,
+from puma_cosim.cli.common import (EXIT_OK, UsageError, count, interrupt_on, parse_set,
+                                   positive, refuse_other_configuration, scenario_fmus,
                                    system_file, variant_help, writable_folder)
 from puma_cosim.cli.locking import lock_out
 from puma_cosim.files import write_atomic
@@ -15,6 +17,7 @@ from puma_cosim.files import write_atomic
 
 def add_parsers(sub) -> None:
     """The study's sub-commands."""
+    from puma_cosim.study.compare import QUICK_STOP, QUICK_VARIANTS, VARIANTS as COMPARED
     from puma_cosim.study.scenarios import CONTROLLERS, VARIANTS
 
     design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
@@ -23,31 +26,39 @@ def add_parsers(sub) -> None:
                         help="damping of the dominant closed-loop pair (default 0.7)")
     design.add_argument("--step", type=positive, default=1e-4,
                         help="communication step of the sampled-loop margins [s]")
-    design.add_argument("--out", type=Path, default=Path("results/pd-design"))
+    design.add_argument("--out", type=Path, default=Path("results/pd-design"),
+                        help="output folder (default: results/pd-design)")
     design.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     design.set_defaults(command=design_pd)
 
     fuzzy = sub.add_parser("design-fuzzy", help="derive the calm and extended fuzzy sets "
                            "from the sampled joint loops' margins")
-    fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"))
+    fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"),
+                       help="output folder (default: results/fuzzy-design)")
     fuzzy.set_defaults(command=design_fuzzy)
 
     compare = sub.add_parser("compare", help="reproduce scenarios A and B: tables, figures, "
                              "convergence against the monolithic reference, study")
-    compare.add_argument("--out", type=Path, default=Path("results/compare"))
+    compare.add_argument("--out", type=Path, default=Path("results/compare"),
+                         help="output folder (default: results/compare)")
     compare.add_argument("--quick", action="store_true",
-                         help="short version: 0.2 s, fuzzy and pd only, no convergence/study")
-    compare.add_argument("--stop", type=positive, help="stop time [s]")
+                         help=f"short version: {QUICK_STOP:g} s, only "
+                         f"{', '.join(QUICK_VARIANTS)}, no convergence, parameter study or fuzzy "
+                         "design (what the tests run)")
+    compare.add_argument("--stop", type=positive, help="stop time [s] (default 2, "
+                         f"{QUICK_STOP:g} with --quick)")
     compare.add_argument("--step", type=positive, help="communication step [s] (default 1e-4)")
-    compare.add_argument("--variants", help="comma-separated: fuzzy, fuzzy-extended, "
-                         "fuzzy-paper, fuzzy-tuned, fuzzy-fixed, pd")
+    compare.add_argument("--variants", metavar="NAME,...", help="the controllers to run, "
+                         f"comma-separated, of {', '.join(v.key for v in COMPARED)} (named as "
+                         "run's --controller and --variant; default: all, or those of --quick)")
     compare.add_argument("--docs", action="store_true",
                          help="also rewrite docs/reproduction.md's tables and its figures")
     compare.set_defaults(command=compare_main)
 
     figures = sub.add_parser("fuzzy-figures",
                              help="membership functions and rule surface (paper Figs. 4, 5)")
-    figures.add_argument("--out", type=Path, default=Path("results/fuzzy"))
+    figures.add_argument("--out", type=Path, default=Path("results/fuzzy"),
+                         help="output folder (default: results/fuzzy)")
     figures.set_defaults(command=fuzzy_figures)
 
     sweep = sub.add_parser(
@@ -76,6 +87,8 @@ def add_parsers(sub) -> None:
     sweep.add_argument("--scheduler", metavar="ADDRESS",
                        help="use this Dask scheduler (e.g. tcp://host:8786), no local cluster")
     sweep.add_argument("--out", type=Path, help="output folder (default: results/sweep-NAME)")
+    sweep.add_argument("--force", action="store_true",
+                       help="replace the results of another sweep in --out")
     sweep.set_defaults(command=sweep_main)
 
 
@@ -122,6 +135,7 @@ def compare_main(args) -> int:
         raise UsageError(f"--docs rewrites {compare.DOC}, which only a checkout of the "
                          "repository has (this is an installed package)")
     writable_folder(args.out)
+    scenario_fmus()                           # says so when they are to be built
     try:
         result = compare.compare(args.out, quick=args.quick, stop=args.stop, step=args.step,
                                  variants=variants, docs=args.docs,
@@ -146,23 +160,24 @@ def fuzzy_figures(args) -> int:
 
 def sweep_main(args) -> int:
     """``puma-cosim sweep``: a grid or Monte Carlo sweep on Dask."""
-    from puma_cosim.building.builder import cached_fmus
     from puma_cosim.study import scenarios
     from puma_cosim.errors import CosimError
-    from puma_cosim.study.sweep import check_runs, plan_sweep, run_sweep
+    from puma_cosim.study.sweep import check_runs, configuration, plan_sweep, run_sweep
 
     name = args.system
     if args.system not in scenarios.SCENARIOS:
         path = system_file(args)
-        args.system, name = str(path.resolve()), path.stem
+        args.system, name = str(path.resolve()), path.name
     args.controller = args.controller or "fuzzy"
     fixed = parse_set(args.set)
-    fmu_dir = cached_fmus()
+    fmu_dir = scenario_fmus() if args.system in scenarios.SCENARIOS else None
     try:
         runs = plan_sweep(args, fixed)      # before anything is written or started
         check_runs(runs, fmu_dir)
     except CosimError as error:
         raise UsageError(str(error)) from error
-    out = args.out or Path("results") / f"sweep-{name}"  # as run_sweep's default
-    with lock_out(out):                     # one sweep per folder, like run
-        return run_sweep(args, runs, fmu_dir, fixed, name)
+    out = args.out or Path("results") / f"sweep-{name}"
+    config = configuration(args, name, fixed)
+    with lock_out(out), interrupt_on(signal.SIGINT, signal.SIGTERM):  # one sweep per folder
+        refuse_other_configuration(out, config, args.force, "sweep.json")
+        return run_sweep(args, runs, fmu_dir, fixed, name, out)

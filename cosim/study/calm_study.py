@@ -114,6 +114,7 @@ def scan(workers: int | None = None, stop: float | None = None) -> list[dict]:
 def scan_summary(rows: list[dict]) -> str:
     """Per family: sets, calm sets (in A and B), the best calm set (smallest sum of the
     A and B steady-state errors), the smallest A error of any set."""
+    mm = metrics.millimetres
     lines = ["| family | sets | calm in A and B | best calm set: A ss max [mm] | its B ss max "
              "[mm] | smallest A ss max of any set [mm] (its verdict) |",
              "|---|---|---|---|---|---|"]
@@ -124,9 +125,9 @@ def scan_summary(rows: list[dict]) -> str:
         cb = min(calm, key=lambda r: r["a_ss_m"] + r["b_ss_m"]) if calm else None
         lines.append(
             f"| {family} | {len(mine)} | {len(calm)} | "
-            + (f"{1e3 * cb['a_ss_m']:.3f} ({cb['label']}) | {1e3 * cb['b_ss_m']:.3f}"
+            + (f"{mm(1e3 * cb['a_ss_m'])} ({cb['label']}) | {mm(1e3 * cb['b_ss_m'])}"
                if cb else "none | -")
-            + f" | {1e3 * best['a_ss_m']:.3f} ({best['label']}: "
+            + f" | {mm(1e3 * best['a_ss_m'])} ({best['label']}: "
               f"{best['a_verdict']} in A, {best['b_verdict']} in B) |")
     return "\n".join(lines)
 
@@ -186,7 +187,7 @@ def sensitivity_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def tradeoff_figure(rows: list[dict], path, dpi: int = 80):
+def tradeoff_figure(rows: list[dict], path, dpi: int = 100):
     """Steady-state error against the worst joint's RMS voltage change per step, A and B."""
     import matplotlib
     matplotlib.use("Agg")
@@ -214,11 +215,11 @@ def tradeoff_figure(rows: list[dict], path, dpi: int = 80):
         ax.set(xscale="log", yscale="log", title=title,
                xlabel="largest RMS voltage change per step [V] (floor 1e-6)")
     axes[0].set_ylabel("steady-state max error [mm]")
-    axes[0].legend(fontsize=7, loc="lower right")
-    axes[1].text(metrics.CALM_STEP_V * 1.2, 1e-3, "calm | chattering", fontsize=7)
-    fig.suptitle("error against chattering, h = 0.1 ms, Jacobi (stars: the calm and "
+    axes[0].legend(fontsize=8, loc="lower right")
+    axes[1].text(metrics.CALM_STEP_V * 1.2, 1e-3, "calm | chattering", fontsize=8)
+    fig.suptitle("error against chattering, h = 0.1 ms, Jacobi\n(stars: the calm and "
                  "extended sets, cross: paper-literal; dotted: 0.05 V and the paper's "
-                 "0.2 mm; dashed: the goals)", fontsize=8)
+                 "0.2 mm; dashed: the goals)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)

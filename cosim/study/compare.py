@@ -64,17 +64,20 @@ class Variant:
     label: str
 
 
-VARIANTS = (
+VARIANTS = (     # keyed as run names them: --controller, else --variant (results/paper-a-KEY)
     Variant("fuzzy", "fuzzy", "calm", "adaptive fuzzy, calm set (default)"),
-    Variant("fuzzy-extended", "fuzzy", "extended",
+    Variant("extended", "fuzzy", "extended",
             "extended: + feed-forward + integral (beyond the paper)"),
-    Variant("fuzzy-paper", "fuzzy", "paper-literal", "adaptive fuzzy, paper-literal set"),
-    Variant("fuzzy-tuned", "fuzzy", "tuned", "adaptive fuzzy, tuned set (chattering)"),
+    Variant("paper-literal", "fuzzy", "paper-literal", "adaptive fuzzy, paper-literal set"),
+    Variant("tuned", "fuzzy", "tuned", "adaptive fuzzy, tuned set (chattering)"),
     Variant("fuzzy-fixed", "fuzzy-fixed", "calm", "fuzzy, fixed scaling (calm set)"),
     Variant("pd", "pd", "calm", "PD (designed gains)"),
 )
-QUICK_VARIANTS = ("fuzzy", "fuzzy-extended", "pd")
-VOLTAGE_FIGURE = ("fuzzy", "fuzzy-extended", "fuzzy-tuned")   # the paper's voltage figures
+QUICK_VARIANTS = ("fuzzy", "extended", "pd")
+QUICK_STOP = 0.2               # s, the stop time of --quick
+VOLTAGE_FIGURE = ("fuzzy", "extended", "tuned")   # the paper's voltage figures
+ERROR_FLOOR = 1e-9             # m: the error figures' floor, far below any run's error
+DPI = 120                      # the comparison figures: 840 px at 7 in
 
 
 # --------------------------------------------------------------------------- FMU runs
@@ -261,7 +264,7 @@ def study(stop: float | None = None) -> list[dict]:
 
 # --------------------------------------------------------------------------- tables
 def _mm(x):
-    return "-" if x is None else f"{1e3 * x:.3f}"
+    return "-" if x is None else metrics.millimetres(1e3 * x)
 
 
 def _verdict(r: dict) -> str:
@@ -337,8 +340,10 @@ def study_table(rows: list[dict]) -> str:
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['label']} | {r['step_s']:g} | {r['algorithm']} | "
-                     f"{r['a_verdict']} ({r['a_step_V']:.2g} V) | {r['a_ss_mm']:.3f} | "
-                     f"{r['b_verdict']} ({r['b_step_V']:.2g} V) | {r['b_ss_mm']:.3f} | "
+                     f"{r['a_verdict']} ({r['a_step_V']:.2g} V) | "
+                     f"{metrics.millimetres(r['a_ss_mm'])} | "
+                     f"{r['b_verdict']} ({r['b_step_V']:.2g} V) | "
+                     f"{metrics.millimetres(r['b_ss_mm'])} | "
                      f"{_seconds(r['b_recovery_s'])} |")
     return "\n".join(lines)
 
@@ -366,70 +371,78 @@ def _plt():
     return plt
 
 
-def comparison_figures(runs: dict, out: Path, dpi: int = 80) -> list[Path]:
+def comparison_figures(runs: dict, out: Path, dpi: int = DPI) -> list[Path]:
     """Task error of every variant, scaling factors of the adaptive runs, paths, pulse."""
+    from puma_cosim.study.plots import error_semilogy, floor_note, path_axes
+
     plt = _plt()
     written = []
     for scen in ("paper-a", "paper-b"):
         keyed = {k: d for (s, k), d in runs.items() if s == scen}
         if not keyed:
             continue
-        fig, ax = plt.subplots(figsize=(7, 3.6))
+        fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+        floored = False
         for k, d in keyed.items():
-            e = metrics.task_space_error(d)
-            ax.semilogy(d["time"], np.maximum(e, 1e-7) * 1e3, lw=1, label=k)
+            floored |= error_semilogy(ax, d["time"], metrics.task_space_error(d), lw=1,
+                                      label=k)
+        if floored:
+            floor_note(ax)
         ax.axhline(0.2, color="k", ls=":", lw=0.8, label="0.2 mm (paper)")
         if scen == "paper-b":
             ax.axvspan(1.2, 1.3, color="C7", alpha=0.25, label="5 mm pulse on x (Fig. 12)")
         ax.set(xlabel="time [s]", ylabel="task-space error [mm]",
                title=f"{scen}: task-space error (paper Fig. {8 if scen == 'paper-a' else 14})")
-        ax.legend(fontsize=7, ncol=2)
-        fig.tight_layout()
-        path = out / f"{scen}_task_error.png"
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-        written.append(path)
+        fig.legend(loc="outside right upper", fontsize=8)
+        written.append(_save(fig, out / f"{scen}_task_error.png", dpi))
 
-        fig = plt.figure(figsize=(6, 4.6))
-        ax3 = fig.add_subplot(projection="3d")
         first = next(iter(keyed.values()))
-        ax3.plot(*[first[f"trajectory.pos_ref[{k}]"] for k in (1, 2, 3)], "k--", lw=1,
-                 label="reference")
-        for k in ("fuzzy", "fuzzy-extended", "fuzzy-paper"):
-            if k in keyed:
-                ax3.plot(*[keyed[k][f"plant.pos[{j}]"] for j in (1, 2, 3)], lw=1, label=k)
-        ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
-                title=f"{scen}: wrist centre path (Fig. {7 if scen == 'paper-a' else 13})")
-        ax3.legend(fontsize=7)
-        path = out / f"{scen}_path.png"
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-        written.append(path)
+        drawn = {k: _positions(keyed[k], "plant.pos") for k in ("fuzzy", "extended",
+                                                                "paper-literal") if k in keyed}
+        if drawn:
+            fig, (plane, height) = plt.subplots(1, 2, figsize=(10, 4.6), layout="constrained",
+                                                width_ratios=(1, 1.15))
+            path_axes(plane, height, first["time"], _positions(first, "trajectory.pos_ref"),
+                      drawn)
+            fig.suptitle(f"{scen}: wrist centre path (Fig. {7 if scen == 'paper-a' else 13})")
+            written.append(_save(fig, out / f"{scen}_path.png", dpi))
 
-        scaled = "fuzzy-extended" if "fuzzy-extended" in keyed else "fuzzy"
+        scaled = "extended" if "extended" in keyed else "fuzzy"
         if scaled in keyed:
             d = keyed[scaled]
-            fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+            fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True, layout="constrained")
             for j, ax in zip((1, 2, 3), axes):
                 ax.plot(d["time"], np.abs(d[f"controller.dq_err[{j}]"]), "C0", lw=0.8)
                 ax.set_yscale("log")
                 ax.set_ylabel(f"|dq{j}| [rad]", color="C0")
+                ax.tick_params(axis="y", which="both", colors="C0")
                 right = ax.twinx()
                 right.plot(d["time"], d[f"controller.scale[{j}]"], "C3", lw=1)
                 right.set_ylabel("A [1/rad]", color="C3")
-            axes[0].set_title(f"{scen}: scaling factors and joint errors, {scaled} "
-                              f"(Figs. {'9-11' if scen == 'paper-a' else '15'})")
+                right.tick_params(axis="y", colors="C3")
+            axes[0].set_title(f"{scen}: scaling factors A and joint errors |dq|, {scaled} "
+                              f"({'Figs. 9-11' if scen == 'paper-a' else 'Fig. 15'})")
             axes[-1].set_xlabel("time [s]")
-            fig.tight_layout()
-            path = out / f"{scen}_scaling.png"
-            fig.savefig(path, dpi=dpi)
-            plt.close(fig)
-            written.append(path)
+            written.append(_save(fig, out / f"{scen}_scaling.png", dpi))
     return written
 
 
+def _positions(data: np.ndarray, name: str) -> np.ndarray:
+    """The columns ``name[1..3]`` of ``data`` as rows of x, y, z."""
+    return np.column_stack([data[f"{name}[{k}]"] for k in (1, 2, 3)])
+
+
+def _save(fig, path: Path, dpi: int = DPI) -> Path:
+    plt = _plt()
+    try:
+        fig.savefig(path, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return path
+
+
 def voltage_figures(envelopes: dict, runs: dict, out: Path, step: float,
-                    dpi: int = 80) -> list[Path]:
+                    dpi: int = DPI) -> list[Path]:
     """The paper's voltage figures: per scenario, the voltages of the calm, extended and
     chattering sets, each step's range shaded between the 1 ms samples."""
     from puma_cosim.study.plots import voltage_axes
@@ -452,19 +465,16 @@ def voltage_figures(envelopes: dict, runs: dict, out: Path, step: float,
                 ax.axvspan(1.2, 1.3, color="0.85", zorder=0)
         axes[-1, 0].set_xlabel("time [s]")
         fig.suptitle(f"{scen}: motor voltages, every step (h = {step:g} s, Jacobi)",
-                     fontsize=9)
+                     fontsize=10)
         fig.tight_layout()
-        path = out / f"{scen}_voltages.png"
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-        written.append(path)
+        written.append(_save(fig, out / f"{scen}_voltages.png", dpi))
     return written
 
 
-def convergence_figure(conv: dict, out: Path, dpi: int = 80) -> Path:
+def convergence_figure(conv: dict, out: Path, dpi: int = DPI) -> Path:
     """Error against the monolithic reference over h, log-log."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(7, 4.4), layout="constrained")
     for i, (ctrl, entry) in enumerate(conv.items()):
         for alg, ls in (("jacobi", "-"), ("gauss-seidel", "--")):
             e = entry[alg]
@@ -476,12 +486,8 @@ def convergence_figure(conv: dict, out: Path, dpi: int = 80) -> Path:
     ax.loglog(hs, hs / hs[0] * 10, "k:", lw=0.8, label="slope 1")
     ax.set(xlabel="communication step h [s]", ylabel="max |pos - reference| [mm]",
            title="co-simulation against the monolithic reference (scenario A)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "convergence.png"
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    ax.legend(fontsize=8)
+    return _save(fig, out / "convergence.png", dpi)
 
 
 # --------------------------------------------------------------------------- docs
@@ -509,7 +515,7 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     step = step or scenarios.DEFAULT_STEP
-    stop = stop or (0.2 if quick else scenarios.STOP_TIME)
+    stop = stop or (QUICK_STOP if quick else scenarios.STOP_TIME)
     keys = variants or (QUICK_VARIANTS if quick else tuple(v.key for v in VARIANTS))
     chosen = [v for v in VARIANTS if v.key in keys]
     if len(chosen) != len(keys):

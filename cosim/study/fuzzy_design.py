@@ -281,7 +281,8 @@ def check(d: Design, steps=CHECK_STEPS) -> list[dict]:
     bound) and the extended set (integral, A0 and its bound), for every step in
     ``steps`` under both algorithms."""
     rows = []
-    sets = (("calm", False, d.scale_max), ("extended", True, d.scale_max))
+    top = d.rounded()["scale_max"]            # the bound as the sets carry it
+    sets = (("calm", False, top), ("extended", True, top))
     for k, c in enumerate(d.constants):
         for name, integral, top in sets:
             ki = d.Ki[k] if integral else 0.0
@@ -316,11 +317,11 @@ def report(d: Design, rows: list[dict] | None = None) -> str:
         + " | ".join(f"{x:.3g}" for x in mine) + " | |",
         f"| A2/A1 = T | {ms(d.ratio)} | | | maximises the smallest joint's range of A "
         "that keeps both margins |",
-        f"| scale_max | {d.scale_max:.3g} | | | the end of that range (joint "
-        f"{1 + int(np.argmin(mine))} limits) |",
+        f"| scale_max | {d.rounded()['scale_max']:g} | | | the end of that range "
+        f"({d.scale_max:.5g}, rounded down; joint {1 + int(np.argmin(mine))} limits) |",
         "| crossover at A0 [rad/s] | " + " | ".join(f"{w:.3g}" for w in d.crossovers)
         + " | |",
-        "| Ki [V/(rad s)] (extended) | " + " | ".join(f"{k:.3g}" for k in d.Ki)
+        "| Ki [V/(rad s)] (extended) | " + " | ".join(f"{k:.0f}" for k in d.rounded()["Ki"])
         + f" | Kp(A0) wc {INTEGRAL_CORNER:g}: the integral corner a quarter of wc |",
         "| standing voltage on the circle [V] | "
         + " | ".join(f"{v:.3g}" for v in d.standing_voltages) + " | inverse dynamics |",

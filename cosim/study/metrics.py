@@ -268,3 +268,17 @@ def tracking_metrics(results: np.ndarray, plant: str = "plant",
     if names:
         m.update(t, np.column_stack([results[n] for n in names]))
     return m.result()
+
+
+def significant(x: float, digits: int = 3) -> str:
+    """``x`` with ``digits`` significant digits and no exponent: 4.60, 0.0000213."""
+    if x == 0 or not math.isfinite(x):
+        return f"{x:g}"
+    decimals = max(0, digits - 1 - math.floor(math.log10(abs(x))))
+    return f"{x:.{decimals}f}"
+
+
+def millimetres(x_mm: float) -> str:
+    """A length [mm] for a table: 3 decimals (4.569), or 3 significant digits below 1 um
+    (0.0000213, not 0.000)."""
+    return f"{x_mm:.3f}" if abs(x_mm) >= 1e-3 or x_mm == 0 else significant(x_mm)

@@ -318,8 +318,10 @@ _JOINT_MARKER = {1: "o", 2: "s", 3: "^"}
 
 
 def write_figures(designs: list[JointDesign], out_dir: Path, h: float = DESIGN_STEP,
-                  dpi: int = 90) -> list[Path]:
-    """Bode plots of the loops and closed-loop step responses (continuous and sampled)."""
+                  dpi: int = 100) -> list[Path]:
+    """Bode plots of the loops and closed-loop step responses, one column per joint (joints
+    2 and 3 are nearly alike), each continuous and sampled under Jacobi at ``h`` and at 10
+    ``h``; the largest stable gain against h."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -327,47 +329,48 @@ def write_figures(designs: list[JointDesign], out_dir: Path, h: float = DESIGN_S
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    w = np.logspace(0, math.log10(math.pi / h * 0.999), 600)
-    fig, (mag, ph) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    for d in designs:
-        loop, style = d.loop(), _JOINT_STYLE[d.joint]
-        for kind, sys, ls in (("continuous", loop, "-"),
-                              ("Jacobi", sampled_loop(loop, h, True), ":")):
-            resp = control.frequency_response(sys, w)
-            g = np.squeeze(resp.complex)
-            mag.semilogx(w, 20 * np.log10(np.abs(g)), ls, label=f"joint {d.joint} {kind}",
-                         **style)
-            ph.semilogx(w, np.degrees(np.unwrap(np.angle(g))), ls, **style)
-    mag.axhline(0, color="k", lw=0.6)
-    ph.axhline(-180, color="k", lw=0.6)
-    mag.set(ylabel="|L| [dB]", title=f"PD loops L = (Kp + Kd s) G, sampled at h = {h:g} s")
-    ph.set(xlabel="frequency [rad/s]", ylabel="phase [deg]", ylim=(-400, 0))
-    mag.legend(fontsize=7, ncol=2)
-    path = out_dir / "pd_bode.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    written.append(path)
+    kinds = (("continuous", None, "-"), (f"Jacobi h = {h:g} s", h, "--"),
+             (f"Jacobi h = {10 * h:g} s", 10 * h, ":"))
+    fig, axes = plt.subplots(2, len(designs), figsize=(11, 5.8), sharex=True, sharey="row",
+                             squeeze=False, layout="constrained")
+    for d, (mag, ph) in zip(designs, axes.T):
+        loop = d.loop()
+        for kind, step, ls in kinds:
+            top = math.pi / (step or h) * 0.999     # a sampled loop up to its Nyquist
+            w = np.logspace(0, math.log10(top), 600)
+            g = np.squeeze(control.frequency_response(
+                loop if step is None else sampled_loop(loop, step, True), w).complex)
+            mag.semilogx(w, 20 * np.log10(np.abs(g)), ls, color=f"C{d.joint - 1}", label=kind)
+            ph.semilogx(w, np.degrees(np.unwrap(np.angle(g))), ls, color=f"C{d.joint - 1}")
+        mag.axhline(0, color="k", lw=0.6)
+        ph.axhline(-180, color="k", lw=0.6)
+        mag.set_title(f"joint {d.joint}: Kp = {d.Kp:.0f} V/rad, Kd = {d.Kd:.3g} V s/rad",
+                      fontsize=10)
+        ph.set(xlabel="frequency [rad/s]", ylim=(-400, 0))
+        mag.legend(fontsize=8, loc="lower left")
+    axes[0, 0].set_ylabel("|L| [dB]")
+    axes[1, 0].set_ylabel("phase [deg]")
+    fig.suptitle("PD loops L = (Kp + Kd s) G: continuous and sampled under Jacobi")
+    written.append(_save(fig, out_dir / "pd_bode.png", dpi))
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, axes = plt.subplots(1, len(designs), figsize=(11, 3.8), sharey=True, squeeze=False,
+                             layout="constrained")
     tt = np.linspace(0, 0.06, 601)
-    for d in designs:
-        _, y = control.step_response(closed_loop(d), tt)
-        ax.plot(tt * 1e3, np.squeeze(y), color=f"C{d.joint - 1}", label=f"joint {d.joint}")
-        for alg, delay, ls in (("Jacobi", True, ":"),):
-            cl = closed_loop(d, h * 10, delay)
-            n = int(0.06 / (h * 10))
-            _, yd = control.step_response(cl, np.arange(n + 1) * h * 10)
-            ax.step(np.arange(n + 1) * h * 10 * 1e3, np.squeeze(yd), ls, where="post",
-                    color=f"C{d.joint - 1}", lw=0.9)
-    ax.set(xlabel="time [ms]", ylabel="q / q_ref",
-           title=f"closed-loop step responses (solid continuous, dotted Jacobi h = {10 * h:g} s)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out_dir / "pd_step.png"
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    written.append(path)
+    for d, ax in zip(designs, axes[0]):
+        for kind, step, ls in kinds:
+            if step is None:
+                _, y = control.step_response(closed_loop(d), tt)
+                ax.plot(tt * 1e3, np.squeeze(y), ls, color=f"C{d.joint - 1}", label=kind)
+                continue
+            ts = np.arange(int(round(0.06 / step)) + 1) * step
+            _, y = control.step_response(closed_loop(d, step, True), ts)
+            ax.step(ts * 1e3, np.squeeze(y), ls, where="post", color=f"C{d.joint - 1}",
+                    lw=1.0, label=kind)
+        ax.set(xlabel="time [ms]", title=f"joint {d.joint}")
+        ax.legend(fontsize=8, loc="lower right")
+    axes[0, 0].set_ylabel("q / q_ref")
+    fig.suptitle("closed-loop step responses: continuous and sampled under Jacobi")
+    written.append(_save(fig, out_dir / "pd_step.png", dpi))
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for d in designs:
@@ -378,13 +381,20 @@ def write_figures(designs: list[JointDesign], out_dir: Path, h: float = DESIGN_S
     ax.axhline(1.0, color="k", lw=0.6)
     ax.set(xlabel="communication step h [s]", ylabel="largest stable gain factor",
            title="sampled PD loop: largest stable k on (Kp, Kd)")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=8, ncol=2)
     fig.tight_layout()
-    path = out_dir / "pd_gain_limit.png"
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, out_dir / "pd_gain_limit.png", dpi))
     return written
+
+
+def _save(fig, path: Path, dpi: int) -> Path:
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(path, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return path
 
 
 def run(out_dir: Path | None = None, zeta: float = DEFAULT_ZETA, h: float = DESIGN_STEP,

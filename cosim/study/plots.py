@@ -1,6 +1,8 @@
 """Figures of a run, like the paper's Figures 7-15, written as PNG.
 
-* ``path_3d.png``: the wrist-centre path against the reference (Figs. 7, 13);
+* ``path_3d.png``: the wrist-centre path against the reference (Figs. 7, 13), as the
+  paper's 3-D view cannot show it (the circle lies in a plane, the path leaves it by
+  millimetres): the xy plane to scale, and z over time;
 * ``task_error.png``: the task-space error over time (Figs. 8, 14);
 * ``scaling_joint{k}.png``: the input scaling factor against the joint-space
   error of joint k (Figs. 9-11, 15);
@@ -20,7 +22,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from puma_cosim.files import replacing  # noqa: E402
 from puma_cosim.study.metrics import AXES, task_space_error  # noqa: E402
@@ -47,21 +48,56 @@ def _title(run: str, what: str) -> str:
     return f"{run}: {what}" if run else what
 
 
-def _clip_start(ax, t: np.ndarray, error: np.ndarray) -> None:
+ERROR_FLOOR = 1e-9     # m: log-scale error figures draw smaller errors (and 0) here
+
+
+def error_semilogy(ax, t: np.ndarray, error: np.ndarray, **style) -> bool:
+    """The error [m] over ``t`` in mm on a log axis, floored at :data:`ERROR_FLOOR`;
+    whether some value lay below the floor (the caller says so)."""
+    ax.semilogy(t, np.maximum(error, ERROR_FLOOR) * 1e3, **style)
+    return bool(np.any(error < ERROR_FLOOR))
+
+
+def floor_note(ax) -> None:
+    """Mark :data:`ERROR_FLOOR` on ``ax``, its legend entry saying that smaller errors are
+    drawn there (for the legend drawn after)."""
+    floor = f"{ERROR_FLOOR * 1e3:.0e}".replace("e-0", "e-")
+    ax.axhline(ERROR_FLOOR * 1e3, color="0.5", ls="--", lw=0.6,
+               label=f"{floor} mm: smaller errors drawn here")
+
+
+def _clip_start(ax, t: np.ndarray, error: np.ndarray) -> str:
     """Scale the error axis to the run after its first tenth when the start is far
-    larger (J⁻¹e is large near the shoulder singularity the scenarios start next to),
-    saying so on the axes."""
+    larger (J⁻¹e is large near the shoulder singularity the scenarios start next to);
+    what to say about it in the legend ("" if nothing was clipped)."""
     later = error[t >= t[0] + 0.1 * (t[-1] - t[0])]
     if len(later) < 2 or not np.all(np.isfinite(error)):
-        return
+        return ""
     span = max(np.ptp(later), 1e-12)
     low, high = later.min() - 0.15 * span, later.max() + 0.15 * span
     if error.max() > high + 2 * span or error.min() < low - 2 * span:
         ax.set_ylim(low, high)
         peak = error[np.argmax(np.abs(error))]
-        ax.text(0.99, 0.04, f"off scale at the start (up to {peak:.3g} rad): J⁻¹e is "
-                "large next to the shoulder singularity", transform=ax.transAxes,
-                ha="right", va="bottom", fontsize=7, color="C0")
+        return (f" (off scale at the start, up to {peak:.3g} rad: J⁻¹e is large next to "
+                "the shoulder singularity)")
+    return ""
+
+
+def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> None:
+    """The reference ``ref`` and each of ``paths`` (``{label: positions}``, rows x, y, z
+    [m] at ``t``): on ``plane`` the xy plane to scale, with the start, on ``height`` z
+    over time in mm."""
+    plane.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="reference")
+    height.plot(t, ref[:, 2] * 1e3, "k--", lw=1)
+    for k, (label, pos) in enumerate(paths.items()):
+        plane.plot(pos[:, 0], pos[:, 1], color=f"C{k}", lw=1.2, label=label)
+        height.plot(t, pos[:, 2] * 1e3, color=f"C{k}", lw=1.2)
+    start = next(iter(paths.values()))[0]
+    plane.scatter(start[0], start[1], color="C3", s=14, zorder=3, label="start")
+    plane.set(xlabel="x [m]", ylabel="y [m]", title="xy plane")
+    plane.set_aspect("equal", adjustable="datalim")
+    plane.legend(fontsize=8, loc="center")
+    height.set(xlabel="time [s]", ylabel="z [mm]", title="height z")
 
 
 def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
@@ -79,23 +115,10 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
 
     if _has(results, pos_name) and _has(results, ref_name):
         pos, ref = _stack(results, pos_name), _stack(results, ref_name)
-        fig = plt.figure(figsize=(6.5, 5.5), layout="constrained")
-        ax = fig.add_subplot(projection="3d")
-        ax.plot(*ref.T, "k--", lw=1, label="reference")
-        ax.plot(*pos.T, "C0", lw=1.2, label="wrist centre")
-        ax.scatter(*pos[0], color="C3", s=12, label="start")
-        ax.set_title(_title(title, "path in task space"))
-        ax.set_xlabel("x [m]", labelpad=12)
-        ax.set_ylabel("y [m]", labelpad=12)
-        spans = [np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
-        ax.set_box_aspect(spans, zoom=0.9)   # metres alike on every axis: no false plunge
-        ax.view_init(elev=28, azim=-60)
-        for axis in (ax.xaxis, ax.yaxis):
-            axis.set_major_locator(MaxNLocator(4))
-        z = np.concatenate([pos[:, 2], ref[:, 2]])
-        ax.set_zticks([round(float(z.mean()), 2)])      # its few cm would crowd ticks
-        ax.set_zlabel(f"z [m] ({z.min():.3f} to {z.max():.3f})", labelpad=2)
-        ax.legend(loc="upper left", fontsize=8)
+        fig, (plane, height) = plt.subplots(1, 2, figsize=(10, 4.6), layout="constrained",
+                                            width_ratios=(1, 1.15))
+        path_axes(plane, height, t, ref, {"wrist centre": pos})
+        fig.suptitle(_title(title, "path in task space"))
         written.append(_save(fig, out_dir / "path_3d.png"))
 
         error = task_space_error(results, plant, trajectory)
@@ -105,7 +128,8 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
             top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
         top.set(ylabel="error [mm]", title=_title(title, "task-space error"))
         top.legend(fontsize=8)
-        bottom.semilogy(t, np.maximum(error, 1e-9) * 1e3, "k", lw=1)
+        if error_semilogy(bottom, t, error, color="k", lw=1):
+            floor_note(bottom)
         bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
         bottom.set(xlabel="time [s]", ylabel="|error| [mm]")
         dist_name = trajectory + ".pos_dist[1]"
@@ -120,15 +144,19 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
     scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
     if _has(results, scale_name) and _has(results, err_name):
         for k in AXES:
-            fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+            fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
             error = results[err_name.format(k)]
-            ax.plot(t, error, "C0", lw=1)
-            _clip_start(ax, t, error)
-            ax.set(xlabel="time [s]", ylabel=f"joint {k} error J⁻¹e [rad]",
-                   title=_title(title, f"scaling factor and error, joint {k}"))
+            line, = ax.plot(t, error, "C0", lw=1)
+            clipped = _clip_start(ax, t, error)
+            ax.set(xlabel="time [s]", title=_title(title, f"scaling factor and error, joint {k}"))
+            ax.set_ylabel(f"joint {k} error J⁻¹e [rad]", color="C0")
+            ax.tick_params(axis="y", colors="C0")
             right = ax.twinx()
-            right.plot(t, results[scale_name.format(k)], "C3", lw=1.2)
+            scale, = right.plot(t, results[scale_name.format(k)], "C3", lw=1.2)
             right.set_ylabel("input scaling factor A [1/rad]", color="C3")
+            right.tick_params(axis="y", colors="C3")
+            fig.legend([line, scale], [f"joint error J⁻¹e{clipped}", "scaling factor A"],
+                       loc="outside lower center", ncol=1 if clipped else 2, fontsize=8)
             written.append(_save(fig, out_dir / f"scaling_joint{k}.png"))
 
     v_name = controller + ".v[{}]"

@@ -21,22 +21,30 @@ message, and the sweep goes on.
 
 Outputs in ``--out``: ``sweep.csv`` (one row per run: index, parameters, status,
 message, wall time and the tracking metrics of :mod:`puma_cosim.study.metrics`),
-``sweep.json`` (the spec and a summary) and ``error_distribution.png``.
+``sweep.json`` (the spec and a summary) and ``error_distribution.png``. A Ctrl-C or a
+SIGTERM cancels the runs not finished, which are recorded with the status
+``interrupted``, and the outputs are written with the runs that did finish. A folder
+whose ``sweep.json`` records another spec is refused unless ``--force``.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import math
 import os
 import random
+import signal
+import statistics
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
 from puma_cosim.errors import CosimError
+from puma_cosim.files import replacing, write_atomic
 from puma_cosim.study.scenarios import DEFAULT_VARIANT
 
 PSEUDO = ("step", "stop")           # run settings that --grid/--uniform may vary
@@ -76,11 +84,13 @@ def _name(text: str, option: str) -> str:
 
 
 def _numbers(text: str, option: str, item: str) -> list[float]:
+    if any(not v.strip() for v in text.split(",")):
+        raise SweepError(f"{option} '{item}': an empty value (two commas, or one at an end)")
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
+        values = [float(v) for v in text.split(",")]
     except ValueError:
         raise SweepError(f"{option} '{item}': values must be numbers") from None
-    if not values or not all(math.isfinite(v) for v in values):
+    if not all(math.isfinite(v) for v in values):
         raise SweepError(f"{option} '{item}': expected finite numbers")
     return values
 
@@ -208,9 +218,8 @@ def run_one(run: Run, fmu_dir: str) -> dict:
     from puma_cosim import master
     from puma_cosim.study import metrics
 
-    row = {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()},
-           "status": "", "message": "", "steps": 0, "wall_time_s": math.nan,
-           "worker_pid": os.getpid()}
+    row = {**_first_columns(run), "status": "", "message": "", "steps": 0,
+           "wall_time_s": math.nan, "worker_pid": os.getpid()}
     started = time.perf_counter()
     try:
         system = run_system(run, fmu_dir)
@@ -252,32 +261,74 @@ class ProgressBar:
 def execute(runs: Sequence[Run], fmu_dir: Path, workers: int = 2, scheduler: str | None = None,
             progress: ProgressBar | None = None) -> list[dict]:
     """Run every run on Dask; rows in run order. ``scheduler``: address of a cluster."""
-    from dask.distributed import Client, LocalCluster, as_completed
+    with dask_client(workers, scheduler) as client:
+        rows, stopped_by = gather(client, runs, fmu_dir, progress)
+    if stopped_by:
+        raise KeyboardInterrupt(stopped_by)
+    return rows
+
+
+@contextlib.contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None):
+    """A Dask client of the cluster at ``scheduler``, or of a local cluster of ``workers``
+    processes (one thread each), closed after the block. The local workers ignore
+    SIGINT (:func:`dask_setup`): a Ctrl-C on the terminal, which reaches every process,
+    stops the sweep here (:func:`gather`), not the workers under it."""
+    from dask.distributed import Client, LocalCluster
 
     if scheduler:
         client, cluster = Client(scheduler), None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+                               dashboard_address=None, silence_logs=40, preload=[__name__])
         client = Client(cluster)
     try:
-        futures = client.map(run_one, list(runs), fmu_dir=str(fmu_dir), pure=False)
-        rows = []
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def dask_setup(worker) -> None:
+    """Dask's preload hook, run in each worker process of :func:`dask_client`'s local
+    cluster as it starts: SIGINT ignored there."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def gather(client, runs: Sequence[Run], fmu_dir: Path | None,
+           progress: ProgressBar | None = None) -> tuple[list[dict], str | None]:
+    """Run every run on ``client``: (the rows in run order, None), or after a
+    KeyboardInterrupt (Ctrl-C; ``KeyboardInterrupt("SIGTERM")`` for a SIGTERM) the rows of
+    the finished runs and the others' with status ``interrupted``, and the signal's name."""
+    from dask.distributed import as_completed
+
+    futures = client.map(run_one, list(runs), fmu_dir=str(fmu_dir), pure=False)
+    rows: list[dict] = []
+    stopped_by = None
+    try:
         for future in as_completed(futures):
             try:
                 row = future.result()
             except Exception as error:   # the worker died: record, go on
                 run = runs[futures.index(future)]
-                row = {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()},
-                       "status": "exception", "message": f"{type(error).__name__}: {error}"}
+                row = {**_first_columns(run), "status": "exception",
+                       "message": f"{type(error).__name__}: {error}"}
             rows.append(row)
             if progress is not None:
                 progress.update(row["status"] == "ok")
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return sorted(rows, key=lambda r: r["index"])
+    except KeyboardInterrupt as stop:
+        stopped_by = stop.args[0] if stop.args else "SIGINT"
+        client.cancel(futures)
+        done = {r["index"] for r in rows}
+        rows += [{**_first_columns(run), "status": "interrupted",
+                  "message": f"interrupted by {stopped_by} before it finished"}
+                 for run in runs if run.index not in done]
+    return sorted(rows, key=lambda r: r["index"]), stopped_by
+
+
+def _first_columns(run: Run) -> dict:
+    return {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()}}
 
 
 def write_csv(rows: Iterable[dict], path: Path) -> Path:
@@ -295,9 +346,10 @@ def write_csv(rows: Iterable[dict], path: Path) -> Path:
     return path
 
 
-def error_figure(rows: Sequence[dict], path: Path, metric: str = "steady_state_max_error_m"
-                 ) -> Path | None:
-    """Histogram of ``metric`` [mm] over the successful runs (None if there is none)."""
+def error_figure(rows: Sequence[dict], path: Path, name: str = "",
+                 metric: str = "steady_state_max_error_m") -> Path | None:
+    """Histogram of ``metric`` [mm] over the successful runs of the system ``name`` (None if
+    there is none), titled with the system and the varied parameters."""
     values = [r[metric] * 1e3 for r in rows
               if r.get("status") == "ok" and isinstance(r.get(metric), float)
               and math.isfinite(r[metric])]
@@ -307,16 +359,24 @@ def error_figure(rows: Sequence[dict], path: Path, metric: str = "steady_state_m
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    varied = sorted({k.removeprefix("param:") for r in rows for k in r if k.startswith("param:")})
+    others = Counter(r.get("status") for r in rows if r.get("status") != "ok")
+    fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
     ax.hist(values, bins=min(30, max(5, len(values) // 3)), color="tab:blue", alpha=0.8)
     ax.set_xlabel(f"{metric.removesuffix('_m').replace('_', ' ')} [mm]")
     ax.set_ylabel("runs")
-    failed = sum(r.get("status") != "ok" for r in rows)
-    ax.set_title(f"{len(values)} runs ok, {failed} failed")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_title(f"{name + ': ' if name else ''}{len(rows)} runs varying "
+                 f"{', '.join(varied) or 'nothing'}\n{len(values)} ok"
+                 + "".join(f", {n} {status}" for status, n in sorted(others.items())),
+                 fontsize=10)
+    try:
+        with replacing(path) as part:
+            fig.savefig(part, dpi=120, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -330,35 +390,75 @@ def plan_sweep(args, fixed: dict) -> list[Run]:
                      samples=args.monte_carlo, seed=args.seed, fixed=fixed)
 
 
-def run_sweep(args, runs: list[Run], fmu_dir: Path, fixed: dict, name: str) -> int:
-    """``puma-cosim sweep``: run ``runs`` (:func:`plan_sweep`, checked by
-    :func:`check_runs`) of the system ``name``, write the outputs."""
-    import json
+def configuration(args, name: str, fixed: dict) -> dict:
+    """What a sweep's rows depend on, as sweep.json records it (not where it ran)."""
+    return {"scenario": name, "system": args.system, "controller": args.controller,
+            "variant": args.variant or DEFAULT_VARIANT, "algorithm": args.algorithm,
+            "step_s": args.step, "stop_s": args.stop, "grid": args.grid,
+            "monte_carlo": args.monte_carlo, "uniform": args.uniform, "normal": args.normal,
+            "seed": args.seed, "set": fixed}
 
-    out = args.out or Path("results") / f"sweep-{name}"
+
+def run_sweep(args, runs: list[Run], fmu_dir: Path | None, fixed: dict, name: str,
+              out: Path) -> int:
+    """``puma-cosim sweep``: run ``runs`` (:func:`plan_sweep`, checked by
+    :func:`check_runs`) of the system ``name``, write the outputs into ``out`` (locked);
+    the exit code (130 or 143 when interrupted: the finished runs are written)."""
     out.mkdir(parents=True, exist_ok=True)
     where = args.scheduler or f"a local cluster of {args.workers} worker processes"
     print(f"{len(runs)} runs of {name} on {where}", file=sys.stderr)
     started = time.perf_counter()
-    rows = execute(runs, fmu_dir, workers=args.workers, scheduler=args.scheduler,
-                   progress=ProgressBar(len(runs)))
-    wall = time.perf_counter() - started
-    csv_path = write_csv(rows, out / "sweep.csv")
-    figure = error_figure(rows, out / "error_distribution.png")
+    with dask_client(args.workers, args.scheduler) as client:   # written before it closes
+        rows, stopped_by = gather(client, runs, fmu_dir, ProgressBar(len(runs)))
+        summary = {**configuration(args, name, fixed), **tally(rows, stopped_by),
+                   "wall_time_s": time.perf_counter() - started,
+                   "workers": None if args.scheduler else args.workers,
+                   "scheduler": args.scheduler}
+        if stopped_by:
+            below_bar = "\n" if sys.stderr.isatty() else ""
+            print(f"{below_bar}{stopped_by}: stopping the sweep after "
+                  f"{summary['runs'] - summary['interrupted']} of {summary['runs']} runs; "
+                  "writing them", file=sys.stderr, flush=True)
+        figure = write_outputs(rows, summary, out)
+    return closing_line(summary, out, figure)
+
+
+def tally(rows: Sequence[dict], stopped_by: str | None) -> dict:
+    """sweep.json's counts of ``rows`` and the spread of their steady-state errors."""
     ok = [r for r in rows if r.get("status") == "ok"]
-    errors = [r["steady_state_max_error_m"] for r in ok if "steady_state_max_error_m" in r]
-    summary = {"scenario": name, "system": args.system, "controller": args.controller,
-               "variant": args.variant or DEFAULT_VARIANT,
-               "algorithm": args.algorithm, "step_s": args.step, "stop_s": args.stop,
-               "grid": args.grid, "monte_carlo": args.monte_carlo, "uniform": args.uniform,
-               "normal": args.normal, "seed": args.seed, "set": fixed, "runs": len(rows),
-               "ok": len(ok), "failed": len(rows) - len(ok), "wall_time_s": wall,
-               "workers": None if args.scheduler else args.workers,
-               "scheduler": args.scheduler,
-               "steady_state_max_error_m": ({"min": min(errors), "max": max(errors),
-                                             "median": sorted(errors)[len(errors) // 2]}
-                                            if errors else None)}
-    (out / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"{len(ok)}/{len(rows)} runs ok in {wall:.1f} s; {csv_path}"
+    errors = [r["steady_state_max_error_m"] for r in ok
+              if isinstance(r.get("steady_state_max_error_m"), float)]
+    return {"runs": len(rows), "ok": len(ok),
+            "failed": sum(r["status"] not in ("ok", "interrupted") for r in rows),
+            "interrupted": sum(r["status"] == "interrupted" for r in rows),
+            "stopped_by": stopped_by,
+            "steady_state_max_error_m": ({"min": min(errors), "max": max(errors),
+                                          "median": statistics.median(errors)}
+                                         if errors else None)}
+
+
+def write_outputs(rows: Sequence[dict], summary: dict, out: Path) -> Path | None:
+    """sweep.csv, error_distribution.png (removed if there is nothing to draw: no earlier
+    sweep's stays) and sweep.json, each written whole; the figure's path."""
+    import json
+
+    with replacing(out / "sweep.csv") as part:
+        write_csv(rows, part)
+    figure = error_figure(rows, out / "error_distribution.png", summary["scenario"])
+    if figure is None:
+        (out / "error_distribution.png").unlink(missing_ok=True)
+    write_atomic(out / "sweep.json", json.dumps(summary, indent=2) + "\n")
+    return figure
+
+
+def closing_line(summary: dict, out: Path, figure: Path | None) -> int:
+    """Say how the sweep ended; its exit code."""
+    runs, ok, stopped_by = summary["runs"], summary["ok"], summary["stopped_by"]
+    if stopped_by:
+        print(f"interrupted by {stopped_by} after {runs - summary['interrupted']} of {runs} "
+              f"runs ({ok} ok), the other {summary['interrupted']} marked interrupted; "
+              f"results so far in {out / 'sweep.csv'}, {out / 'sweep.json'}", file=sys.stderr)
+        return 143 if stopped_by == "SIGTERM" else 130
+    print(f"{ok}/{runs} runs ok in {summary['wall_time_s']:.1f} s; {out / 'sweep.csv'}"
           + (f", {figure}" if figure else ""))
-    return 0 if len(ok) == len(rows) else 1
+    return 0 if ok == runs else 1

@@ -1,14 +1,18 @@
 """The command line end to end: build, run, validate; bad input gives one line and exit 2."""
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 import zipfile
 
 import pytest
 
 from puma_cosim import cli
 from puma_cosim.master.recorders import read_results
+from puma_cosim.study.metrics import significant
 
 FIGURES = {"path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_joint2.png",
            "scaling_joint3.png", "voltages.png"}
@@ -23,9 +27,9 @@ def built(tmp_path_factory, project_fmus):
 
 
 @pytest.fixture(autouse=True)
-def fmu_cache(tmp_path_factory, monkeypatch, project_fmus):
+def fmu_cache(scenario_cache, monkeypatch):
     """Scenario runs take their FMUs from a cache; point it at a per-session folder."""
-    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(scenario_cache))
 
 
 def test_build_writes_fmus_and_scenario_ssp_files(built):
@@ -136,7 +140,11 @@ def test_metrics_come_from_every_step_whatever_is_recorded(tmp_path, capsys):
     assert summaries[0]["steps_seen"] == 501
     assert summaries[0]["steady_state_window_s"] == [0.025, 0.05]   # a short run's half
     assert summaries[0]["metrics_from"] == "every communication step"
-    assert "voltages: " in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "voltages: " in out
+    last = summaries[-1]            # significant digits, however small (item: 0.000 mm)
+    assert (f"task-space error rms {significant(last['rms_error_m'] * 1e3)} mm, steady state "
+            f"max {significant(last['steady_state_max_error_m'] * 1e3)} mm") in out
 
 
 def test_a_chattering_set_is_labelled_where_it_is_chosen(tmp_path, capsys):
@@ -175,21 +183,127 @@ def test_what_has_no_effect_is_said(args, words, tmp_path, capsys):
     assert words in capsys.readouterr().err
 
 
-def test_default_folders_are_named_by_what_differs(tmp_path, monkeypatch, capsys):
+def test_default_folders_are_named_by_what_differs(built, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
+    ssp = str(built / "paper-a.ssp")
     runs = {(): "paper-a-t0.002",
             ("--algorithm", "gauss-seidel", "--step", "1e-3"): "paper-a-gs-h0.001-t0.002",
             ("--controller", "pd"): "paper-a-pd-t0.002",
-            ("--variant", "extended"): "paper-a-extended-t0.002"}
+            ("--variant", "extended"): "paper-a-extended-t0.002",
+            (ssp, "--algorithm", "gauss-seidel", "--step", "1e-3"):
+                "paper-a.ssp-gs-h0.001-t0.002"}       # a file is not its namesake scenario
     for args, folder in runs.items():
-        assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures", *args]) == 0
+        system = [] if args[:1] == (ssp,) else ["paper-a"]
+        assert cli.main(["run", *system, "--stop", "0.002", "--no-figures", *args]) == 0
         assert (tmp_path / "results" / folder / "summary.json").is_file(), folder
+    summary = json.loads((tmp_path / "results" / runs[(ssp, "--algorithm", "gauss-seidel",
+                                                       "--step", "1e-3")] / "summary.json"
+                          ).read_text())
+    assert summary["system"] == str((built / "paper-a.ssp").resolve())
+    ignored = (("--order", "plant,controller,trajectory"),        # ignored under Jacobi
+               ("--controller", "pd", "--variant", "extended"))   # ignored with pd
+    for args, folder in zip(ignored, ("paper-a-t0.002", "paper-a-pd-t0.002")):
+        assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures", *args]) == 0
     assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures",
                      "--set", "controller.rate=20"]) == 0
     hashed = [p.name for p in (tmp_path / "results").iterdir()
               if p.name.startswith("paper-a-t0.002-")]
     assert len(hashed) == 1 and len(hashed[0]) == len("paper-a-t0.002-") + 6
-    assert len(list((tmp_path / "results").iterdir())) == 5      # nothing shared a folder
+    assert len(list((tmp_path / "results").iterdir())) == 6      # nothing shared a folder
+
+
+def test_a_file_and_a_scenario_of_one_name_say_so_without_none(built, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["run", str(built / "paper-a.ssp"), "--stop", "0.002", "--no-figures",
+                     "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures",
+                     "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert (f"(system: '{(built / 'paper-a.ssp').resolve()}' instead of 'paper-a', "
+            "controller: none instead of 'fuzzy', variant: none instead of 'calm')") in err
+    assert "None" not in err
+
+
+def test_the_build_of_the_fmus_is_said_and_so_is_a_ctrl_c_during_it(tmp_path):
+    """A fresh cache: one line says the FMUs are being built; a Ctrl-C then says it
+    interrupted that (exit 130); nothing is left in the cache but what it was."""
+    env = {**os.environ, "PUMA_COSIM_CACHE": str(tmp_path / "cache")}
+    proc = subprocess.Popen([sys.executable, "-m", "puma_cosim.cli", "run", "paper-a",
+                             "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    first = proc.stderr.readline()
+    time.sleep(1.0)                                   # well into the build
+    proc.send_signal(signal.SIGINT)
+    _, rest = proc.communicate(timeout=60)
+    assert first.startswith(f"puma-cosim: building the FMUs into {tmp_path / 'cache'}/fmus-")
+    assert first.endswith(" (once for these sources, about 30 s)\n")
+    assert proc.returncode == 130, rest
+    assert rest == ("puma-cosim: interrupted by SIGINT while building the FMUs; nothing was "
+                    "kept, the next run builds them again\n")
+    assert not [p for p in (tmp_path / "cache").iterdir() if p.name.startswith("fmus-")]
+    assert not (tmp_path / "o").exists()
+
+
+def test_cached_fmus_are_not_announced(tmp_path, capsys):
+    assert cli.main(["run", "paper-a", "--stop", "0.002", "--no-figures",
+                     "--out", str(tmp_path / "o")]) == 0
+    assert "building the FMUs" not in capsys.readouterr().err
+
+
+def test_the_gauss_seidel_cycle_is_one_info_line(tmp_path, capsys):
+    assert cli.main(["run", "paper-a", "--algorithm", "gauss-seidel", "--stop", "0.002",
+                     "--no-figures", "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["[INFO] master: gauss-seidel: plant, controller form a feedback cycle; the "
+                   "order trajectory, plant, controller breaks it at 'plant': "
+                   "controller.v[1..3] -> plant.v[1..3] hold the source's value of t_n"]
+
+
+def test_collapse_elements_only_joins_consecutive_element_runs():
+    from puma_cosim.cli.common import collapse_elements
+
+    assert collapse_elements("x: a.v[1] -> b.u[1]; a.v[2] -> b.u[2] hold") == \
+        "x: a.v[1..2] -> b.u[1..2] hold"
+    for text in ("a.v[1] -> b.u[1]; a.v[3] -> b.u[3]", "a.v[1] -> b.u[2]; a.v[2] -> b.u[3]",
+                 "a.v[1] -> b.u[1]", "a.x -> b.y; c.x -> d.y"):
+        assert collapse_elements(text) == text
+
+
+@pytest.mark.parametrize("command", [["run", "paper-a"], ["design-pd"], ["design-fuzzy"],
+                                     ["fuzzy-figures"], ["compare", "--quick"],
+                                     ["sweep", "paper-a", "--grid", "controller.rate=1,2"]])
+def test_an_out_that_is_a_file_is_said_so(command, tmp_path, capsys):
+    blocker = tmp_path / "README.md"
+    blocker.write_text("")
+    assert cli.main([*command, "--out", str(blocker)]) == 2
+    assert capsys.readouterr().err == (f"puma-cosim: error: --out {blocker}: is a file, not a "
+                                       "folder\n")
+
+
+def test_a_single_fmu_is_pointed_to_fmpy(built, capsys):
+    assert cli.main(["run", str(built / "PumaPlant.fmu")]) == 2
+    assert capsys.readouterr().err == (
+        f"puma-cosim: error: {built / 'PumaPlant.fmu'} is a single FMU: run takes a system (a "
+        "scenario or an .ssp file); run an FMU alone in fmpy (fmpy.simulate_fmu, "
+        "docs/user-guide.md)\n")
+
+
+def test_every_out_has_help_and_compare_names_its_controllers_as_run_does():
+    from puma_cosim.study import compare, scenarios
+
+    parser = cli.make_parser()
+    commands = parser._subparsers._group_actions[0].choices
+    for name, command in commands.items():
+        out = [a for a in command._actions if "--out" in a.option_strings]
+        assert not out or out[0].help, name
+    keys = [v.key for v in compare.VARIANTS]
+    run_words = {"fuzzy", *scenarios.CONTROLLERS, *scenarios.VARIANTS}
+    assert set(keys) <= run_words
+    text = " ".join(commands["compare"].format_help().split())
+    assert f"only {', '.join(compare.QUICK_VARIANTS)}," in text
+    assert ", ".join(keys) in text
 
 
 def test_another_configurations_results_are_refused_without_force(tmp_path, capsys):
@@ -201,8 +315,10 @@ def test_another_configurations_results_are_refused_without_force(tmp_path, caps
     capsys.readouterr()
     assert cli.main(base + ["--set", "controller.rate=20"]) == 2
     err = capsys.readouterr().err
-    assert f"--out {out} holds the results of another configuration (overrides: {{}})" in err
-    assert "--force" in err and (out / "results.csv").read_bytes() == first
+    assert err.strip() == (f"puma-cosim: error: --out {out} holds the results of another "
+                           "configuration (overrides: {} instead of {'controller.rate': 20}); "
+                           "choose another --out, or --force to replace them")
+    assert (out / "results.csv").read_bytes() == first
     assert cli.main(base + ["--set", "controller.rate=20", "--force"]) == 0
     assert json.loads((out / "summary.json").read_text())["overrides"] == {
         "controller.rate": 20}
@@ -219,6 +335,7 @@ def test_fmpy_like_recording_options(tmp_path, capsys):
     assert (out / "a.units.json").is_file() and not (out / "results.csv").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["results"] == "a.csv" and summary["output_interval_s"] == 0.002
+    assert summary["output_interval_steps"] == 20 and "output_interval" not in summary
     assert not summary.get("figures")          # the recorded columns make none
     assert f"results: {out / 'a.csv'}" in capsys.readouterr().out
 

@@ -36,9 +36,9 @@ LONG = ["--step", "1e-3", "--stop", "1e5", "--output-interval", "1e-3", "--no-fi
 
 
 @pytest.fixture(autouse=True)
-def fmu_cache(tmp_path_factory, monkeypatch):
-    """Scenario runs build their FMUs once per session into this cache (as test_cli.py)."""
-    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+def fmu_cache(scenario_cache, monkeypatch):
+    """Scenario runs take their FMUs from this cache, built once per session (conftest)."""
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(scenario_cache))
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,10 @@ def test_interrupt_writes_summary_saying_where_the_run_stopped(chain_ssp, tmp_pa
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == code, stderr
     name = signal.Signals(signum).name
-    assert f"interrupted by {name} at t = " in stderr and "Traceback" not in stderr
+    stopping, closing = stderr.splitlines()      # the first at once, the second at the end
+    assert stopping == (f"{name}: stopping at the next recorded row and writing the results "
+                        "so far (again: stop at once)")
+    assert closing.startswith(f"interrupted by {name} at t = ") and "Traceback" not in stderr
     data = check_rows(out / "results.csv")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
@@ -145,7 +148,9 @@ def test_a_second_interrupt_stops_between_recorded_rows_not_inside_an_fmu(chain_
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == 130, stderr
-    [line] = stderr.splitlines()                                # no [FATAL] line, no traceback
+    first, second, line = stderr.splitlines()                   # no [FATAL] line, no traceback
+    assert first.startswith("SIGINT: stopping at the next recorded row")
+    assert second == "SIGINT again: stopping at once (a third ends the process)"
     assert line.startswith("interrupted by SIGINT at t = ") and line.endswith(
         f"; results so far in {out}"), line
     summary = json.loads((out / "summary.json").read_text())

@@ -104,9 +104,9 @@ def test_remove_stale_keeps_other_names_and_live_owners(tmp_path):
     assert sorted(tmp_path.iterdir()) == sorted(keep)
 
 
-def test_a_build_killed_in_the_cache_is_tidied_away(tmp_path):
+def test_a_build_killed_in_the_cache_is_tidied_away(scenario_cache):
     """cached_fmus on a cache with a dead build's staging folder (SIGKILL mid-build)."""
-    cache = tmp_path / "cache"
+    cache = scenario_cache
     folder = cached_fmus(cache)
     stale = cache / f"building-{DEAD_PID}-abc"
     stale.mkdir()

@@ -2,6 +2,7 @@
 
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from puma_cosim import cli
@@ -15,7 +16,7 @@ def test_compare_quick_writes_tables(tmp_path, capsys):
     data = json.loads((out / "compare.json").read_text())
     rows = {(r["scenario"], r["variant"]): r for r in data["runs"]}
     assert set(rows) == {(s, v) for s in ("paper-a", "paper-b")
-                         for v in ("fuzzy", "fuzzy-extended", "pd")}
+                         for v in ("fuzzy", "extended", "pd")}
     assert all(r["status"] == "ok" and r["rms_error_m"] > 0 for r in rows.values())
     # every row is judged by its voltages, from every step (0.05 s: 500 steps)
     assert all(r["voltage_verdict"] in ("calm", "settling", "limit cycle")
@@ -27,6 +28,9 @@ def test_compare_quick_writes_tables(tmp_path, capsys):
     assert (out / "paper-a_task_error.png").is_file()
     assert (out / "paper-a_voltages.png").is_file() and (out / "paper-b_voltages.png").is_file()
     assert (out / "paper-a-fuzzy" / "results.csv").is_file()
+    assert (out / "paper-b-extended" / "results.csv").is_file()    # named as run names it
+    for name in ("paper-a_task_error", "paper-a_path", "paper-b_scaling", "paper-b_voltages"):
+        assert plt.imread(out / f"{name}.png").shape[1] >= 840, name  # 7 in and more at 120 dpi
 
 
 def test_unknown_variant_is_a_usage_error(tmp_path, capsys):

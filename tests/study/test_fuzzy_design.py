@@ -87,6 +87,12 @@ def test_the_scenario_sets_carry_the_derived_values():
     assert derived["Ki"] == scenarios.DESIGN_KI
     assert derived["threshold"] == scenarios.DESIGN_THRESHOLD
     # every corner keeps the margins: 6 dB and 30 deg at 1 ms under Jacobi, more elsewhere
-    for row in fd.check(design):
+    rows = fd.check(design)
+    for row in rows:
         assert row["gain_margin"] >= fd.GAIN_MARGIN * (1 - 1e-3), row
         assert row["phase_margin"] >= fd.PHASE_MARGIN - 0.1, row
+    assert {r["A"] for r in rows} == {fd.A0, scenarios.DESIGN_SCALE_MAX}   # the sets' bound
+    report = fd.report(design, rows)       # the values as the sets carry them
+    assert f"| scale_max | {scenarios.DESIGN_SCALE_MAX:g} |" in report
+    assert "| Ki [V/(rad s)] (extended) | " + " | ".join(
+        f"{k:.0f}" for k in scenarios.DESIGN_KI) + " |" in report

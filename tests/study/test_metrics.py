@@ -112,3 +112,15 @@ def test_flat_spreads_joint_lists_for_a_csv_row():
                          "steady_state_window_s": [1.5, 2.0]}) == {
         "a": 1.0, "voltage_step_rms_V[1]": 1, "voltage_step_rms_V[2]": 2,
         "voltage_step_rms_V[3]": 3}
+
+
+@pytest.mark.parametrize("x, text", [(2.13456e-5, "0.0000213"), (4.6, "4.60"), (22.04, "22.0"),
+                                     (123.4, "123"), (0.0, "0"), (-0.5, "-0.500")])
+def test_numbers_are_shown_with_significant_digits(x, text):
+    assert metrics.significant(x) == text
+
+
+@pytest.mark.parametrize("x, text", [(4.5694, "4.569"), (0.084, "0.084"), (2.13e-5, "0.0000213"),
+                                     (0.0, "0.000")])
+def test_table_millimetres_keep_three_decimals_but_never_show_zero_for_a_small_error(x, text):
+    assert metrics.millimetres(x) == text

@@ -71,3 +71,13 @@ def test_pd_defaults_are_the_design(designs):
 def test_fuzzy_equivalent_gains():
     g = pd_design.fuzzy_equivalent(A=10, Ku=5, w=1)
     assert (g["Kp"], g["Kd"], g["Kp_centre_rule"], g["Kd_centre_rule"]) == (900, 200, 450, 50)
+
+
+def test_the_figures_give_each_joint_its_panel_at_both_steps(designs, tmp_path):
+    """Joints 2 and 3 are nearly alike: one column each, never drawn over one another;
+    the Bode plot and the step responses show the same sampled steps."""
+    import matplotlib.pyplot as plt
+
+    paths = pd_design.write_figures(designs, tmp_path)
+    assert [p.name for p in paths] == ["pd_bode.png", "pd_step.png", "pd_gain_limit.png"]
+    assert all(plt.imread(p).shape[1] >= 1100 for p in paths[:2])

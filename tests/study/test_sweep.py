@@ -1,5 +1,10 @@
 """Sweeps: the spec gives the right runs; a few runs on a local Dask cluster, one failing."""
 import csv
+import json
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,6 +44,10 @@ def test_bad_pairs_are_refused():
     for items in (["rate=1,2"], ["controller.rate"], ["controller.rate=a,b"]):
         with pytest.raises(sweep.SweepError):
             sweep.parse_pairs(items, "--grid")
+    for text in ("1,,2", "1,2,", ",1", ""):
+        with pytest.raises(sweep.SweepError, match=f"--grid 'controller.rate={text}': an empty "
+                           r"value \(two commas, or one at an end\)"):
+            sweep.parse_pairs([f"controller.rate={text}"], "--grid")
     with pytest.raises(sweep.SweepError, match="2 values"):
         sweep.parse_pairs(["controller.a2=1,2,3"], "--uniform", 2)
 
@@ -70,6 +79,60 @@ def test_cli_sweep_writes_csv_summary_and_figure(tmp_path, monkeypatch, capsys):
     assert code == 0
     assert (tmp_path / "sweep.csv").is_file() and (tmp_path / "sweep.json").is_file()
     assert (tmp_path / "error_distribution.png").is_file()
+    spread = json.loads((tmp_path / "sweep.json").read_text())["steady_state_max_error_m"]
+    assert spread["median"] == pytest.approx((spread["min"] + spread["max"]) / 2, rel=1e-15)
+    capsys.readouterr()
+    # another spec into the same folder: refused, nothing touched; --force replaces it
+    before = (tmp_path / "sweep.csv").read_bytes()
+    again = ["sweep", "paper-a", "--stop", "0.01", "--grid", "controller.rate=0,5,7",
+             "--workers", "1", "--out", str(tmp_path)]
+    assert cli.main(again) == cli.EXIT_USAGE
+    assert capsys.readouterr().err == (
+        f"puma-cosim: error: --out {tmp_path} holds the results of another configuration "
+        "(grid: ['controller.rate=0,5'] instead of ['controller.rate=0,5,7']); choose another "
+        "--out, or --force to replace them\n")
+    assert (tmp_path / "sweep.csv").read_bytes() == before
+    assert cli.main(again + ["--force"]) == 0
+    assert json.loads((tmp_path / "sweep.json").read_text())["runs"] == 3
     monkeypatch.chdir(tmp_path)
     assert cli.main(["sweep", "paper-a", "--monte-carlo", "2"]) == cli.EXIT_USAGE
     assert not (tmp_path / "results").exists()      # refused before anything is written
+
+
+@pytest.mark.parametrize("signum, code, group", [(signal.SIGINT, 130, True),
+                                                 (signal.SIGTERM, 143, False)])
+def test_an_interrupted_sweep_writes_the_finished_runs(tmp_path, signum, code, group):
+    """Ctrl-C on a terminal reaches the whole process group (the workers too: they ignore
+    it), a SIGTERM of a batch scheduler the sweep's process: the runs not finished are
+    recorded as interrupted, the finished ones kept, and a line says so."""
+    out = tmp_path / "s"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "puma_cosim.cli", "sweep", "paper-a", "--stop", "0.3",
+         "--grid", "controller.rate=0,1,2,3,4,5,6,7", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))   # as on a terminal
+    seen = []
+    while not seen or " 2/8 runs" not in seen[-1]:
+        seen.append(proc.stderr.readline())
+        assert seen[-1], seen
+    (os.killpg if group else os.kill)(proc.pid, signum)
+    _, rest = proc.communicate(timeout=120)
+    assert proc.returncode == code, rest
+    name = signal.Signals(signum).name
+    with open(out / "sweep.csv") as f:
+        table = list(csv.DictReader(f))
+    finished = [t for t in table if t["status"] != "interrupted"]
+    assert len(table) == 8 and 2 <= len(finished) < 8
+    assert all(t["status"] == "ok" and float(t["rms_error_m"]) > 0 for t in finished)
+    assert all(t["message"] == f"interrupted by {name} before it finished"
+               for t in table if t["status"] == "interrupted")
+    summary = json.loads((out / "sweep.json").read_text())
+    assert (summary["runs"], summary["ok"], summary["interrupted"], summary["stopped_by"]) == \
+        (8, len(finished), 8 - len(finished), name)
+    lines = rest.splitlines()
+    assert f"{name}: stopping the sweep after {len(finished)} of 8 runs; writing them" in lines
+    assert lines[-1] == (f"interrupted by {name} after {len(finished)} of 8 runs "
+                         f"({len(finished)} ok), the other {8 - len(finished)} marked "
+                         f"interrupted; results so far in {out / 'sweep.csv'}, "
+                         f"{out / 'sweep.json'}")
+    assert "Traceback" not in rest and not (out / ".lock").exists()

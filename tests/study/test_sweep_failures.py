@@ -6,6 +6,7 @@ does), so no cluster is started here; tests/study/test_sweep.py runs ``execute``
 cluster with one failing run.
 """
 import csv
+import json
 from pathlib import Path
 
 from puma_cosim.study import sweep
@@ -87,4 +88,5 @@ def test_a_sweep_of_an_ssp_file(project_fmus, tmp_path, capsys):
     with open(out / "sweep.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert json.loads((out / "sweep.json").read_text())["scenario"] == "a.ssp"
     assert cli.main(["sweep", str(ssp), "--controller", "pd"]) == 2
