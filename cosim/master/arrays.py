@@ -170,3 +170,9 @@ def canonical_connections(connections: Sequence[Connection],
     return [Connection(c.start_element, name(c.start_element, c.start_connector), c.end_element,
                        name(c.end_element, c.end_connector), c.factor, c.offset)
             for c in connections]
+
+
+def array_type(name: str, types: Mapping[str, str]) -> str | None:
+    """The type (in ``types``, by array name) of the array an element name ``a[i]``
+    belongs to; None for a scalar name."""
+    return types.get(name.split("[", 1)[0]) if "[" in name else None

@@ -172,3 +172,12 @@ def connection_problem(source: tuple[int, str], target: tuple[int, str],
 def exchangeable(version: int, var_type: str) -> bool:
     """Can variables of this type be connected (numbers, Booleans, Enumerations)?"""
     return storage(version, var_type) is not None
+
+
+def start_value(var_type: str, text: str):
+    """A start attribute's text as a Python value of the FMI type ``var_type``."""
+    if var_type in ("Real", "Float64", "Float32"):
+        return float(text)
+    if var_type == "Boolean":
+        return text in ("true", "1")
+    return int(text)

@@ -31,8 +31,8 @@ from lxml import etree
 
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.files import temporary_folder
-from puma_cosim.master.arrays import element_name
-from puma_cosim.master.kinds import INTEGER_RANGES
+from puma_cosim.master.arrays import array_type, element_name
+from puma_cosim.master.kinds import INTEGER_RANGES, start_value
 from puma_cosim.master.system import (Connection, Connector, DefaultExperiment, System,
                                       Unpacked, Value)
 
@@ -573,7 +573,7 @@ def _write_parameters(params: etree._Element, values: dict[str, Value], md, vers
         par = S(params, _SSV + "Parameter", name=var.name)
         texts = []
         for k, n in enumerate(names):
-            value = values[n] if n in values else _start_value(var.type, starts[k])
+            value = values[n] if n in values else start_value(var.type, starts[k])
             kind, text = _format(value, var.type, version)
             texts.append(text)
         if kind in ("String", "Enumeration", "Binary"):
@@ -588,19 +588,5 @@ def _write_parameters(params: etree._Element, values: dict[str, Value], md, vers
     for var_name, value in values.items():
         if var_name in written:
             continue
-        kind, text = _format(value, types.get(var_name, _element_type(var_name, types)), version)
+        kind, text = _format(value, types.get(var_name, array_type(var_name, types)), version)
         S(S(params, _SSV + "Parameter", name=var_name), _SSV + kind, value=text)
-
-
-def _start_value(var_type: str, text: str) -> Value:
-    """A start attribute's element value as a Python value of ``var_type``."""
-    if var_type in _FLOATS:
-        return float(text)
-    if var_type == "Boolean":
-        return text in ("true", "1")
-    return int(text)
-
-
-def _element_type(name: str, types: dict[str, str]) -> str | None:
-    """The type of the array an element name ``a[i]`` belongs to (None if none)."""
-    return types.get(name.split("[", 1)[0]) if "[" in name else None
