@@ -405,6 +405,11 @@ def cached_fmus_folder(cache_dir: Path | None = None, fmi_version: int = 2) -> P
     return root / f"fmus{'' if fmi_version == 2 else fmi_version}-{source_digest()}"
 
 
+def fmus_built(folder: Path) -> bool:
+    """Whether ``folder`` holds every FMU of :data:`FMUS` (a finished build)."""
+    return all((Path(folder) / f"{model}.fmu").is_file() for model in FMUS)
+
+
 def cached_fmus(cache_dir: Path | None = None, fmi_version: int = 2) -> Path:
     """The folder of FMUs built from the current sources, building them on first use.
 
@@ -415,7 +420,7 @@ def cached_fmus(cache_dir: Path | None = None, fmi_version: int = 2) -> Path:
     folder = cached_fmus_folder(cache_dir, fmi_version)
     root = folder.parent
     remove_stale(root, "building")                  # builds killed before they finished
-    if all((folder / f"{model}.fmu").is_file() for model in FMUS):
+    if fmus_built(folder):
         return folder
     try:
         root.mkdir(parents=True, exist_ok=True)

@@ -118,10 +118,10 @@ BUILD_TIME = "about 30 s"   # the four FMUs (20-38 s measured on 2 shared cores)
 def scenario_fmus():
     """The scenarios' FMUs (:func:`puma_cosim.building.builder.cached_fmus`), saying so on
     stderr first when they are to be built; a Ctrl-C while building says that too."""
-    from puma_cosim.building.builder import FMUS, cached_fmus, cached_fmus_folder
+    from puma_cosim.building.builder import cached_fmus, cached_fmus_folder, fmus_built
 
     folder = cached_fmus_folder()
-    if not all((folder / f"{model}.fmu").is_file() for model in FMUS) and writable(folder.parent):
+    if not fmus_built(folder) and writable(folder.parent):
         print(f"puma-cosim: building the FMUs into {folder} (once for these sources, "
               f"{BUILD_TIME})", file=sys.stderr, flush=True)
     try:

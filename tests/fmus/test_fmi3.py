@@ -70,8 +70,8 @@ def test_the_model_description_carries_the_fmi2_variables(project_fmus, project_
 #: model -> start values for fmpy.simulate_fmu (inputs held, parameters set)
 START = {
     "PumaPlant": {"v[1]": 2.0, "v[2]": 5.0, "tau_ext[3]": 0.3, "q_start[2]": 0.5, "substeps": 2},
-    "FuzzyController": {k: v for k, v in SETTINGS["FuzzyController"].items()},
-    "PDController": {k: v for k, v in SETTINGS["PDController"].items()},
+    "FuzzyController": SETTINGS["FuzzyController"],
+    "PDController": SETTINGS["PDController"],
     "CircleTrajectory": SETTINGS["CircleTrajectory"],
 }
 
