@@ -32,11 +32,11 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+from . import controller_kernel
 from .fuzzy import RuleBase, TSFuzzySystem, default_rules
-from .kinematics import jacobian
 from .params import DHParams, MotorParams, Vec3
-from .scaling import PAPER_THRESHOLD, ScalingParams, initial_scale, scale_next, scale_used
-from .task_space import SingularityParams, apply, inverse_map
+from .scaling import PAPER_THRESHOLD, ScalingParams, initial_scale, scale_next
+from .task_space import SingularityParams
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 INPUT_NAMES = ("pos_ref", "vel_ref", "pos", "vel", "q", "pos_dist")
@@ -79,18 +79,6 @@ def find_bad_input(pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
             if not math.isfinite(x):
                 return (f"{name}[{k + 1}]", float(x))
     return None
-
-
-def _finite(*vecs: Vec3) -> bool:
-    return all(math.isfinite(x) for v in vecs for x in v)
-
-
-def _errors(pos_ref, vel_ref, pos, vel, pos_dist) -> tuple[Vec3, Vec3]:
-    dx = (pos_ref[0] - (pos[0] + pos_dist[0]),
-          pos_ref[1] - (pos[1] + pos_dist[1]),
-          pos_ref[2] - (pos[2] + pos_dist[2]))
-    dxdot = (vel_ref[0] - vel[0], vel_ref[1] - vel[1], vel_ref[2] - vel[2])
-    return dx, dxdot
 
 
 @dataclass(frozen=True)
@@ -182,6 +170,14 @@ class PDControllerParams:
     singularity: SingularityParams = field(default_factory=SingularityParams)
 
 
+def _lengths(dh: DHParams) -> tuple[float, float, float, float]:
+    return (dh.a2, dh.a3, dh.d3, dh.d4)
+
+
+def _damping(sing: SingularityParams) -> tuple[float, float]:
+    return (sing.sigma_onset, sing.lambda_max)
+
+
 def pd_voltage(p: PDControllerParams, dq: Vec3, ddq: Vec3) -> Vec3:
     """The PD law: v_i = Kp_i dq_i + Kd_i ddq_i [V], clipped to [-v_max, v_max]."""
     kp, kd, limit = p.Kp, p.Kd, p.v_max
@@ -200,11 +196,10 @@ class _Controller:
     def _zero_output(self) -> ControllerOutput:
         raise NotImplementedError
 
-    def _compute(self, dq: Vec3, ddq: Vec3, damped: bool, m, vel_ref: Vec3
-                 ) -> ControllerOutput:
-        """Outputs from the joint errors dq [rad], ddq [rad/s]; ``m`` is the map
-        J^-1 [rad/m] they were computed with, ``vel_ref`` the reference velocity [m/s]."""
-        raise NotImplementedError
+    def _state(self) -> tuple:
+        """The state :func:`controller_kernel.output` reads: the scaling state [1/rad] and
+        the integral parts [V], 3 each."""
+        return (0.0,) * 6
 
     def _advance(self, out: ControllerOutput, h: float) -> None:
         """Advance internal state over a step of ``h`` after output ``out``."""
@@ -231,21 +226,15 @@ class _Controller:
         pos_dist : 3 floats
             Additive measurement disturbance on ``pos`` [m].
         """
-        # one sum is finite when every input is (a finite sum can overflow: then search)
-        if not math.isfinite(sum(pos_ref) + sum(vel_ref) + sum(pos) + sum(vel) + sum(q)
-                             + sum(pos_dist)):
+        r = controller_kernel.output(self.law, self._state(), pos_ref, vel_ref, pos, vel, q,
+                                     pos_dist)
+        if r is None:                   # an input, or a result, is not finite
             bad = find_bad_input(pos_ref, vel_ref, pos, vel, q, pos_dist)
             if bad is not None:
                 return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
-        dx, dxdot = _errors(pos_ref, vel_ref, pos, vel, pos_dist)
-        m, damped, _ = inverse_map(jacobian(q, self.params.dh), self.params.singularity)
-        out = self._compute(apply(m, dx), apply(m, dxdot), damped, m, vel_ref)
-        v, e = out.v, out.dq_err
-        if (not math.isfinite(v[0] + v[1] + v[2] + e[0] + e[1] + e[2])
-                and not _finite(out.v, out.dq_err)):
             return self.last_output._replace(bad_input="inputs (overflow)",
                                              bad_value=math.inf)
-        return out
+        return ControllerOutput(*r)
 
     def initialize(self, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
                    pos_dist: Vec3 = ZERO3) -> ControllerOutput:
@@ -313,18 +302,16 @@ class FuzzyController(_Controller):
         self.scale_state: Vec3 = initial_scale(self.scaling)
         self.integral_state: Vec3 = ZERO3
         self._ff_gain = standing_voltage_gain(p.motor) if p.feedforward else None
+        self.law = controller_kernel.Law(
+            _lengths(p.dh), _damping(p.singularity), self.fuzzy.surface, p.Ku, p.A2_ratio,
+            p.v_max, p.A0, tuple(p.threshold), p.adaptive, self._ff_gain, p.integral)
         super().__init__()
 
     def _zero_output(self) -> ControllerOutput:
         return ControllerOutput(ZERO3, initial_scale(self.scaling), ZERO3, False)
 
-    def _compute(self, dq, ddq, damped, m, vel_ref):
-        p = self.params
-        a = scale_used(self.scale_state, dq, self.scaling)
-        rate = apply(m, vel_ref) if self._ff_gain is not None else None
-        v = fuzzy_voltage(p, self.fuzzy.evaluate, a, dq, ddq, self._ff_gain, rate,
-                          self.integral_state if p.integral else None)
-        return ControllerOutput(v, a, dq, damped)
+    def _state(self):
+        return self.scale_state + self.integral_state
 
     def _advance(self, out, h):
         p = self.params
@@ -398,11 +385,10 @@ class PDController(_Controller):
     kind = "PDController"
 
     def __init__(self, params: PDControllerParams = None):
-        self.params = params if params is not None else PDControllerParams()
+        self.params = p = params if params is not None else PDControllerParams()
+        self.law = controller_kernel.Law(_lengths(p.dh), _damping(p.singularity),
+                                         v_max=p.v_max, kp=tuple(p.Kp), kd=tuple(p.Kd))
         super().__init__()
 
     def _zero_output(self) -> ControllerOutput:
         return ControllerOutput(ZERO3, None, ZERO3, False)
-
-    def _compute(self, dq, ddq, damped, m, vel_ref):
-        return ControllerOutput(pd_voltage(self.params, dq, ddq), None, dq, damped)

@@ -41,6 +41,7 @@ import math
 from functools import lru_cache
 from typing import NamedTuple, Sequence
 
+from . import plant_kernel
 from .params import ArmParams, Vec3
 
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -115,6 +116,7 @@ class ArmModel(NamedTuple):
     gravity: float
     d_coef: tuple[float, ...]
     v_coef: tuple[float, float, float, float, float]
+    closed_form: plant_kernel.Coefficients       # d_coef and v_coef for the inner loop
 
 
 def _composite(arm: ArmParams) -> Body:
@@ -303,7 +305,7 @@ def _identify(arm: ArmParams, bodies) -> ArmModel:
              for q2, q3 in fit]
     v_coef = tuple(_solve_normal(vrows, [_potential_direct((0.0, q2, q3), bodies, g0)
                                          for q2, q3 in fit]))
-    result = ArmModel(bodies, g0, d_coef, v_coef)
+    result = ArmModel(bodies, g0, d_coef, v_coef, plant_kernel.arm_coefficients(d_coef, v_coef))
     # Check the closed form against the primitive at poses not used in the fit.
     scale_d = max(abs(x) for s in samples for x in s) or 1.0
     scale_g = g0 * sum(b.mass for b in bodies) * (arm.dh.a2 + arm.dh.d4 + arm.dh.a3) or 1.0
@@ -407,7 +409,7 @@ def _partials(q: Sequence[float], m: ArmModel):
 
 
 def terms(q: Sequence[float], dq: Sequence[float], m: ArmModel):
-    """D(q), c = C(q, dq) dq and g(q) in one pass: the plant's inner loop.
+    """D(q), c = C(q, dq) dq and g(q) in one pass (evaluated by :mod:`components.plant_kernel`).
 
     Parameters
     ----------
@@ -426,41 +428,9 @@ def terms(q: Sequence[float], dq: Sequence[float], m: ArmModel):
     g : tuple of 3 float
         Gravity torques dV/dq [N m].
     """
-    c2, s2, c3, s3 = math.cos(q[1]), math.sin(q[1]), math.cos(q[2]), math.sin(q[2])
-    c23 = c2 * c3 - s2 * s3
-    s23 = s2 * c3 + c2 * s3
-    ca, sa = c2 * c2 - s2 * s2, 2.0 * s2 * c2
-    cb, sb = c23 * c23 - s23 * s23, 2.0 * s23 * c23
-    cc, sc = c2 * c23 - s2 * s23, s2 * c23 + c2 * s23
-    (p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14,
-     p15, p16, p17, p18, p19, p20, p21) = m.d_coef
-    d12 = p9 * c2 + p10 * s2 + p11 * c23 + p12 * s23
-    d13 = p13 * c23 + p14 * s23
-    t5, t7 = p6 * cb - p5 * sb, p8 * cc - p7 * sc
-    t12 = p12 * c23 - p11 * s23                       # d(D12)/dq3
-    t13 = p14 * c23 - p13 * s23                       # d(D13)/dq2 = d(D13)/dq3
-    a11 = 2.0 * (p4 * ca - p3 * sa + t5 + t7)         # d(D11)/dq2
-    b11 = p2 * c3 - p1 * s3 + 2.0 * t5 + t7           # d(D11)/dq3
-    a12 = p10 * c2 - p9 * s2 + t12                    # d(D12)/dq2
-    b22 = p17 * c3 - p16 * s3                         # d(D22)/dq3
-    b23 = p20 * c3 - p19 * s3                         # d(D23)/dq3
-    dq1, dq2, dq3 = dq
-    e11 = a11 * dq2 + b11 * dq3                       # entries of dD/dt
-    e12 = a12 * dq2 + t12 * dq3
-    e13 = t13 * (dq2 + dq3)
-    e22 = b22 * dq3
-    e23 = b23 * dq3
-    v0, va, vb, vc, vd = m.v_coef
-    g3 = vd * c23 - vc * s23
-    return ((p0 + p1 * c3 + p2 * s3 + p3 * ca + p4 * sa + p5 * cb + p6 * sb + p7 * cc
-             + p8 * sc, d12, d13, p15 + p16 * c3 + p17 * s3, p18 + p19 * c3 + p20 * s3, p21),
-            (e11 * dq1 + e12 * dq2 + e13 * dq3,
-             e12 * dq1 + e22 * dq2 + e23 * dq3
-             - (0.5 * a11 * dq1 + a12 * dq2 + t13 * dq3) * dq1,
-             e13 * dq1 + e23 * dq2
-             - (0.5 * b11 * dq1 * dq1 + (t12 * dq1 + b23 * dq3) * dq2
-                + t13 * dq1 * dq3 + 0.5 * b22 * dq2 * dq2)),
-            (0.0, vb * c2 - va * s2 + g3, g3))
+    d11, d12, d13, d22, d23, d33, c1, c2, c3, g2, g3 = plant_kernel.arm_terms(
+        m.closed_form, q[1], q[2], dq[0], dq[1], dq[2])
+    return (d11, d12, d13, d22, d23, d33), (c1, c2, c3), (0.0, g2, g3)
 
 
 def _full(e) -> list[list[float]]:

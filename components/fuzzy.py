@@ -36,6 +36,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import controller_kernel
+
 SETS = ("N", "Z", "P")
 """Fuzzy set names per input, in increasing order of their centres."""
 
@@ -223,7 +225,7 @@ class TSFuzzySystem:
         or one per input) [-]. Default 1.
     """
 
-    __slots__ = ("rules", "width", "_inv_w1", "_inv_w2", "_a1", "_a2", "_a0")
+    __slots__ = ("rules", "width", "_inv_w1", "_inv_w2", "_a1", "_a2", "_a0", "surface")
 
     def __init__(self, rules: RuleBase, width: float | tuple[float, float] = 1.0):
         w1, w2 = (width, width) if isinstance(width, (int, float)) else width
@@ -242,40 +244,18 @@ class TSFuzzySystem:
             k = 3 * _SET_INDEX[r.z1_set] + _SET_INDEX[r.z2_set]
             a1[k], a2[k], a0[k] = r.a1, r.a2, r.a0
         self._a1, self._a2, self._a0 = tuple(a1), tuple(a2), tuple(a0)
+        self.surface = controller_kernel.Surface(self._inv_w1, self._inv_w2,
+                                                 self._a1, self._a2, self._a0)
 
     def evaluate(self, z1: float, z2: float) -> float:
         """f(z1, z2), equation 9 [-].
 
         Only the (at most) four rules with non-zero weight are visited: the
         lower set index i of z1 (0: between N and Z, 1: between Z and P) with
-        t1 = membership of set i+1, and likewise j, t2 for z2.
+        t1 = membership of set i+1, and likewise j, t2 for z2
+        (:func:`components.controller_kernel.evaluate`).
         """
-        u = z1 * self._inv_w1
-        if u >= 0.0:
-            i = 1
-            t1 = u if u < 1.0 else 1.0
-        else:
-            i = 0
-            t1 = 1.0 + u if u > -1.0 else 0.0
-        u = z2 * self._inv_w2
-        if u >= 0.0:
-            j = 1
-            t2 = u if u < 1.0 else 1.0
-        else:
-            j = 0
-            t2 = 1.0 + u if u > -1.0 else 0.0
-        s1 = 1.0 - t1
-        s2 = 1.0 - t2
-        w00 = s1 * s2
-        w01 = s1 * t2
-        w10 = t1 * s2
-        w11 = t1 * t2
-        k = 3 * i + j                     # rule (i, j); (i, j+1) = k+1; (i+1, j) = k+3
-        a1, a2, a0 = self._a1, self._a2, self._a0
-        c1 = w00 * a1[k] + w01 * a1[k + 1] + w10 * a1[k + 3] + w11 * a1[k + 4]
-        c2 = w00 * a2[k] + w01 * a2[k + 1] + w10 * a2[k + 3] + w11 * a2[k + 4]
-        c0 = w00 * a0[k] + w01 * a0[k + 1] + w10 * a0[k + 3] + w11 * a0[k + 4]
-        return (c1 * z1 + c2 * z2 + c0) / (w00 + w01 + w10 + w11)
+        return controller_kernel.evaluate(self.surface, z1, z2)
 
     __call__ = evaluate
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+from . import controller_kernel
 from .errors import ModelError
 from .params import DHParams, Vec3
 
@@ -42,19 +43,14 @@ def wrist_position(q: Vec3, dh: DHParams) -> Vec3:
 
 
 def jacobian(q: Vec3, dh: DHParams) -> Mat3:
-    """Analytic Jacobian d(wrist position)/dq [m/rad], rows x, y, z."""
-    c1, s1 = math.cos(q[0]), math.sin(q[0])
-    c2, s2 = math.cos(q[1]), math.sin(q[1])
-    c23, s23 = math.cos(q[1] + q[2]), math.sin(q[1] + q[2])
-    r = dh.a2 * c2 + dh.a3 * c23 - dh.d4 * s23
-    z = dh.a2 * s2 + dh.a3 * s23 + dh.d4 * c23
-    dr3 = -dh.a3 * s23 - dh.d4 * c23          # dr/dq3
-    dz3 = dh.a3 * c23 - dh.d4 * s23           # dz/dq3
-    x = c1 * r + s1 * dh.d3
-    y = s1 * r - c1 * dh.d3
-    return ((-y, -c1 * z, c1 * dr3),
-            (x, -s1 * z, s1 * dr3),
-            (0.0, r, dz3))
+    """Analytic Jacobian d(wrist position)/dq [m/rad], rows x, y, z: with
+    x, y, z and r as above, dr/dq3 = -a3 s23 - d4 c23 and dz/dq3 = a3 c23 - d4 s23,
+
+        J = ((-y, -c1 z, c1 dr/dq3), (x, -s1 z, s1 dr/dq3), (0, r, dz/dq3))
+
+    (evaluated by :mod:`components.controller_kernel`)."""
+    j = controller_kernel.jacobian(dh.a2, dh.a3, dh.d3, dh.d4, q[0], q[1], q[2])
+    return ((j[0], j[1], j[2]), (j[3], j[4], j[5]), (j[6], j[7], j[8]))
 
 
 def wrist_velocity(q: Vec3, dq: Vec3, dh: DHParams) -> Vec3:

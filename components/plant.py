@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
-from . import dynamics, kinematics
+from . import controller_kernel, dynamics, integrators, plant_kernel
 from .errors import ModelError
 from .params import PlantParams
 
@@ -70,6 +70,7 @@ class _Constants(NamedTuple):
     rtc: tuple[float, float, float]      # r Tc [N m]
     inv_width: float                     # 1/Tc_width [s/rad]
     coulomb: bool
+    kernel: plant_kernel.Coefficients    # all of the above for the inner loop
 
 
 _BY_ID: dict[int, tuple[PlantParams, _Constants]] = {}
@@ -83,17 +84,17 @@ def constants(p: PlantParams) -> _Constants:
     mo = p.motors
     r = mo.gear
     rtc = tuple(ri * tc for ri, tc in zip(r, mo.Tc))
-    consts = _Constants(
-        dynamics.model(p.arm),
-        tuple(j * ri * ri for j, ri in zip(mo.Jm, r)),
-        tuple(b * ri * ri for b, ri in zip(mo.Bm, r)),
-        tuple(ri * k for ri, k in zip(r, mo.Km)),
-        tuple(k * ri for k, ri in zip(mo.Kb, r)),
-        tuple(mo.Ra),
-        tuple(1.0 / la for la in mo.La),
-        rtc,
-        1.0 / mo.Tc_width if any(rtc) else 0.0,
-        any(rtc))
+    arm = dynamics.model(p.arm)
+    motors = (tuple(j * ri * ri for j, ri in zip(mo.Jm, r)),
+              tuple(b * ri * ri for b, ri in zip(mo.Bm, r)),
+              tuple(ri * k for ri, k in zip(r, mo.Km)),
+              tuple(k * ri for k, ri in zip(mo.Kb, r)),
+              tuple(mo.Ra),
+              tuple(1.0 / la for la in mo.La),
+              rtc,
+              1.0 / mo.Tc_width if any(rtc) else 0.0,
+              any(rtc))
+    consts = _Constants(arm, *motors, plant_kernel.Coefficients(arm.d_coef, arm.v_coef, *motors))
     if len(_BY_ID) >= 256:
         _BY_ID.clear()
     _BY_ID[id(p)] = (p, consts)          # holds p, so its id stays unique
@@ -137,50 +138,37 @@ def derivatives(t: float, x: Sequence[float], u: Sequence[float],
         If a state, input or the result is NaN or infinite; names the first
         offending variable (``"v[2]"``, ``"q[1]"``, ...) and ``t``.
     """
-    k = constants(p)
-    q1, q2, q3, w1, w2, w3, i1, i2, i3 = x
-    v1, v2, v3, e1, e2, e3 = u
-    if not math.isfinite(q1 + q2 + q3):       # math.cos(inf) would raise ValueError
-        _diagnose(t, x, u, [0.0] * 9)
-    d, c, g = dynamics.terms((q1, q2, q3), (w1, w2, w3), k.model)
-    jr2, br2, rkm = k.jr2, k.br2, k.rkm
-    b1 = rkm[0] * i1 + e1 - c[0] - g[0] - br2[0] * w1
-    b2 = rkm[1] * i2 + e2 - c[1] - g[1] - br2[1] * w2
-    b3 = rkm[2] * i3 + e3 - c[2] - g[2] - br2[2] * w3
-    if k.coulomb:
-        rtc, s = k.rtc, k.inv_width
-        b1 -= rtc[0] * math.tanh(w1 * s)
-        b2 -= rtc[1] * math.tanh(w2 * s)
-        b3 -= rtc[2] * math.tanh(w3 * s)
-    # Symmetric 3x3 solve by the adjugate (M is positive definite).
-    m11, m12, m13 = d[0] + jr2[0], d[1], d[2]
-    m22, m23, m33 = d[3] + jr2[1], d[4], d[5] + jr2[2]
-    a11 = m22 * m33 - m23 * m23
-    a12 = m13 * m23 - m12 * m33
-    a13 = m12 * m23 - m13 * m22
-    a22 = m11 * m33 - m13 * m13
-    a23 = m12 * m13 - m11 * m23
-    a33 = m11 * m22 - m12 * m12
-    inv = 1.0 / (m11 * a11 + m12 * a12 + m13 * a13)
-    ra, il, kbr = k.ra, k.inv_la, k.kbr
-    out = [w1, w2, w3,
-           (a11 * b1 + a12 * b2 + a13 * b3) * inv,
-           (a12 * b1 + a22 * b2 + a23 * b3) * inv,
-           (a13 * b1 + a23 * b2 + a33 * b3) * inv,
-           (v1 - ra[0] * i1 - kbr[0] * w1) * il[0],
-           (v2 - ra[1] * i2 - kbr[1] * w2) * il[1],
-           (v3 - ra[2] * i3 - kbr[2] * w3) * il[2]]
-    total = out[3] + out[4] + out[5] + out[6] + out[7] + out[8] + w1 + w2 + w3
-    if not math.isfinite(total):
+    out = plant_kernel.rhs(constants(p).kernel, x, u)
+    if not math.isfinite(out[3] + out[4] + out[5] + out[6] + out[7] + out[8]
+                         + out[0] + out[1] + out[2]):
         _diagnose(t, x, u, out)
     return out
 
 
+def step(t: float, x: Sequence[float], h: float, u: Sequence[float], p: PlantParams,
+         substeps: int = 1) -> list[float]:
+    """The state at t + h [s] from ``x`` at ``t``, ``u`` held: RK4 in ``substeps`` equal
+    substeps, :func:`components.integrators.integrate` of :func:`derivatives` to the bit.
+
+    Raises
+    ------
+    NonFiniteError
+        If the state turns NaN or infinite in the step (found by stepping again with
+        :func:`derivatives`, which names the variable and the time).
+    """
+    if not (h > 0.0 and isinstance(substeps, int) and substeps >= 1):
+        return integrators.integrate(derivatives, t, x, h, u, p, substeps)
+    y = plant_kernel.rk4(constants(p).kernel, list(x), list(u), h, substeps)
+    if not math.isfinite(y[0] + y[1] + y[2] + y[3] + y[4] + y[5] + y[6] + y[7] + y[8]):
+        return integrators.integrate(derivatives, t, x, h, u, p, substeps)
+    return y
+
+
 def outputs(x: Sequence[float], p: PlantParams) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Wrist centre position [m] and velocity [m/s] in the base frame."""
-    q, dq = x[0:3], x[3:6]
-    return (kinematics.wrist_position(q, p.arm.dh),
-            kinematics.wrist_velocity(q, dq, p.arm.dh))
+    dh = p.arm.dh
+    return controller_kernel.wrist(dh.a2, dh.a3, dh.d3, dh.d4, x[0], x[1], x[2],
+                                   x[3], x[4], x[5])
 
 
 class Energy(NamedTuple):

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import controller_kernel
 from .params import Vec3
 
 PAPER_THRESHOLD: Vec3 = (7.9858e-4, 3.7101e-4, 9.3099e-4)
@@ -123,9 +124,6 @@ def scale_next(state: Vec3, dq_err: Vec3, h: float, p: ScalingParams) -> Vec3:
     """
     if not p.adaptive:
         return (p.A0, p.A0, p.A0)
-    inc, top, a0 = p.rate * p.A0 * h, p.scale_max, p.A0
-    # per joint: grown by inc up to top while |e| < threshold, else A0 (written out)
-    (s1, s2, s3), (e1, e2, e3), (t1, t2, t3) = state, dq_err, p.threshold
-    return ((s1 + inc if s1 + inc < top else top) if abs(e1) < t1 else a0,
-            (s2 + inc if s2 + inc < top else top) if abs(e2) < t2 else a0,
-            (s3 + inc if s3 + inc < top else top) if abs(e3) < t3 else a0)
+    top, (s1, s2, s3), (e1, e2, e3), (t1, t2, t3) = p.scale_max, state, dq_err, p.threshold
+    return controller_kernel.scale_next(s1, s2, s3, e1, e2, e3, t1, t2, t3,
+                                        p.rate * p.A0 * h, top, top, top, p.A0)

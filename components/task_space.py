@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import controller_kernel
 from .kinematics import Mat3, jacobian
 from .params import DHParams, Vec3
 
@@ -86,7 +87,8 @@ def sigma_min_estimate(j: Mat3) -> float:
 
 def inverse_map(j: Mat3, sing: SingularityParams = SingularityParams()
                 ) -> tuple[Mat3, bool, float]:
-    """The matrix M with dq = M dX: J^-1, or the damped pseudo-inverse near a singularity.
+    """The matrix M with dq = M dX: J^-1, or the damped pseudo-inverse near a singularity
+    (evaluated by :mod:`components.controller_kernel`).
 
     Parameters
     ----------
@@ -103,32 +105,10 @@ def inverse_map(j: Mat3, sing: SingularityParams = SingularityParams()
     lam : float
         The damping lambda used [m/rad] (0 when not damped).
     """
-    adj = _adjugate(j)
-    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = adj
-    det = j[0][0] * a0 + j[0][1] * a3 + j[0][2] * a6
-    # the same sum, in the same order, as sum(x * x for x in adj), written out (hot path)
-    norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3 + a4 * a4 + a5 * a5
-                     + a6 * a6 + a7 * a7 + a8 * a8)
-    sigma = abs(det) / norm if norm > 0.0 else 0.0
-    if sigma >= sing.sigma_onset:
-        inv = 1.0 / det
-        return (((a0 * inv, a1 * inv, a2 * inv), (a3 * inv, a4 * inv, a5 * inv),
-                 (a6 * inv, a7 * inv, a8 * inv)), False, 0.0)
-    ratio = sigma / sing.sigma_onset
-    lam2 = sing.lambda_max ** 2 * (1.0 - ratio * ratio)
-    # A = J J^T + lam2 I (symmetric positive definite), M = J^T A^-1.
-    r0, r1, r2 = j
-    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
-    a = ((dot(r0, r0) + lam2, dot(r0, r1), dot(r0, r2)),
-         (dot(r1, r0), dot(r1, r1) + lam2, dot(r1, r2)),
-         (dot(r2, r0), dot(r2, r1), dot(r2, r2) + lam2))
-    adj_a = _adjugate(a)
-    det_a = a[0][0] * adj_a[0][0] + a[0][1] * adj_a[1][0] + a[0][2] * adj_a[2][0]
-    inv = 1.0 / det_a
-    a_inv = tuple(tuple(x * inv for x in row) for row in adj_a)
-    m = tuple(tuple(j[0][r] * a_inv[0][c] + j[1][r] * a_inv[1][c] + j[2][r] * a_inv[2][c]
-                    for c in range(3)) for r in range(3))
-    return (m, True, math.sqrt(lam2))
+    (j0, j1, j2), (j3, j4, j5), (j6, j7, j8) = j
+    m0, m1, m2, m3, m4, m5, m6, m7, m8, damped, lam = controller_kernel.inverse_map(
+        (j0, j1, j2, j3, j4, j5, j6, j7, j8), sing.sigma_onset, sing.lambda_max)
+    return ((m0, m1, m2), (m3, m4, m5), (m6, m7, m8)), damped, lam
 
 
 def joint_errors(q: Vec3, dx: Vec3, dxdot: Vec3, dh: DHParams,

@@ -11,7 +11,7 @@ from dataclasses import replace
 
 from pythonfmu import Fmi2Slave
 
-from components import integrators, plant
+from components import plant
 from components.params import DHParams, MotorParams, PlantParams
 from slave_support import StepDiscipline, declare, declare_integer, load_lists, save_lists
 
@@ -131,8 +131,8 @@ class PumaPlant(Fmi2Slave):
             self.clock.log_error(reason)
             return False
         try:
-            x_new = integrators.integrate(plant.derivatives, current_time, self.x,
-                                          step_size, u, self.params, self.substeps[0])
+            x_new = plant.step(current_time, self.x, step_size, u, self.params,
+                               self.substeps[0])
             bad = None if math.isfinite(sum(x_new)) else plant.check_finite(STATE_NAMES, x_new)
         except plant.NonFiniteError as error:
             bad = str(error)

@@ -217,7 +217,6 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     ctrl = lp.make_controller()
     with_scale = isinstance(lp.controller, controllers.FuzzyControllerParams)
     x = list(lp.q_start) + [0.0] * 6
-    f = plant.derivatives
 
     def traj_out(t):
         pos_ref, vel_ref = trajectory.reference(t, tp)
@@ -247,11 +246,11 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
         t = t if accumulate else n * h
         if algorithm == "jacobi":
             new_out = ctrl.step(h, *inputs(tr, po))
-            x = integrators.integrate(f, t, x, h, (*v_held, 0.0, 0.0, 0.0), pp)
+            x = plant.step(t, x, h, [*v_held, 0.0, 0.0, 0.0], pp)
             tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
         else:
             tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
-            x = integrators.integrate(f, t, x, h, (*v_held, 0.0, 0.0, 0.0), pp)
+            x = plant.step(t, x, h, [*v_held, 0.0, 0.0, 0.0], pp)
         if not math.isfinite(sum(x)) and not all(math.isfinite(v) for v in x):
             break                     # (the sum first: the plant FMU's cheap test)
         po = plant_out(x)

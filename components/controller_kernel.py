@@ -1,0 +1,424 @@
+"""The controllers' inner loop in typed locals: Jacobian, inverse map, TS inference, scaling.
+
+The equations are those of :mod:`components.kinematics` (the Jacobian),
+:mod:`components.task_space` (the inverse-Jacobian map and its damping),
+:mod:`components.fuzzy` (equation 9 over the at most four active rules),
+:mod:`components.scaling` (the scaling-factor mechanism) and
+:mod:`components.controllers` (the laws); those modules call these functions, so each
+formula is written once, here, with one float per local variable and no tuple or list
+between the pieces, so that Cython compiles it to plain C arithmetic (docs/performance.md).
+The same source is the pure-Python path, and every expression keeps its order of
+operations, so both give the same bits. Lengths [m], angles [rad], voltages [V].
+"""
+
+from __future__ import annotations
+
+try:
+    import cython
+except ImportError:                      # plain Python without Cython
+    from . import cython_shim as cython
+
+if cython.compiled:
+    from cython.cimports.libc.math import cos, fabs, isfinite, sin, sqrt
+else:
+    from math import cos, fabs, isfinite, sin, sqrt
+
+Mat9 = tuple   # (m11, m12, m13, m21, ..., m33), row-major
+
+
+# ----------------------------------------------------------------------- kinematics
+@cython.cfunc
+@cython.inline
+def _jacobian(a2: cython.double, a3: cython.double, d3: cython.double, d4: cython.double,
+              q1: cython.double, q2: cython.double, q3: cython.double
+              ) -> tuple[cython.double, cython.double, cython.double, cython.double,
+                         cython.double, cython.double, cython.double, cython.double,
+                         cython.double]:
+    c1: cython.double = cos(q1)
+    s1: cython.double = sin(q1)
+    c2: cython.double = cos(q2)
+    s2: cython.double = sin(q2)
+    c23: cython.double = cos(q2 + q3)
+    s23: cython.double = sin(q2 + q3)
+    r: cython.double = a2 * c2 + a3 * c23 - d4 * s23
+    z: cython.double = a2 * s2 + a3 * s23 + d4 * c23
+    dr3: cython.double = -a3 * s23 - d4 * c23          # dr/dq3
+    dz3: cython.double = a3 * c23 - d4 * s23           # dz/dq3
+    x: cython.double = c1 * r + s1 * d3
+    y: cython.double = s1 * r - c1 * d3
+    return (-y, -c1 * z, c1 * dr3, x, -s1 * z, s1 * dr3, 0.0, r, dz3)
+
+
+def jacobian(a2: float, a3: float, d3: float, d4: float, q1: float, q2: float, q3: float
+             ) -> Mat9:
+    """d(wrist position)/dq [m/rad] (components.kinematics), row-major."""
+    return _jacobian(a2, a3, d3, d4, q1, q2, q3)
+
+
+def wrist(a2: float, a3: float, d3: float, d4: float, q1: float, q2: float, q3: float,
+          w1: float, w2: float, w3: float) -> tuple:
+    """The wrist centre [m] and its velocity J(q) dq [m/s] (components.kinematics) at
+    joint angles ``q`` [rad] and rates ``w`` [rad/s]: ((x, y, z), (vx, vy, vz))."""
+    c1: cython.double = cos(q1)
+    s1: cython.double = sin(q1)
+    c2: cython.double = cos(q2)
+    s2: cython.double = sin(q2)
+    c23: cython.double = cos(q2 + q3)
+    s23: cython.double = sin(q2 + q3)
+    r: cython.double = a2 * c2 + a3 * c23 - d4 * s23
+    x: cython.double = c1 * r + s1 * d3
+    y: cython.double = s1 * r - c1 * d3
+    z: cython.double = a2 * s2 + a3 * s23 + d4 * c23
+    j0: cython.double
+    j1: cython.double
+    j2: cython.double
+    j3: cython.double
+    j4: cython.double
+    j5: cython.double
+    j6: cython.double
+    j7: cython.double
+    j8: cython.double
+    j0, j1, j2, j3, j4, j5, j6, j7, j8 = _jacobian(a2, a3, d3, d4, q1, q2, q3)
+    return ((x, y, z),
+            (j0 * w1 + j1 * w2 + j2 * w3, j3 * w1 + j4 * w2 + j5 * w3,
+             j6 * w1 + j7 * w2 + j8 * w3))
+
+
+# ----------------------------------------------------------------------- inverse map
+@cython.cfunc
+def _inverse(j0: cython.double, j1: cython.double, j2: cython.double, j3: cython.double,
+             j4: cython.double, j5: cython.double, j6: cython.double, j7: cython.double,
+             j8: cython.double, onset: cython.double, lambda_max: cython.double
+             ) -> tuple[cython.double, cython.double, cython.double, cython.double,
+                        cython.double, cython.double, cython.double, cython.double,
+                        cython.double, cython.bint, cython.double]:
+    """M with dq = M dX (components.task_space.inverse_map), row-major, then whether
+    damped least squares was used and its lambda [m/rad] (0 for the exact inverse)."""
+    a0: cython.double = j4 * j8 - j5 * j7            # the adjugate of J
+    a1: cython.double = j2 * j7 - j1 * j8
+    a2: cython.double = j1 * j5 - j2 * j4
+    a3: cython.double = j5 * j6 - j3 * j8
+    a4: cython.double = j0 * j8 - j2 * j6
+    a5: cython.double = j2 * j3 - j0 * j5
+    a6: cython.double = j3 * j7 - j4 * j6
+    a7: cython.double = j1 * j6 - j0 * j7
+    a8: cython.double = j0 * j4 - j1 * j3
+    det: cython.double = j0 * a0 + j1 * a3 + j2 * a6
+    norm: cython.double = sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3 + a4 * a4 + a5 * a5
+                               + a6 * a6 + a7 * a7 + a8 * a8)
+    sigma: cython.double = fabs(det) / norm if norm > 0.0 else 0.0
+    inv: cython.double
+    if sigma >= onset:
+        inv = 1.0 / det
+        return (a0 * inv, a1 * inv, a2 * inv, a3 * inv, a4 * inv, a5 * inv,
+                a6 * inv, a7 * inv, a8 * inv, False, 0.0)
+    ratio: cython.double = sigma / onset
+    lam2: cython.double = lambda_max ** 2 * (1.0 - ratio * ratio)
+    # A = J J^T + lam2 I (symmetric positive definite), M = J^T A^-1.
+    b0: cython.double = j0 * j0 + j1 * j1 + j2 * j2 + lam2
+    b1: cython.double = j0 * j3 + j1 * j4 + j2 * j5
+    b2: cython.double = j0 * j6 + j1 * j7 + j2 * j8
+    b3: cython.double = j3 * j0 + j4 * j1 + j5 * j2
+    b4: cython.double = j3 * j3 + j4 * j4 + j5 * j5 + lam2
+    b5: cython.double = j3 * j6 + j4 * j7 + j5 * j8
+    b6: cython.double = j6 * j0 + j7 * j1 + j8 * j2
+    b7: cython.double = j6 * j3 + j7 * j4 + j8 * j5
+    b8: cython.double = j6 * j6 + j7 * j7 + j8 * j8 + lam2
+    c0: cython.double = b4 * b8 - b5 * b7            # the adjugate of A
+    c1: cython.double = b2 * b7 - b1 * b8
+    c2: cython.double = b1 * b5 - b2 * b4
+    c3: cython.double = b5 * b6 - b3 * b8
+    c4: cython.double = b0 * b8 - b2 * b6
+    c5: cython.double = b2 * b3 - b0 * b5
+    c6: cython.double = b3 * b7 - b4 * b6
+    c7: cython.double = b1 * b6 - b0 * b7
+    c8: cython.double = b0 * b4 - b1 * b3
+    inv = 1.0 / (b0 * c0 + b1 * c3 + b2 * c6)
+    c0 = c0 * inv
+    c1 = c1 * inv
+    c2 = c2 * inv
+    c3 = c3 * inv
+    c4 = c4 * inv
+    c5 = c5 * inv
+    c6 = c6 * inv
+    c7 = c7 * inv
+    c8 = c8 * inv
+    return (j0 * c0 + j3 * c3 + j6 * c6, j0 * c1 + j3 * c4 + j6 * c7, j0 * c2 + j3 * c5 + j6 * c8,
+            j1 * c0 + j4 * c3 + j7 * c6, j1 * c1 + j4 * c4 + j7 * c7, j1 * c2 + j4 * c5 + j7 * c8,
+            j2 * c0 + j5 * c3 + j8 * c6, j2 * c1 + j5 * c4 + j8 * c7, j2 * c2 + j5 * c5 + j8 * c8,
+            True, sqrt(lam2))
+
+
+def inverse_map(j: Mat9, onset: float, lambda_max: float) -> tuple:
+    """:func:`_inverse` of a row-major J: (m11, ..., m33, damped, lambda)."""
+    return _inverse(j[0], j[1], j[2], j[3], j[4], j[5], j[6], j[7], j[8], onset, lambda_max)
+
+
+# ----------------------------------------------------------------------- TS inference
+@cython.cclass
+class Surface:
+    """A rule base ready for :func:`evaluate`: the universes' inverse half-widths [-]
+    and the consequents a1, a2, a0 of rule (i, j) at 3 i + j (sets N, Z, P)."""
+
+    inv_w1: cython.double
+    inv_w2: cython.double
+    a1: tuple
+    a2: tuple
+    a0: tuple
+
+    def __init__(self, inv_w1: float, inv_w2: float, a1: tuple, a2: tuple, a0: tuple):
+        self.inv_w1, self.inv_w2 = inv_w1, inv_w2
+        self.a1, self.a2, self.a0 = a1, a2, a0
+
+
+@cython.cfunc
+@cython.inline
+def _weighted(a: tuple, k: cython.Py_ssize_t, w00: cython.double, w01: cython.double,
+              w10: cython.double, w11: cython.double) -> cython.double:
+    """The weighted consequent coefficient of the four rules from rule k."""
+    r00: cython.double = a[k]
+    r01: cython.double = a[k + 1]
+    r10: cython.double = a[k + 3]
+    r11: cython.double = a[k + 4]
+    return w00 * r00 + w01 * r01 + w10 * r10 + w11 * r11
+
+
+@cython.cfunc
+def _evaluate(s: Surface, z1: cython.double, z2: cython.double) -> cython.double:
+    """Equation 9 over the at most four rules with non-zero weight
+    (components.fuzzy.TSFuzzySystem.evaluate)."""
+    i: cython.Py_ssize_t
+    j: cython.Py_ssize_t
+    t1: cython.double
+    t2: cython.double
+    u: cython.double = z1 * s.inv_w1
+    if u >= 0.0:
+        i = 1
+        t1 = u if u < 1.0 else 1.0
+    else:
+        i = 0
+        t1 = 1.0 + u if u > -1.0 else 0.0
+    u = z2 * s.inv_w2
+    if u >= 0.0:
+        j = 1
+        t2 = u if u < 1.0 else 1.0
+    else:
+        j = 0
+        t2 = 1.0 + u if u > -1.0 else 0.0
+    s1: cython.double = 1.0 - t1
+    s2: cython.double = 1.0 - t2
+    w00: cython.double = s1 * s2
+    w01: cython.double = s1 * t2
+    w10: cython.double = t1 * s2
+    w11: cython.double = t1 * t2
+    k: cython.Py_ssize_t = 3 * i + j        # rule (i, j); (i, j+1) = k+1; (i+1, j) = k+3
+    c1: cython.double = _weighted(s.a1, k, w00, w01, w10, w11)
+    c2: cython.double = _weighted(s.a2, k, w00, w01, w10, w11)
+    c0: cython.double = _weighted(s.a0, k, w00, w01, w10, w11)
+    return (c1 * z1 + c2 * z2 + c0) / (w00 + w01 + w10 + w11)
+
+
+def evaluate(s: Surface, z1: float, z2: float) -> float:
+    """f(z1, z2), equation 9 [-]."""
+    return _evaluate(s, z1, z2)
+
+
+# ----------------------------------------------------------------------- the laws
+@cython.cclass
+class Law:
+    """Everything a controller's output reads besides its inputs and state.
+
+    The controller's DH lengths ``a2 a3 d3 d4`` [m]; the inverse map's ``onset`` and
+    ``lambda_max`` [m/rad]; the fuzzy law's ``surface``, ``Ku`` [V], ``ratio`` A2/A1 [s],
+    ``v_max`` [V], the scaling mechanism's ``A0`` [1/rad] and per joint ``thr`` [rad],
+    ``adaptive``; the feed-forward gains ``ff`` [V s/rad] (``feedforward`` on) and the
+    ``integral`` switch; the PD gains ``kp`` [V/rad], ``kd`` [V s/rad] (``pd`` on).
+    """
+
+    a2: cython.double
+    a3: cython.double
+    d3: cython.double
+    d4: cython.double
+    onset: cython.double
+    lambda_max: cython.double
+    surface: Surface
+    Ku: cython.double
+    ratio: cython.double
+    v_max: cython.double
+    A0: cython.double
+    thr1: cython.double
+    thr2: cython.double
+    thr3: cython.double
+    adaptive: cython.bint
+    feedforward: cython.bint
+    ff1: cython.double
+    ff2: cython.double
+    ff3: cython.double
+    integral: cython.bint
+    pd: cython.bint
+    kp1: cython.double
+    kp2: cython.double
+    kp3: cython.double
+    kd1: cython.double
+    kd2: cython.double
+    kd3: cython.double
+
+    def __init__(self, dh: tuple, singularity: tuple, surface: Surface | None = None,
+                 Ku: float = 0.0, ratio: float = 0.0, v_max: float = 0.0, A0: float = 0.0,
+                 threshold: tuple = (0.0, 0.0, 0.0), adaptive: bool = False,
+                 ff: tuple | None = None, integral: bool = False,
+                 kp: tuple | None = None, kd: tuple = (0.0, 0.0, 0.0)):
+        self.a2, self.a3, self.d3, self.d4 = dh
+        self.onset, self.lambda_max = singularity
+        self.surface = surface
+        self.Ku, self.ratio, self.v_max, self.A0 = Ku, ratio, v_max, A0
+        self.thr1, self.thr2, self.thr3 = threshold
+        self.adaptive = adaptive
+        self.feedforward = ff is not None
+        self.ff1, self.ff2, self.ff3 = ff if ff is not None else (0.0, 0.0, 0.0)
+        self.integral = integral
+        self.pd = kp is not None
+        self.kp1, self.kp2, self.kp3 = kp if kp is not None else (0.0, 0.0, 0.0)
+        self.kd1, self.kd2, self.kd3 = kd
+
+
+@cython.cfunc
+@cython.inline
+def _clip(v: cython.double, top: cython.double) -> cython.double:
+    return min(top, max(-top, v))
+
+
+def output(law: Law, state: tuple, pos_ref, vel_ref, pos, vel, q, pos_dist):
+    """The outputs for the inputs held now (docs/controller.md): the voltages v [V], the
+    scaling factors used A [1/rad] (None for the PD law), the joint errors dq [rad], 3
+    each, and whether the inverse map was damped; or None if an input or a result is
+    not finite.
+
+    ``state``: the scaling state [1/rad] and the integral parts [V] of the fuzzy law;
+    then the reference ``pos_ref`` [m] and ``vel_ref`` [m/s], the measured position
+    ``pos`` [m] and velocity ``vel`` [m/s], the joint angles ``q`` [rad] and the
+    position disturbance ``pos_dist`` [m], 3 each.
+    """
+    s1: cython.double
+    s2: cython.double
+    s3: cython.double
+    n1: cython.double
+    n2: cython.double
+    n3: cython.double
+    pr1: cython.double
+    pr2: cython.double
+    pr3: cython.double
+    vr1: cython.double
+    vr2: cython.double
+    vr3: cython.double
+    p1: cython.double
+    p2: cython.double
+    p3: cython.double
+    w1: cython.double
+    w2: cython.double
+    w3: cython.double
+    q1: cython.double
+    q2: cython.double
+    q3: cython.double
+    d1: cython.double
+    d2: cython.double
+    d3: cython.double
+    s1, s2, s3, n1, n2, n3 = state
+    pr1, pr2, pr3 = pos_ref
+    vr1, vr2, vr3 = vel_ref
+    p1, p2, p3 = pos
+    w1, w2, w3 = vel
+    q1, q2, q3 = q
+    d1, d2, d3 = pos_dist
+    if not (isfinite(pr1) and isfinite(pr2) and isfinite(pr3) and isfinite(vr1)
+            and isfinite(vr2) and isfinite(vr3) and isfinite(p1) and isfinite(p2)
+            and isfinite(p3) and isfinite(w1) and isfinite(w2) and isfinite(w3)
+            and isfinite(q1) and isfinite(q2) and isfinite(q3) and isfinite(d1)
+            and isfinite(d2) and isfinite(d3)):
+        return None
+    m0: cython.double
+    m1: cython.double
+    m2: cython.double
+    m3: cython.double
+    m4: cython.double
+    m5: cython.double
+    m6: cython.double
+    m7: cython.double
+    m8: cython.double
+    damped: cython.bint
+    lam: cython.double
+    j0: cython.double
+    j1: cython.double
+    j2: cython.double
+    j3: cython.double
+    j4: cython.double
+    j5: cython.double
+    j6: cython.double
+    j7: cython.double
+    j8: cython.double
+    j0, j1, j2, j3, j4, j5, j6, j7, j8 = _jacobian(law.a2, law.a3, law.d3, law.d4, q1, q2, q3)
+    m0, m1, m2, m3, m4, m5, m6, m7, m8, damped, lam = _inverse(j0, j1, j2, j3, j4, j5, j6, j7, j8,
+                                                       law.onset, law.lambda_max)
+    x1: cython.double = pr1 - (p1 + d1)                     # task-space errors
+    x2: cython.double = pr2 - (p2 + d2)
+    x3: cython.double = pr3 - (p3 + d3)
+    y1: cython.double = vr1 - w1
+    y2: cython.double = vr2 - w2
+    y3: cython.double = vr3 - w3
+    e1: cython.double = m0 * x1 + m1 * x2 + m2 * x3          # joint-space errors
+    e2: cython.double = m3 * x1 + m4 * x2 + m5 * x3
+    e3: cython.double = m6 * x1 + m7 * x2 + m8 * x3
+    de1: cython.double = m0 * y1 + m1 * y2 + m2 * y3
+    de2: cython.double = m3 * y1 + m4 * y2 + m5 * y3
+    de3: cython.double = m6 * y1 + m7 * y2 + m8 * y3
+    v1: cython.double
+    v2: cython.double
+    v3: cython.double
+    a1: cython.double = law.A0
+    a2: cython.double = law.A0
+    a3: cython.double = law.A0
+    top: cython.double = law.v_max
+    if law.pd:
+        v1 = _clip(law.kp1 * e1 + law.kd1 * de1, top)
+        v2 = _clip(law.kp2 * e2 + law.kd2 * de2, top)
+        v3 = _clip(law.kp3 * e3 + law.kd3 * de3, top)
+    else:
+        if law.adaptive:
+            a1 = s1 if fabs(e1) < law.thr1 else law.A0
+            a2 = s2 if fabs(e2) < law.thr2 else law.A0
+            a3 = s3 if fabs(e3) < law.thr3 else law.A0
+        ku: cython.double = law.Ku
+        r: cython.double = law.ratio
+        v1 = ku * _evaluate(law.surface, a1 * e1, r * a1 * de1)
+        v2 = ku * _evaluate(law.surface, a2 * e2, r * a2 * de2)
+        v3 = ku * _evaluate(law.surface, a3 * e3, r * a3 * de3)
+        if law.feedforward:                                  # J^-1 vel_ref, per joint
+            v1 = v1 + law.ff1 * (m0 * vr1 + m1 * vr2 + m2 * vr3)
+            v2 = v2 + law.ff2 * (m3 * vr1 + m4 * vr2 + m5 * vr3)
+            v3 = v3 + law.ff3 * (m6 * vr1 + m7 * vr2 + m8 * vr3)
+        if law.integral:
+            v1 = v1 + n1
+            v2 = v2 + n2
+            v3 = v3 + n3
+        v1 = _clip(v1, top)
+        v2 = _clip(v2, top)
+        v3 = _clip(v3, top)
+    if not isfinite(v1 + v2 + v3 + e1 + e2 + e3):
+        return None
+    return ((v1, v2, v3), None if law.pd else (a1, a2, a3), (e1, e2, e3), damped)
+
+
+@cython.cfunc
+@cython.inline
+def _grown(s: cython.double, e: cython.double, thr: cython.double, inc: cython.double,
+           top: cython.double, a0: cython.double) -> cython.double:
+    return (s + inc if s + inc < top else top) if fabs(e) < thr else a0
+
+
+def scale_next(s1: float, s2: float, s3: float, e1: float, e2: float, e3: float,
+               t1: float, t2: float, t3: float, inc: float, top1: float, top2: float,
+               top3: float, a0: float) -> tuple:
+    """The scaling state after a step (components.scaling.scale_next): per joint, grown by
+    ``inc`` up to its ``top`` while |e| < its threshold ``t``, else ``a0``."""
+    return (_grown(s1, e1, t1, inc, top1, a0), _grown(s2, e2, t2, inc, top2, a0),
+            _grown(s3, e3, t3, inc, top3, a0))
