@@ -34,7 +34,8 @@ from xml.etree import ElementTree as ET
 from pythonfmu.builder import FmuBuilder
 
 from puma_cosim import components, fmu_src
-from puma_cosim.building import BuildError
+from puma_cosim.building import BuildError, model_code
+from puma_cosim.building.model_code import MODEL_CODE, add_extensions
 from puma_cosim.building.shim import install_shim
 from puma_cosim.files import remove_stale, temporary, temporary_folder
 from puma_cosim.master import fmi_rules
@@ -248,12 +249,15 @@ def stage_isolated(script: Path, helpers: Iterable[Path], model: str, tmp: Path
 
 
 def build_isolated_fmu(script: Path, helpers: Iterable[Path], model: str, dest: Path,
-                       **options) -> Path:
+                       model_code: str = "compiled", **options) -> Path:
     """Build ``script`` with pythonfmu, its ``helpers`` vendored (:func:`stage_isolated`).
 
     pythonfmu imports the slave in this process while building and leaves it (and the
     staging folder) in ``sys.modules``/``sys.path``; both are removed again, so an FMU
-    loaded later in this process imports its own shipped copy. Modules of that name
+    loaded later in this process imports its own shipped copy. ``model_code``
+    ``"compiled"``: the vendored ``components`` get their compiled modules
+    (:mod:`puma_cosim.building.model_code`; plain Python, with one warning, where that
+    cannot be done here). Modules of that name
     already loaded (from an FMU of the same sources run in this process, whose folder
     may be gone) are dropped before building; their users keep the module objects.
     """
@@ -264,6 +268,8 @@ def build_isolated_fmu(script: Path, helpers: Iterable[Path], model: str, dest: 
 
     with temporary("pumacosim-build") as tmp:
         staged, package = stage_isolated(script, helpers, model, Path(tmp))
+        if model_code == "compiled" and (package / "components").is_dir():
+            add_extensions(package / "components")
         path_before = list(sys.path)
         forget(staged.stem, package.name)
         try:
@@ -342,12 +348,15 @@ FMI_VERSIONS = (2, 3)
 
 
 def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "stdlib",
-              fmi_version: int = 2) -> Path:
+              fmi_version: int = 2, model_code: str = "compiled") -> Path:
     """Build one FMU of :data:`FMUS` into ``out_dir``; returns its path. ``native=False``
     keeps pythonfmu's own Linux binary instead of the project's layer (for comparisons);
     ``python``: what of the stdlib the FMU carries (``stdlib``, ``traced``: install_shim);
     ``fmi_version`` 3: an FMI 3.0 Co-Simulation FMU (the same slave, through the layer's
-    FMI 3.0 functions; it needs the layer, so a C compiler)."""
+    FMI 3.0 functions; it needs the layer, so a C compiler); ``model_code``: the hot
+    modules of ``components`` compiled (default) or ``"python"`` (sources only)."""
+    if model_code not in MODEL_CODE:
+        raise BuildError(f"model code {model_code!r}: choose one of {', '.join(MODEL_CODE)}")
     if fmi_version not in FMI_VERSIONS:
         raise BuildError(f"FMI version {fmi_version!r}: the FMUs are built as FMI 2.0 or 3.0")
     if fmi_version == 3 and not (native and shutil.which("cc")):
@@ -357,7 +366,7 @@ def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "std
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = build_isolated_fmu(
         FMU_SOURCES / FMUS[model], helper_sources(), model, out_dir / f"{model}.fmu",
-        needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        model_code=model_code, needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _finish_fmu(Path(fmu), model)
     if native and shutil.which("cc"):
         install_shim(fmu, python=python, fmi_version=fmi_version)
@@ -368,10 +377,12 @@ def build_fmu(model: str, out_dir: Path, native: bool = True, python: str = "std
 
 
 def build_all(out_dir: Path, models: list[str] | None = None, native: bool = True,
-              python: str = "stdlib", fmi_version: int = 2) -> dict[str, Path]:
+              python: str = "stdlib", fmi_version: int = 2,
+              model_code: str = "compiled") -> dict[str, Path]:
     """Build the FMUs named in ``models`` (default: every one whose source exists)."""
     names = models or [m for m, script in FMUS.items() if (FMU_SOURCES / script).exists()]
-    return {name: build_fmu(name, out_dir, native, python, fmi_version) for name in names}
+    return {name: build_fmu(name, out_dir, native, python, fmi_version, model_code)
+            for name in names}
 
 
 def source_digest() -> str:
@@ -381,7 +392,8 @@ def source_digest() -> str:
 
     import pythonfmu
 
-    digest = hashlib.sha256(f"{pythonfmu.__version__} {sys.version} {sys.base_prefix}".encode())
+    digest = hashlib.sha256(f"{pythonfmu.__version__} {sys.version} {sys.base_prefix} "
+                            f"{model_code.compiler_version()}".encode())
     here = Path(__file__).resolve().parent
     roots = {"components": COMPONENTS, "fmu_src": FMU_SOURCES, "building": here,
              "master": FMI_RULES.parent}

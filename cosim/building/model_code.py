@@ -19,10 +19,13 @@ need only libc and libm; their glibc symbol versions are lowered to the FMUs' fl
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import os
 import shutil
 import subprocess
+import sys
 import sysconfig
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -31,8 +34,7 @@ from puma_cosim.building import BuildError
 
 logger = logging.getLogger(__name__)
 
-COMPILED = ("plant_kernel", "kinematics", "task_space", "fuzzy", "scaling", "trajectory",
-            "controllers")
+COMPILED = ("plant_kernel", "controller_kernel", "trajectory")
 """The modules of ``components`` compiled (their hot paths: docs/performance.md)."""
 
 MODEL_CODE = ("compiled", "python")
@@ -58,6 +60,15 @@ def unavailable_reason(cc: str = "cc") -> str | None:
     return None
 
 
+def compiler_version() -> str:
+    """Cython's version, or ``"none"``: it decides the compiled code, so FMU caches key on it."""
+    try:
+        import Cython
+    except ImportError:
+        return "none"
+    return Cython.__version__
+
+
 def _cythonize(source: Path, module: str, c_file: Path) -> None:
     from Cython.Compiler import Main
 
@@ -81,7 +92,8 @@ def _compile_c(c_file: Path, out: Path, cc: str) -> None:
 def compile_modules(folder: Path, package: str, modules=COMPILED, cc: str = "cc",
                     floor: tuple[int, ...] | None = (2, 28)) -> list[Path]:
     """Compile ``folder/<m>.py`` for each of ``modules`` into ``folder/<m><EXT_SUFFIX>``,
-    the extension of module ``package.<m>``; returns the extensions' paths.
+    the extension of module ``package.<m>``, and record their sources' digests
+    (``components.extension_check``); returns the extensions' paths.
 
     Raises :class:`ModelCodeUnavailable` without Cython or a C compiler, and
     :class:`BuildError` if a module does not compile.
@@ -92,7 +104,6 @@ def compile_modules(folder: Path, package: str, modules=COMPILED, cc: str = "cc"
     folder = Path(folder)
     build = folder / "__cython__"
     build.mkdir(exist_ok=True)
-
     try:
         for name in modules:                           # Cython is not thread-safe
             _cythonize(folder / f"{name}.py", f"{package}.{name}", build / f"{name}.c")
@@ -100,6 +111,7 @@ def compile_modules(folder: Path, package: str, modules=COMPILED, cc: str = "cc"
             outs = list(pool.map(lambda n: _finish(n, build, folder, cc, floor), modules))
     finally:
         shutil.rmtree(build, ignore_errors=True)
+    _record(folder, modules)
     return outs
 
 
@@ -112,17 +124,76 @@ def _finish(name: str, build: Path, folder: Path, cc: str, floor) -> Path:
     return out
 
 
-def compiled_or_warn(folder: Path, package: str, modules=COMPILED) -> list[Path]:
-    """:func:`compile_modules`, or, where the model code cannot be compiled here, a
-    warning (once per process) and no extensions: the sources run as plain Python."""
+def _record(folder: Path, modules) -> None:
+    from puma_cosim.components import extension_check
+
+    record = folder / extension_check.RECORD
+    known = json.loads(record.read_text(encoding="utf-8")) if record.is_file() else {}
+    known.update({name: extension_check.source_digest(folder / f"{name}.py") for name in modules})
+    record.write_text(json.dumps(known, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+
+
+def digest(modules=COMPILED) -> str:
+    """What the extensions are made from: the modules' sources, Cython's version, this
+    Python and the flags."""
+    from puma_cosim import components
+
+    h = hashlib.sha256(f"{compiler_version()} {sys.version} {CFLAGS}".encode())
+    for name in modules:
+        h.update(name.encode() + b"\0" + (Path(components.__file__).parent / f"{name}.py").read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cached_extensions(cache_dir: Path | None = None, modules=COMPILED) -> Path:
+    """A folder holding the compiled ``modules`` of this package's ``components`` (as
+    ``components.<m>``; an extension's own name is only its last part, so a vendored copy
+    ``<package>.components`` imports the same file) and their record, built on first use
+    in :func:`puma_cosim.cache.root` (``model-code-<digest>``).
+
+    Raises :class:`ModelCodeUnavailable` where they cannot be compiled here.
+    """
+    from puma_cosim import cache, components
+    from puma_cosim.files import temporary_folder
+
+    root = Path(cache_dir) if cache_dir else cache.root()
+    folder = root / f"model-code-{digest(modules)}"
+    if all((folder / f"{name}{SUFFIX}").is_file() for name in modules):
+        return folder
+    root.mkdir(parents=True, exist_ok=True)
+    staging = temporary_folder("model-code-building", root)
     try:
-        return compile_modules(folder, package, modules)
+        source = Path(components.__file__).parent
+        for name in (*modules, "cython_shim"):
+            shutil.copy2(source / f"{name}.py", staging / f"{name}.py")
+        compile_modules(staging, "components", modules)
+        try:
+            staging.rename(folder)
+        except OSError:                      # another process made it first
+            if not folder.is_dir():
+                raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return folder
+
+
+def add_extensions(folder: Path, modules=COMPILED) -> list[Path]:
+    """Put the compiled ``modules`` beside their sources in ``folder`` (a copy of
+    ``components``) with their record; returns the extensions. Where they cannot be
+    compiled here, one warning per process and none: the sources run as plain Python."""
+    try:
+        built = cached_extensions(modules=modules)
     except ModelCodeUnavailable as why:
         if not _warned:
             _warned.append(True)
-            logger.warning("the model code runs as plain Python (%s slower per step): %s",
-                           "about 4x", why)
+            logger.warning("the model code runs as plain Python, about 5x slower per step: %s",
+                           why)
         return []
+    from puma_cosim.components import extension_check
+
+    outs = [Path(shutil.copy2(built / f"{name}{SUFFIX}", Path(folder) / f"{name}{SUFFIX}"))
+            for name in modules]
+    shutil.copy2(built / extension_check.RECORD, Path(folder) / extension_check.RECORD)
+    return outs
 
 
 _warned: list[bool] = []

@@ -16,6 +16,9 @@ def add_parsers(sub) -> None:
     build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                        help="the FMUs as FMI 2.0 (default) or FMI 3.0 Co-Simulation FMUs; the SSP "
                             "files use them either way")
+    build.add_argument("--model-code", choices=("compiled", "python"), default="compiled",
+                       help="the model's hot paths compiled ahead of time with Cython (default; "
+                            "the same samples, about 5x faster per step) or plain Python only")
     build.set_defaults(command=build_main)
     validate = sub.add_parser("validate", help="check an SSP file and report every problem")
     validate.add_argument("file", type=Path, metavar="FILE.ssp")
@@ -29,7 +32,8 @@ def build_main(args) -> int:
     from puma_cosim.study import scenarios
 
     writable_folder(args.out)
-    for path in build_all(args.out, python=args.python, fmi_version=args.fmi_version).values():
+    for path in build_all(args.out, python=args.python, fmi_version=args.fmi_version,
+                          model_code=args.model_code).values():
         print(path)
     for name in scenarios.SCENARIOS:
         system = scenarios.system(scenarios.scenario(name), args.out)

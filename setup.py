@@ -1,0 +1,72 @@
+"""The compiled model code of the installed package (docs/performance.md).
+
+Everything else is declared in pyproject.toml. The modules listed as ``COMPILED`` in
+``cosim/building/model_code.py`` are compiled by Cython from their plain-Python sources
+into extension modules beside them (in the wheel, and in place for ``pip install -e``),
+with the flags of that module (no FMA contraction, no fast-math), and recorded with
+their sources' digests (``components/extension_check.py``). Without Cython or a C
+compiler the package installs as plain Python, with a warning.
+"""
+import ast
+import hashlib
+import json
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+HERE = Path(__file__).parent
+MODEL_CODE = HERE / "cosim" / "building" / "model_code.py"
+
+
+def _constant(name: str):
+    for node in ast.parse(MODEL_CODE.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Assign) and [t.id for t in node.targets
+                                             if isinstance(t, ast.Name)] == [name]:
+            return ast.literal_eval(node.value)
+    raise LookupError(name)
+
+
+COMPILED, CFLAGS = _constant("COMPILED"), _constant("CFLAGS")
+RECORD = "compiled_sources.json"
+
+
+class OptionalBuildExt(build_ext):
+    """Build the model code's extensions, or warn and leave the package plain Python."""
+
+    def run(self):
+        try:
+            super().run()
+        except Exception as error:            # no compiler: the sources are the fallback
+            self.warn(f"the model code stays plain Python: {error}")
+            return
+        record = {}
+        for ext in self.extensions:
+            name = ext.name.rsplit(".", 1)[1]
+            record[name] = hashlib.sha256((HERE / "components" / f"{name}.py").read_bytes()
+                                          ).hexdigest()
+        out = Path(self.get_ext_fullpath(self.extensions[0].name)).parent / RECORD
+        out.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+
+    def build_extension(self, ext):
+        try:
+            super().build_extension(ext)
+        except Exception as error:
+            self.warn(f"{ext.name} stays plain Python: {error}")
+
+
+def extensions() -> list:
+    try:
+        from Cython.Build import cythonize
+    except ImportError:
+        print("warning: Cython is not installed: the model code stays plain Python")
+        return []
+    flags = [f for f in CFLAGS if f not in ("-fPIC",)]
+    modules = [Extension(f"puma_cosim.components.{name}", [f"components/{name}.py"],
+                         extra_compile_args=flags) for name in COMPILED]
+    return cythonize(modules, language_level=3, quiet=True,
+                     compiler_directives={"cdivision": False, "binding": False,
+                                          "embedsignature": True})
+
+
+setup(ext_modules=extensions(), cmdclass={"build_ext": OptionalBuildExt})
