@@ -95,8 +95,8 @@ class FuzzyControllerParams:
         Joint error thresholds of the mechanism [rad]; paper section 5.
     rate : float
         Relative growth rate rho [1/s], dA/dt = rho A0 (components.scaling).
-    scale_max : float
-        Upper bound of A [1/rad].
+    scale_max : float or 3 floats
+        Upper bound of A [1/rad], one for all joints or one per joint.
     mf_width : float
         Universe half-width w of both fuzzy inputs [-].
     dh : DHParams
@@ -113,7 +113,7 @@ class FuzzyControllerParams:
     Ku: float = 5.0
     threshold: Vec3 = PAPER_THRESHOLD
     rate: float = 5.0
-    scale_max: float = 30.0
+    scale_max: float | Vec3 = 30.0
     mf_width: float = 1.0
     dh: DHParams = field(default_factory=DHParams)
     adaptive: bool = True
@@ -128,8 +128,10 @@ class FuzzyControllerParams:
 
     def scaling(self) -> ScalingParams:
         """The scaling-mechanism part of these parameters."""
+        top = self.scale_max
         return ScalingParams(self.A0, tuple(self.threshold), self.rate,
-                             self.scale_max, self.adaptive)
+                             top if isinstance(top, (int, float)) else tuple(top),
+                             self.adaptive)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ control law, the scaling mechanism and the extensions beyond the paper
 
 from pythonfmu import Fmi2Slave
 
-from components import controllers
+from components import controllers, scaling
 from components.params import MotorParams
 from controller_support import ControllerPorts, controller_lifecycle
 from slave_support import declare, declare_boolean
@@ -17,7 +17,7 @@ PARAMETERS = {  # name -> (unit, description, minimum)
     "Ku": ("V", "output scaling factor", 0.0),
     "threshold": ("rad", "joint error below which the scaling factor grows", 0.0),
     "rate": ("1/s", "relative growth rate rho of the scaling factor, dA/dt = rho A0", 0.0),
-    "scale_max": ("1/rad", "upper bound of the scaling factor", 0.0),
+    "scale_max": ("1/rad", "upper bound of the joint's scaling factor", 0.0),
     "mf_width": ("1", "half-width of the fuzzy input universe", 0.0),
     "A2_ratio": ("s", "A2/A1, the rate input's scaling factor over the error's "
                       "(paper: A1 = A2, 1 s)", 0.0),
@@ -36,7 +36,7 @@ SWITCHES = {  # beyond the paper, off by default
                    "joint rate J^-1 vel_ref",
     "integral": "add the integral of the joint error, Ki sum(dq h), frozen at the limit",
 }
-VECTORS = ("threshold", "Ki")
+VECTORS = ("threshold", "Ki", "scale_max")
 
 
 class FuzzyController(Fmi2Slave):
@@ -49,7 +49,8 @@ class FuzzyController(Fmi2Slave):
         self.ports = ControllerPorts(self, with_scale=True)
         defaults = controllers.FuzzyControllerParams()
         for name, (unit, text, minimum) in PARAMETERS.items():
-            value = getattr(defaults, name)
+            value = (scaling.bounds(defaults.scaling()) if name == "scale_max"
+                     else getattr(defaults, name))
             setattr(self, name, list(value) if name in VECTORS else [value])
             declare(self, name, getattr(self, name), "parameter", unit, text, minimum=minimum)
         for name, (unit, text) in FEED_FORWARD_MODEL.items():
@@ -65,7 +66,7 @@ class FuzzyController(Fmi2Slave):
                                for name in FEED_FORWARD_MODEL})
         return controllers.FuzzyController(controllers.FuzzyControllerParams(
             A0=self.A0[0], Ku=self.Ku[0], threshold=tuple(self.threshold),
-            rate=self.rate[0], scale_max=self.scale_max[0], mf_width=self.mf_width[0],
+            rate=self.rate[0], scale_max=tuple(self.scale_max), mf_width=self.mf_width[0],
             A2_ratio=self.A2_ratio[0], v_max=self.v_max[0], Ki=tuple(self.Ki),
             feedforward=self.feedforward[0], integral=self.integral[0], motor=motor,
             dh=self.ports.kinematics()))

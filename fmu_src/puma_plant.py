@@ -3,7 +3,10 @@
 A thin pythonfmu slave over ``components.plant``: each fmi2DoStep(t, h)
 integrates the plant from t to t + h with classical RK4 in ``substeps``
 equal substeps, inputs held constant over the step. Interface and
-equations in docs/model.md.
+equations in docs/model.md. The links' masses and principal inertias
+(``mass``, ``Ixx``, ``Iyy``, ``Izz`` ``[1..6]``, links 4-6 riding on link 3) are
+parameters too: a changed set re-fits the closed-form dynamics from rne
+(``components.dynamics.model``) once, when the parameters are next used.
 """
 
 import math
@@ -12,14 +15,23 @@ from dataclasses import replace
 from pythonfmu import Fmi2Slave
 
 from components import plant
-from components.params import DHParams, MotorParams, PlantParams
+from components.params import DHParams, LinkInertia, MotorParams, PlantParams
 from slave_support import StepDiscipline, declare, declare_integer, load_lists, save_lists
 
 INPUT_NAMES = [f"v[{k}]" for k in (1, 2, 3)] + [f"tau_ext[{k}]" for k in (1, 2, 3)]
 STATE_NAMES = ([f"q[{k}]" for k in (1, 2, 3)] + [f"dq[{k}]" for k in (1, 2, 3)]
                + [f"i[{k}]" for k in (1, 2, 3)])
 MOTOR_FIELDS = ("Ra", "La", "Jm", "Bm", "Km", "Kb", "gear")
-PARAMETER_LISTS = (("q_start", "dq_start", "i_start") + MOTOR_FIELDS
+LINK_FIELDS = {  # name -> (unit, description), per link 1..6
+    "mass": ("kg", "mass of the link"),
+    "Ixx": ("kg.m2", "principal inertia of the link about its centre of mass, along x of "
+                     "its DH frame"),
+    "Iyy": ("kg.m2", "principal inertia of the link about its centre of mass, along y of "
+                     "its DH frame"),
+    "Izz": ("kg.m2", "principal inertia of the link about its centre of mass, along z of "
+                     "its DH frame"),
+}
+PARAMETER_LISTS = (("q_start", "dq_start", "i_start") + MOTOR_FIELDS + tuple(LINK_FIELDS)
                    + ("a2", "a3", "d3", "d4", "substeps"))
 
 
@@ -38,6 +50,9 @@ class PumaPlant(Fmi2Slave):
         for name in MOTOR_FIELDS:
             setattr(self, name, list(getattr(motors, name)))
         self.a2, self.a3, self.d3, self.d4 = [dh.a2], [dh.a3], [dh.d3], [dh.d4]
+        links = PlantParams().arm.links
+        self.mass = [link.mass for link in links]
+        self.Ixx, self.Iyy, self.Izz = ([link.inertia[k] for link in links] for k in range(3))
         self.substeps = [1]
         self.x = [0.0] * 9
         self.clock = StepDiscipline(self)
@@ -71,6 +86,9 @@ class PumaPlant(Fmi2Slave):
         for name in ("a2", "a3", "d3", "d4"):
             declare(self, name, getattr(self, name), "parameter", "m",
                     f"DH length {name} of the plant", on_set=changed)
+        for name, (unit, text) in LINK_FIELDS.items():
+            declare(self, name, getattr(self, name), "parameter", unit, text,
+                    minimum=0.0, on_set=changed)
         declare_integer(self, "substeps", self.substeps,
                         "RK4 substeps per communication step", on_set=changed)
         self.derive()
@@ -83,8 +101,11 @@ class PumaPlant(Fmi2Slave):
             raise ValueError(f"substeps = {self.substeps[0]} must be at least 1")
         dh = DHParams(self.a2[0], self.a3[0], self.d3[0], self.d4[0])
         base = PlantParams()
+        links = tuple(LinkInertia(self.mass[k], link.com,
+                                  (self.Ixx[k], self.Iyy[k], self.Izz[k]))
+                      for k, link in enumerate(base.arm.links))
         self.params = PlantParams(
-            arm=replace(base.arm, dh=dh),
+            arm=replace(base.arm, dh=dh, links=links),
             motors=MotorParams(**{name: tuple(getattr(self, name)) for name in MOTOR_FIELDS}))
         plant.constants(self.params)   # the closed-form dynamics are fitted now, not in a step
         if not self.clock.initialized:

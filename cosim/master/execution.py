@@ -59,6 +59,7 @@ class Simulation:
     order : Gauss-Seidel stepping order (all instance names); default
         :func:`puma_cosim.master.ordering.default_order`
     overrides : start values ``{"instance.variable": value}`` applied after the SSP bindings
+        (``x`` for every element of a vector ``x[1..n]``: :func:`variables.vector_shorthand`)
     observers : :class:`~puma_cosim.master.hooks.Observer` or
         :class:`~puma_cosim.master.hooks.StepObserver` objects, or functions ``f(sim, n, t)``;
         more may be added to :attr:`observers` before :meth:`initialize`
@@ -91,7 +92,8 @@ class Simulation:
         if algorithm not in ALGORITHMS:
             raise SimulationError(f"unknown algorithm '{algorithm}', expected one of {ALGORITHMS}")
         self.algorithm = algorithm
-        self.overrides = dict(overrides or {})
+        self.overrides = variables.vector_shorthand(dict(overrides or {}),
+                                                    self.model_descriptions)
         self.observers = tuple(observers)
         self.manipulators = tuple(manipulators)
         self.log = log

@@ -4,13 +4,16 @@ their units, and the start values of a system.
 Exchanged outputs are read from the master's output arrays (no FMI call); any other
 variable with one batched get or set call per instance and FMI type
 (:meth:`puma_cosim.master.fmi.Instance.get`). An FMI 3.0 array is named by its
-elements, ``A[1,2]`` (:mod:`puma_cosim.master.arrays`).
+elements, ``A[1,2]`` (:mod:`puma_cosim.master.arrays`). A start value may name a vector
+of scalars ``x[1]``, ..., ``x[n]`` (FMI 2.0's structured names) by ``x`` alone: it sets
+every element (:func:`vector_shorthand`).
 """
 from __future__ import annotations
 
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
+from fmpy.model_description import ModelVariable
 
 from puma_cosim.master import kinds
 from puma_cosim.master.fmi import Instance
@@ -31,6 +34,37 @@ def find(instances: Sequence[Instance], name: str):
     if var is None:
         raise SimulationError(f"instance '{inst_name}' has no variable '{var_name}'")
     return inst, var
+
+
+def vector_shorthand(values: Mapping[str, Value], model_descriptions: Mapping
+                     ) -> dict[str, Value]:
+    """``values`` (``{"instance.variable": value}``) with each ``instance.x`` that names no
+    variable of the instance, while its scalar variables ``x[1]``, ..., ``x[n]`` exist,
+    replaced by one entry per element, each of the value (``controller.scale_max = 100``
+    sets ``scale_max[1..3]``); an element given by its own name as well keeps its own
+    value. An FMI 3.0 array is not expanded: it is named by its elements
+    (:mod:`~puma_cosim.master.validate` says so)."""
+    from puma_cosim.master.arrays import Element
+
+    named = {inst: {v.name: v for v in md.modelVariables}
+             for inst, md in model_descriptions.items()}
+    out: dict[str, Value] = {}
+    for full, value in values.items():
+        inst, _, var = full.partition(".")
+        found = named.get(inst, {})
+        elements = []
+        if var not in found:
+            while isinstance(found.get(f"{var}[{len(elements) + 1}]"), ModelVariable):
+                element = found[f"{var}[{len(elements) + 1}]"]
+                if isinstance(element, Element):
+                    elements = []
+                    break
+                elements.append(f"{inst}.{element.name}")
+        for name in elements:
+            out.setdefault(name, value)       # an element given by its own name wins
+        if not elements:
+            out[full] = value
+    return out
 
 
 def reader(instances: Sequence[Instance], wiring: Wiring,

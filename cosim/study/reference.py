@@ -41,7 +41,8 @@ import numpy as np
 
 from puma_cosim.errors import CosimError
 
-from puma_cosim.components import controllers, integrators, kinematics, plant, trajectory
+from puma_cosim.components import (controllers, integrators, kinematics, plant, scaling,
+                                   trajectory)
 from puma_cosim.components.params import DHParams, MotorParams, PlantParams
 from puma_cosim.components.kinematics import jacobian
 from puma_cosim.components.task_space import apply, inverse_map
@@ -50,9 +51,10 @@ from puma_cosim.study import scenarios
 from puma_cosim.master.recorders import interval_for, structured
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
-CONTROLLER_FIELDS = ("A0", "Ku", "rate", "scale_max", "mf_width", "v_max", "A2_ratio")
+CONTROLLER_FIELDS = ("A0", "Ku", "rate", "mf_width", "v_max", "A2_ratio")
 CONTROLLER_SWITCHES = ("feedforward", "integral")
-CONTROLLER_VECTORS = ("threshold", "Kp", "Kd", "Ki")
+CONTROLLER_VECTORS = ("threshold", "Kp", "Kd", "Ki", "scale_max")
+LINK_FIELDS = ("mass", "Ixx", "Iyy", "Izz")      # the plant's, per link 1..6
 MOTOR_FIELDS = tuple(f.name for f in fields(MotorParams) if f.name not in ("Tc", "Tc_width"))
 TRAJECTORY_FIELDS = ("radius", "rate", "dist_amplitude", "dist_start", "dist_duration")
 
@@ -103,10 +105,25 @@ def _split(name: str) -> tuple[str, str, int | None]:
     return inst, var, None
 
 
-def _set_vec(vec: Sequence[float], k: int, value: float) -> tuple:
-    out = list(vec)
-    out[k] = float(value)
+def _set_vec(vec: Sequence[float] | float, k: int | None, value: float) -> tuple:
+    """``vec`` (a scalar stands for three equal values) with element ``k`` set to
+    ``value``, or every element if ``k`` is None (the shorthand of
+    ``puma_cosim.master.variables.vector_shorthand``)."""
+    out = [float(vec)] * 3 if isinstance(vec, (int, float)) else list(vec)
+    for i in range(len(out)) if k is None else (k,):
+        out[i] = float(value)
     return tuple(out)
+
+
+def _set_link(links: tuple, var: str, k: int, value: float) -> tuple:
+    """``links`` (``LinkInertia`` 1..6) with ``var`` (``mass``, ``Ixx``, ``Iyy``, ``Izz``) of
+    link ``k`` (0-based) set to ``value``."""
+    link = links[k]
+    if var == "mass":
+        link = replace(link, mass=float(value))
+    else:
+        link = replace(link, inertia=_set_vec(link.inertia, "xyz".index(var[1]), value))
+    return links[:k] + (link,) + links[k + 1:]
 
 
 def loop(name: str = "paper-a", controller: str = "fuzzy",
@@ -117,23 +134,27 @@ def loop(name: str = "paper-a", controller: str = "fuzzy",
     ``overrides`` uses the FMI names of a co-simulation run (``--set``), e.g.
     ``{"controller.rate": 20, "controller.threshold[1]": 0.01, "plant.Kb[2]": 0.1}``
     (applied after the scenario's parameter ``variant``, puma_cosim.study.scenarios.VARIANTS):
-    controller ``A0 Ku rate scale_max mf_width threshold[k] Kp[k] Kd[k] a2 a3 d3 d4``,
-    plant ``q_start[k]`` and the motor values ``Ra La Jm Bm Km Kb gear [k]``,
-    trajectory ``radius rate dist_amplitude dist_start dist_duration``.
+    controller ``A0 Ku rate mf_width a2 a3 d3 d4``, ``threshold[k] Kp[k] Kd[k] Ki[k]
+    scale_max[k]`` (or without ``[k]`` for all three), plant ``q_start[k]``, the motor
+    values ``Ra La Jm Bm Km Kb gear [k]`` and the links' ``mass Ixx Iyy Izz [k]``
+    (k = 1..6), trajectory ``radius rate dist_amplitude dist_start dist_duration``.
     """
     spec = scenarios.scenario(name, controller, variant)
-    values = {f"{inst}.{var}": v for inst, d in spec.parameters.items() for var, v in d.items()}
-    values.update(overrides or {})
+    values = [(f"{inst}.{var}", v) for inst, d in spec.parameters.items() for var, v in d.items()]
+    # the overrides after the scenario's values, a whole vector before its elements (an
+    # element named as well keeps its own value, as in the master)
+    values += sorted((overrides or {}).items(), key=lambda item: "[" in item[0])
     cparams = (controllers.PDControllerParams() if controller == "pd"
                else controllers.FuzzyControllerParams())
     dh, motors, traj = DHParams(), MotorParams(), trajectory.CircleTrajectoryParams()
+    links = PlantParams().arm.links
     q_start = list(scenarios.start_angles())
-    for key, value in values.items():
+    for key, value in values:
         inst, var, k = _split(key)
         if inst == "controller":
             if var in ("a2", "a3", "d3", "d4"):
                 dh = replace(dh, **{var: float(value)})
-            elif var in CONTROLLER_VECTORS and k is not None:
+            elif var in CONTROLLER_VECTORS and hasattr(cparams, var):
                 cparams = replace(cparams, **{var: _set_vec(getattr(cparams, var), k, value)})
             elif var in CONTROLLER_SWITCHES and hasattr(cparams, var):
                 cparams = replace(cparams, **{var: bool(value)})
@@ -152,6 +173,8 @@ def loop(name: str = "paper-a", controller: str = "fuzzy",
                 pass
             elif var in MOTOR_FIELDS and k is not None:
                 motors = replace(motors, **{var: _set_vec(getattr(motors, var), k, value)})
+            elif var in LINK_FIELDS and k is not None and k < len(links):
+                links = _set_link(links, var, k, value)
             else:
                 raise KeyError(f"unknown plant parameter {key!r}")
         elif inst == "trajectory" and var in TRAJECTORY_FIELDS:
@@ -159,7 +182,8 @@ def loop(name: str = "paper-a", controller: str = "fuzzy",
         else:
             raise KeyError(f"unknown parameter {key!r}")
     cparams = replace(cparams, dh=dh)
-    return Loop(plant=PlantParams(motors=motors), controller=cparams, trajectory=traj,
+    arm = replace(PlantParams().arm, links=links)
+    return Loop(plant=PlantParams(arm=arm, motors=motors), controller=cparams, trajectory=traj,
                 q_start=tuple(q_start), stop=spec.stop_time, step=spec.step,
                 name=f"{name}-{controller}-{variant}")
 
@@ -354,12 +378,13 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
         return apply(m, dx), apply(m, dxdot), (apply(m, vel_ref) if ff_gain else None)
 
     armed = [False, False, False]
+    bounds = scaling.bounds(cp.scaling()) if fuzzy_mode else None
 
     def rhs(t, y):
         x = y[0:9]
         e, de, rate = errors(t, x)
         if fuzzy_mode:
-            scale = (tuple(min(a, cp.scale_max) for a in y[9:12]) if adaptive
+            scale = (tuple(min(a, top) for a, top in zip(y[9:12], bounds)) if adaptive
                      else (cp.A0,) * 3)
             v = controllers.fuzzy_voltage(cp, fz, scale, e, de, ff_gain, rate)
         else:
@@ -367,7 +392,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
         dx = list(plant.derivatives(t, x, (*v, 0.0, 0.0, 0.0), pp))
         if adaptive:
             grow = cp.rate * cp.A0
-            dx += [grow if armed[i] and y[9 + i] < cp.scale_max else 0.0 for i in range(3)]
+            dx += [grow if armed[i] and y[9 + i] < bounds[i] else 0.0 for i in range(3)]
         return dx
 
     def make_event(i):

@@ -67,19 +67,19 @@ VARIANTS: dict[str, ParameterSet] = {s.name: s for s in (
     ParameterSet(
         "calm", "the paper's control law with A2/A1, bound and thresholds derived from "
         "the sampled loops' margins (puma_cosim.study.fuzzy_design)",
-        {"A2_ratio": DESIGN_RATIO, "scale_max": DESIGN_SCALE_MAX,
+        {"A2_ratio": DESIGN_RATIO, **_per_joint("scale_max", (DESIGN_SCALE_MAX,) * 3),
          **_per_joint("threshold", DESIGN_THRESHOLD)}),
     ParameterSet(
         "extended", "beyond the paper: the calm set's scaling with feed-forward of the "
         "standing voltage and integral action, the paper's thresholds",
-        {"A2_ratio": DESIGN_RATIO, "scale_max": DESIGN_SCALE_MAX, "feedforward": True,
-         "integral": True, **_per_joint("Ki", DESIGN_KI)}),
+        {"A2_ratio": DESIGN_RATIO, **_per_joint("scale_max", (DESIGN_SCALE_MAX,) * 3),
+         "feedforward": True, "integral": True, **_per_joint("Ki", DESIGN_KI)}),
     ParameterSet("paper-literal", "the FMU defaults: the paper's values (A1 = A2)",
                  chatters="at h = 1 ms under Jacobi"),
     ParameterSet(
         "tuned", "the former default: w = 0.2, thresholds 30 x the paper's, rate 10 1/s, "
         "bound 150 (A1 = A2)",
-        {"mf_width": 0.2, "rate": 10.0, "scale_max": 150.0,
+        {"mf_width": 0.2, "rate": 10.0, **_per_joint("scale_max", (150.0,) * 3),
          **_per_joint("threshold", (30 * t for t in PAPER_THRESHOLD))},
         chatters="at every step and algorithm"),
 )}

@@ -199,6 +199,7 @@ def check_runs(runs: Sequence[Run], fmu_dir: str) -> None:
     """SweepError naming the first run whose start values its system refuses (an unknown
     name, a wrong type, a value outside the FMU's declared range), before any run."""
     from puma_cosim.master.validate import ERROR, read_model_descriptions, validate
+    from puma_cosim.master.variables import vector_shorthand
 
     seen: dict = {}
     for run in runs:
@@ -206,7 +207,8 @@ def check_runs(runs: Sequence[Run], fmu_dir: str) -> None:
         key = (run.scenario, run.controller, run.variant)
         if key not in seen:
             seen[key] = read_model_descriptions(system, _backend())
-        errors = [p for p in validate(system, seen[key], run.overrides) if p.severity == ERROR]
+        overrides = vector_shorthand(run.overrides, seen[key])   # as Simulation takes them
+        errors = [p for p in validate(system, seen[key], overrides) if p.severity == ERROR]
         if errors:
             varied = ", ".join(f"{k}={v!r}" for k, v in run.varied.items())
             raise SweepError(f"run {run.index}{f' ({varied})' if varied else ''}: "

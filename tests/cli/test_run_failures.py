@@ -320,7 +320,9 @@ def test_check_circle_agrees_with_inverse_kinematics(radius, cx, cy, cz):
                                          "returned fmi2Error during initialization: "
                                          "universe half-widths must be finite and > 0, got 0.0"),
     (["--set", "controller.scale_max=5"], "fmi2ExitInitializationMode returned fmi2Error during "
-                                          "initialization: scale_max (5.0) must be >= A0 (10.0)"),
+                                          "initialization: scale_max[1] (5.0) must be >= A0 "
+                                          "(10.0)"),
+    (["--set", "controller.scale_max[3]=5"], "initialization: scale_max[3] (5.0) must be >= A0"),
     (["--set", "plant.substeps=0"], "override for plant.substeps: 0 is below its minimum 1"),
     (["--set", "controller.Ku"], "--set 'controller.Ku': expected instance.variable=value"),
     (["--set", "=3"], "--set '=3': expected instance.variable=value"),

@@ -55,9 +55,10 @@ def test_every_variable_has_a_description_and_every_real_a_defined_unit(project_
 def test_interface_names_follow_the_design(project_fmus):
     names = {m: {v.name for v in fmpy.read_model_description(str(p)).modelVariables}
              for m, p in project_fmus.items()}
-    assert set(PLANT_OUT + V3("v") + V3("tau_ext") + V3("q_start")) <= names["PumaPlant"]
+    links = [f"{name}[{k}]" for name in ("mass", "Ixx", "Iyy", "Izz") for k in range(1, 7)]
+    assert set(PLANT_OUT + V3("v") + V3("tau_ext") + V3("q_start") + links) <= names["PumaPlant"]
     assert set(CONTROLLER_IN + V3("v") + V3("scale") + V3("dq_err") + V3("threshold")
-               + ["A0", "Ku", "rate", "scale_max", "mf_width", "a2", "a3", "d3", "d4"]
+               + V3("scale_max") + ["A0", "Ku", "rate", "mf_width", "a2", "a3", "d3", "d4"]
                ) <= names["FuzzyController"]
     assert set(V3("v") + V3("dq_err") + V3("Kp") + V3("Kd")) <= names["PDController"]
     assert set(V3("pos_ref") + V3("vel_ref") + V3("pos_dist")) <= names["CircleTrajectory"]
@@ -111,10 +112,13 @@ def test_controller_equals_the_in_process_component(instance, model):
         model = "FuzzyController"
     elif model == "FuzzyController":
         # thresholds that engage the mechanism, so growth, bound and reset are all exercised
-        start = {"rate": 40.0, "scale_max": 25.0, "threshold[1]": 0.2,
+        # and one bound per joint
+        start = {"rate": 40.0, "scale_max[1]": 25.0, "scale_max[2]": 14.0,
+                 "scale_max[3]": 31.0, "threshold[1]": 0.2,
                  "threshold[2]": 0.2, "threshold[3]": 0.2, "d3": 0.2}
         params = controllers.FuzzyControllerParams(
-            rate=40.0, scale_max=25.0, threshold=(0.2, 0.2, 0.2), dh=DHParams(d3=0.2))
+            rate=40.0, scale_max=(25.0, 14.0, 31.0), threshold=(0.2, 0.2, 0.2),
+            dh=DHParams(d3=0.2))
         reference = controllers.FuzzyController(params)
         names = V3("v") + V3("scale") + V3("dq_err")
     else:
@@ -141,7 +145,8 @@ def test_controller_equals_the_in_process_component(instance, model):
         assert close(fmu.get(names), pick(out)), k
         scales.update(out.scale or ())
     if model == "FuzzyController" and not params.integral:
-        assert {10.0, 25.0} <= scales and len(scales) > 10  # reset, bound and growth seen
+        # reset, the bounds of joints 2 and 3 and growth seen
+        assert {10.0, 14.0, 31.0} <= scales and len(scales) > 10
     if params is not None and params.integral:
         assert any(abs(x) > 1e-3 for x in reference.integral_state)   # it did integrate
 
