@@ -8,7 +8,7 @@ their sources' digests (``components/extension_check.py``). Without Cython or a 
 compiler the package installs as plain Python, with a warning.
 """
 import ast
-import hashlib
+import importlib.util
 import json
 from pathlib import Path
 
@@ -27,8 +27,15 @@ def _constant(name: str):
     raise LookupError(name)
 
 
+def _extension_check():
+    spec = importlib.util.spec_from_file_location(
+        "extension_check", HERE / "components" / "extension_check.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 COMPILED, CFLAGS = _constant("COMPILED"), _constant("CFLAGS")
-RECORD = "compiled_sources.json"
 
 
 class OptionalBuildExt(build_ext):
@@ -40,12 +47,14 @@ class OptionalBuildExt(build_ext):
         except Exception as error:            # no compiler: the sources are the fallback
             self.warn(f"the model code stays plain Python: {error}")
             return
+        if not self.extensions:
+            return
+        check = _extension_check()
         record = {}
         for ext in self.extensions:
             name = ext.name.rsplit(".", 1)[1]
-            record[name] = hashlib.sha256((HERE / "components" / f"{name}.py").read_bytes()
-                                          ).hexdigest()
-        out = Path(self.get_ext_fullpath(self.extensions[0].name)).parent / RECORD
+            record[name] = check.source_digest(HERE / "components" / f"{name}.py")
+        out = Path(self.get_ext_fullpath(self.extensions[0].name)).parent / check.RECORD
         out.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n", encoding="utf-8")
 
     def build_extension(self, ext):
@@ -61,10 +70,10 @@ def extensions() -> list:
     except ImportError:
         print("warning: Cython is not installed: the model code stays plain Python")
         return []
-    flags = [f for f in CFLAGS if f not in ("-fPIC",)]
+    flags = [f for f in CFLAGS if f != "-fPIC"] + ["-g0"]      # after Python's own -g
     modules = [Extension(f"puma_cosim.components.{name}", [f"components/{name}.py"],
                          extra_compile_args=flags) for name in COMPILED]
-    return cythonize(modules, language_level=3, quiet=True,
+    return cythonize(modules, language_level=3, quiet=True, build_dir="build/cython",
                      compiler_directives={"cdivision": False, "binding": False,
                                           "embedsignature": True})
 

@@ -1,28 +1,35 @@
 """Compiled model code runs only while it matches its source.
 
 The compiled modules (``<name>.cpython-*.so`` beside ``<name>.py``,
-docs/performance.md) are listed in :data:`RECORD` with the SHA-256 of the source
-each was compiled from. A module whose source has changed since (an edited
+docs/performance.md) are listed in :data:`RECORD` with a fingerprint of the source
+each was compiled from (its length and CRC-32: zlib is in every FMU's Python, and
+hashlib, without OpenSSL, may not be). A module whose source has changed since (an edited
 checkout), or that the record does not list, is imported from its source instead,
-with one warning: a stale extension never runs.
+with one warning: a stale extension never runs. ``PUMA_COSIM_MODEL_CODE=python`` in the
+environment runs every source, without a warning (to compare, or to debug in Python).
 """
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import json
+import os
 import sys
 import warnings
+import zlib
 from pathlib import Path
 
 RECORD = "compiled_sources.json"
-"""``{module: sha256 of its source}``, written beside the extensions when they are built."""
+"""``{module: fingerprint of its source}``, written beside the extensions when they are built."""
+
+SWITCH = "PUMA_COSIM_MODEL_CODE"
+"""The environment variable that, set to ``python``, runs every source."""
 
 
 def source_digest(path: Path) -> str:
-    """SHA-256 of a source file, as the record holds it."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """The fingerprint of a source file the record holds: ``<length>-<CRC-32>``."""
+    data = Path(path).read_bytes()
+    return f"{len(data)}-{zlib.crc32(data):08x}"
 
 
 def stale_modules(folder: Path) -> list[str]:
@@ -51,11 +58,15 @@ class _SourceFirst:
 
 def prefer_fresh_sources(package: str, folder: Path) -> list[str]:
     """Import every stale module of ``package`` (in ``folder``) from its source; returns them."""
-    stale = stale_modules(folder)
+    if os.environ.get(SWITCH) == "python":
+        stale = sorted({p.name.split(".", 1)[0] for p in Path(folder).glob("*.cpython-*.so")})
+    else:
+        stale = stale_modules(folder)
+        if stale:
+            warnings.warn(f"the compiled {', '.join(stale)} of {package} do not match their "
+                          "sources: running the sources as plain Python (reinstall, e.g. "
+                          "'pip install -e .', to compile them again)", stacklevel=3)
     if stale:
-        warnings.warn(f"the compiled {', '.join(stale)} of {package} do not match their "
-                      "sources: running the sources as plain Python (reinstall, e.g. "
-                      "'pip install -e .', to compile them again)", stacklevel=3)
         sys.meta_path.insert(0, _SourceFirst({f"{package}.{name}": Path(folder) / f"{name}.py"
                                               for name in stale}))
     return stale

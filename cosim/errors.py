@@ -11,6 +11,7 @@ class                       bases, the root first        raised when            
 ``FmiCallError``            CosimError                   an FMI call answered Discard or worse        ``master.fmi``
 ``RecordingError``          CosimError                   a results file cannot be written             ``master.recorders``
 ``BuildError``              CosimError, RuntimeError     an FMU or the shim cannot be built           ``building``
+``ModelCodeUnavailable``    BuildError                   no Cython or C compiler for the model code   ``building.model_code``
 ``SweepError``              CosimError, ValueError       a sweep's spec is unusable                   ``study.sweep``
 ``ReferenceSolutionError``  CosimError                   the monolithic reference cannot be computed  ``study.reference``
 ``LockError``               CosimError                   an output folder is in use by another run    ``cli.locking``

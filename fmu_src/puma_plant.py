@@ -115,9 +115,9 @@ class PumaPlant(Fmi2Slave):
 
     def publish(self) -> None:
         """Copy the state and the wrist position and velocity to the outputs."""
-        self.q[:], self.dq[:], self.i[:] = self.x[0:3], self.x[3:6], self.x[6:9]
-        pos, vel = plant.outputs(self.x, self.params)
-        self.pos[:], self.vel[:] = pos, vel
+        q, dq, i = self.q, self.dq, self.i
+        q[0], q[1], q[2], dq[0], dq[1], dq[2], i[0], i[1], i[2] = self.x
+        self.pos[:], self.vel[:] = plant.outputs(self.x, self.params)
 
     def get_real(self, vrs):
         if self.stale:

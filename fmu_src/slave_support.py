@@ -163,6 +163,9 @@ class StepDiscipline:
 
     def refuse(self, t: float, h: float) -> str | None:
         """The reason the step (t, h) must not be taken, or None."""
+        if (t == self.time and 0.0 < h < math.inf and self.initialized and not self.terminated
+                and self.refused_start is None):
+            return None                   # the usual step, decided without a call
         if self.refused_start is not None:
             return f"the start values were refused: {self.refused_start}"
         if not self.initialized:

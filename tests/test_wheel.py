@@ -35,13 +35,17 @@ def installed(tmp_path_factory):
 def test_the_wheel_installs_one_namespace_with_its_data(installed):
     wheel, _ = installed
     names = zipfile.ZipFile(wheel).namelist()
-    assert {n.split("/")[0] for n in names} == {"puma_cosim", wheel.name.split("-py3")[0]
+    assert {n.split("/")[0] for n in names} == {"puma_cosim", "-".join(wheel.name.split("-")[:2])
                                                 + ".dist-info"}
     for data in ("puma_cosim/components/rules/paper_table2.json",
                  "puma_cosim/building/native/fmi2_api.c",
                  "puma_cosim/building/native/fmi2/fmi2Functions.h",
                  "puma_cosim/master/native/exchange.c", "puma_cosim/fmu_src/puma_plant.py"):
         assert data in names, data
+    compiled = [n for n in names if n.startswith("puma_cosim/components/") and n.endswith(".so")]
+    if compiled:                    # the model code, where this machine could compile it
+        assert "puma_cosim/components/compiled_sources.json" in names
+        assert not [n for n in names if n.startswith("puma_cosim/components/") and n.endswith(".c")]
 
 
 def test_the_installed_package_builds_the_fmus_and_runs_scenario_a(installed, tmp_path):
@@ -55,6 +59,13 @@ def test_the_installed_package_builds_the_fmus_and_runs_scenario_a(installed, tm
     where = subprocess.run([sys.executable, "-c", "import puma_cosim; print(puma_cosim.__file__)"],
                            cwd=tmp_path, env=env, capture_output=True, text=True, check=True)
     assert where.stdout.strip().startswith(str(site))      # not the checkout
+    kernel = subprocess.run([sys.executable, "-c", "from puma_cosim.components import plant_kernel;"
+                             " print(plant_kernel.__file__)"], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, check=True)
+    compiled = list((site / "puma_cosim" / "components").glob("plant_kernel.*.so"))
+    assert kernel.stdout.strip() == str(compiled[0] if compiled else
+                                        site / "puma_cosim" / "components" / "plant_kernel.py")
+    assert "do not match" not in kernel.stderr
     built = cli("build", "--out", "fmus")
     assert built.returncode == 0, built.stderr
     assert {"PumaPlant.fmu", "paper-a.ssp"} <= {p.name for p in (tmp_path / "fmus").iterdir()}

@@ -21,6 +21,7 @@ can shadow another FMU's helpers or the host's packages.
 from __future__ import annotations
 
 import ast
+import fnmatch
 import hashlib
 import logging
 import re
@@ -160,11 +161,20 @@ def helper_sources() -> list[Path]:
     return [COMPONENTS, *sorted(FMU_SOURCES.glob("*_support.py")), FMI_RULES]
 
 
+BUILD_OUTPUTS = ("__pycache__", "*.pyc", "*.c", "*.so", "__cython__", "compiled_sources.json")
+"""What an install leaves beside the sources (bytecode, the compiled model code and its C):
+never shipped nor digested; an FMU gets its compiled model code from :func:`add_extensions`."""
+
+
+def _is_build_output(path: Path) -> bool:
+    return any(fnmatch.fnmatch(part, pattern) for part in path.parts for pattern in BUILD_OUTPUTS)
+
+
 def _source_files(path: Path) -> list[Path]:
     if path.is_file():
         return [path]
-    return sorted(p for p in path.rglob("*") if p.is_file() and "__pycache__" not in p.parts
-                  and p.suffix != ".pyc")
+    return sorted(p for p in path.rglob("*") if p.is_file()
+                  and not _is_build_output(p.relative_to(path)))
 
 
 def vendor_package_name(model: str, script: Path, helpers: Iterable[Path]) -> str:
@@ -237,7 +247,7 @@ def stage_isolated(script: Path, helpers: Iterable[Path], model: str, tmp: Path
     for helper in helpers:
         if helper.is_dir():
             shutil.copytree(helper, root / helper.name,
-                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+                            ignore=shutil.ignore_patterns(*BUILD_OUTPUTS))
         else:
             shutil.copy2(helper, root / helper.name)
     for module in root.rglob("*.py"):
@@ -398,7 +408,7 @@ def source_digest() -> str:
     here = Path(__file__).resolve().parent
     roots = {"components": COMPONENTS, "fmu_src": FMU_SOURCES, "building": here,
              "master": FMI_RULES.parent}
-    files = [*COMPONENTS.rglob("*.py"), *COMPONENTS.rglob("*.json"), *FMU_SOURCES.glob("*.py"),
+    files = [*_source_files(COMPONENTS), *FMU_SOURCES.glob("*.py"),
              *(here / "native").rglob("*.[ch]"), FMI_RULES, *here.glob("*.py")]
     labelled = sorted((f"{name}/{path.relative_to(root).as_posix()}", path) for path in files
                       for name, root in roots.items() if path.is_relative_to(root))
