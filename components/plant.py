@@ -158,7 +158,7 @@ def step(t: float, x: Sequence[float], h: float, u: Sequence[float], p: PlantPar
     """
     if not (h > 0.0 and isinstance(substeps, int) and substeps >= 1):
         return integrators.integrate(derivatives, t, x, h, u, p, substeps)
-    y = plant_kernel.rk4(constants(p).kernel, list(x), list(u), h, substeps)
+    y = plant_kernel.rk4(constants(p).kernel, x, u, h, substeps)
     if not math.isfinite(y[0] + y[1] + y[2] + y[3] + y[4] + y[5] + y[6] + y[7] + y[8]):
         return integrators.integrate(derivatives, t, x, h, u, p, substeps)
     return y
