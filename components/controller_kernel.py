@@ -69,15 +69,6 @@ def wrist(a2: float, a3: float, d3: float, d4: float, q1: float, q2: float, q3: 
     x: cython.double = c1 * r + s1 * d3
     y: cython.double = s1 * r - c1 * d3
     z: cython.double = a2 * s2 + a3 * s23 + d4 * c23
-    j0: cython.double
-    j1: cython.double
-    j2: cython.double
-    j3: cython.double
-    j4: cython.double
-    j5: cython.double
-    j6: cython.double
-    j7: cython.double
-    j8: cython.double
     j0, j1, j2, j3, j4, j5, j6, j7, j8 = _jacobian(a2, a3, d3, d4, q1, q2, q3)
     return ((x, y, z),
             (j0 * w1 + j1 * w2 + j2 * w3, j3 * w1 + j4 * w2 + j5 * w3,
@@ -336,26 +327,6 @@ def output(law: Law, state: tuple, pos_ref, vel_ref, pos, vel, q, pos_dist):
             and isfinite(q1) and isfinite(q2) and isfinite(q3) and isfinite(d1)
             and isfinite(d2) and isfinite(d3)):
         return None
-    m0: cython.double
-    m1: cython.double
-    m2: cython.double
-    m3: cython.double
-    m4: cython.double
-    m5: cython.double
-    m6: cython.double
-    m7: cython.double
-    m8: cython.double
-    damped: cython.bint
-    lam: cython.double
-    j0: cython.double
-    j1: cython.double
-    j2: cython.double
-    j3: cython.double
-    j4: cython.double
-    j5: cython.double
-    j6: cython.double
-    j7: cython.double
-    j8: cython.double
     j0, j1, j2, j3, j4, j5, j6, j7, j8 = _jacobian(law.a2, law.a3, law.d3, law.d4, q1, q2, q3)
     m0, m1, m2, m3, m4, m5, m6, m7, m8, damped, lam = _inverse(j0, j1, j2, j3, j4, j5, j6, j7, j8,
                                                        law.onset, law.lambda_max)

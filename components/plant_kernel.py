@@ -180,17 +180,6 @@ def _rhs(k: Coefficients, q1: cython.double, q2: cython.double, q3: cython.doubl
                     cython.double, cython.double, cython.double, cython.double]:
     """dx/dt (docs/model.md); NaN in every entry if an angle is not finite (plain
     Python's cos would raise there, C's would not: both paths give NaN instead)."""
-    d11: cython.double
-    d12: cython.double
-    d13: cython.double
-    d22: cython.double
-    d23: cython.double
-    d33: cython.double
-    c1: cython.double
-    c2: cython.double
-    c3: cython.double
-    g2: cython.double
-    g3: cython.double
     if not isfinite(q1 + q2 + q3):
         return (NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
     d11, d12, d13, d22, d23, d33, c1, c2, c3, g2, g3 = _arm(k, q2, q3, w1, w2, w3)
@@ -253,42 +242,6 @@ def rk4(k: Coefficients, x, u, h: float, substeps: int) -> list:
     dt: cython.double = h / n
     half: cython.double = 0.5 * dt
     sixth: cython.double = dt / 6.0
-    a1: cython.double
-    a2: cython.double
-    a3: cython.double
-    a4: cython.double
-    a5: cython.double
-    a6: cython.double
-    a7: cython.double
-    a8: cython.double
-    a9: cython.double
-    b1: cython.double
-    b2: cython.double
-    b3: cython.double
-    b4: cython.double
-    b5: cython.double
-    b6: cython.double
-    b7: cython.double
-    b8: cython.double
-    b9: cython.double
-    c1: cython.double
-    c2: cython.double
-    c3: cython.double
-    c4: cython.double
-    c5: cython.double
-    c6: cython.double
-    c7: cython.double
-    c8: cython.double
-    c9: cython.double
-    f1: cython.double
-    f2: cython.double
-    f3: cython.double
-    f4: cython.double
-    f5: cython.double
-    f6: cython.double
-    f7: cython.double
-    f8: cython.double
-    f9: cython.double
     for m in range(n):
         a1, a2, a3, a4, a5, a6, a7, a8, a9 = _rhs(
             k, y1, y2, y3, y4, y5, y6, y7, y8, y9, v1, v2, v3, e1, e2, e3)
