@@ -29,53 +29,59 @@ Mat9 = tuple   # (m11, m12, m13, m21, ..., m33), row-major
 # ----------------------------------------------------------------------- kinematics
 @cython.cfunc
 @cython.inline
-def _jacobian(a2: cython.double, a3: cython.double, d3: cython.double, d4: cython.double,
-              q1: cython.double, q2: cython.double, q3: cython.double
-              ) -> tuple[cython.double, cython.double, cython.double, cython.double,
-                         cython.double, cython.double, cython.double, cython.double,
-                         cython.double]:
-    c1: cython.double = cos(q1)
-    s1: cython.double = sin(q1)
-    c2: cython.double = cos(q2)
-    s2: cython.double = sin(q2)
-    c23: cython.double = cos(q2 + q3)
-    s23: cython.double = sin(q2 + q3)
-    r: cython.double = a2 * c2 + a3 * c23 - d4 * s23
-    z: cython.double = a2 * s2 + a3 * s23 + d4 * c23
-    dr3: cython.double = -a3 * s23 - d4 * c23          # dr/dq3
-    dz3: cython.double = a3 * c23 - d4 * s23           # dz/dq3
-    x: cython.double = c1 * r + s1 * d3
-    y: cython.double = s1 * r - c1 * d3
-    return (-y, -c1 * z, c1 * dr3, x, -s1 * z, s1 * dr3, 0.0, r, dz3)
+def _kinematics(a2: cython.double, a3: cython.double, d3: cython.double, d4: cython.double,
+                q1: cython.double, q2: cython.double, q3: cython.double
+                ) -> tuple[cython.double, cython.double, cython.double, cython.double,
+                           cython.double, cython.double, cython.double, cython.double,
+                           cython.double, cython.double, cython.double, cython.double]:
+    """The wrist centre x, y, z [m], then the Jacobian [m/rad], row-major."""
+    c1 = cos(q1)
+    s1 = sin(q1)
+    c2 = cos(q2)
+    s2 = sin(q2)
+    c23 = cos(q2 + q3)
+    s23 = sin(q2 + q3)
+    r = a2 * c2 + a3 * c23 - d4 * s23
+    z = a2 * s2 + a3 * s23 + d4 * c23
+    dr3 = -a3 * s23 - d4 * c23          # dr/dq3
+    dz3 = a3 * c23 - d4 * s23           # dz/dq3
+    x = c1 * r + s1 * d3
+    y = s1 * r - c1 * d3
+    return (x, y, z, -y, -c1 * z, c1 * dr3, x, -s1 * z, s1 * dr3, 0.0, r, dz3)
 
 
 def jacobian(a2: float, a3: float, d3: float, d4: float, q1: float, q2: float, q3: float
              ) -> Mat9:
     """d(wrist position)/dq [m/rad] (components.kinematics), row-major."""
-    return _jacobian(a2, a3, d3, d4, q1, q2, q3)
+    x, y, z, j0, j1, j2, j3, j4, j5, j6, j7, j8 = _kinematics(a2, a3, d3, d4, q1, q2, q3)
+    return (j0, j1, j2, j3, j4, j5, j6, j7, j8)
 
 
 def wrist(a2: float, a3: float, d3: float, d4: float, q1: float, q2: float, q3: float,
           w1: float, w2: float, w3: float) -> tuple:
     """The wrist centre [m] and its velocity J(q) dq [m/s] (components.kinematics) at
     joint angles ``q`` [rad] and rates ``w`` [rad/s]: ((x, y, z), (vx, vy, vz))."""
-    c1: cython.double = cos(q1)
-    s1: cython.double = sin(q1)
-    c2: cython.double = cos(q2)
-    s2: cython.double = sin(q2)
-    c23: cython.double = cos(q2 + q3)
-    s23: cython.double = sin(q2 + q3)
-    r: cython.double = a2 * c2 + a3 * c23 - d4 * s23
-    x: cython.double = c1 * r + s1 * d3
-    y: cython.double = s1 * r - c1 * d3
-    z: cython.double = a2 * s2 + a3 * s23 + d4 * c23
-    j0, j1, j2, j3, j4, j5, j6, j7, j8 = _jacobian(a2, a3, d3, d4, q1, q2, q3)
+    x, y, z, j0, j1, j2, j3, j4, j5, j6, j7, j8 = _kinematics(a2, a3, d3, d4, q1, q2, q3)
     return ((x, y, z),
             (j0 * w1 + j1 * w2 + j2 * w3, j3 * w1 + j4 * w2 + j5 * w3,
              j6 * w1 + j7 * w2 + j8 * w3))
 
 
 # ----------------------------------------------------------------------- inverse map
+@cython.cfunc
+@cython.inline
+def _adjugate(m0: cython.double, m1: cython.double, m2: cython.double, m3: cython.double,
+              m4: cython.double, m5: cython.double, m6: cython.double, m7: cython.double,
+              m8: cython.double
+              ) -> tuple[cython.double, cython.double, cython.double, cython.double,
+                         cython.double, cython.double, cython.double, cython.double,
+                         cython.double]:
+    """The adjugate of a 3x3 matrix, row-major in and out."""
+    return (m4 * m8 - m5 * m7, m2 * m7 - m1 * m8, m1 * m5 - m2 * m4,
+            m5 * m6 - m3 * m8, m0 * m8 - m2 * m6, m2 * m3 - m0 * m5,
+            m3 * m7 - m4 * m6, m1 * m6 - m0 * m7, m0 * m4 - m1 * m3)
+
+
 @cython.cfunc
 def _inverse(j0: cython.double, j1: cython.double, j2: cython.double, j3: cython.double,
              j4: cython.double, j5: cython.double, j6: cython.double, j7: cython.double,
@@ -85,15 +91,7 @@ def _inverse(j0: cython.double, j1: cython.double, j2: cython.double, j3: cython
                         cython.double, cython.bint, cython.double]:
     """M with dq = M dX (components.task_space.inverse_map), row-major, then whether
     damped least squares was used and its lambda [m/rad] (0 for the exact inverse)."""
-    a0: cython.double = j4 * j8 - j5 * j7            # the adjugate of J
-    a1: cython.double = j2 * j7 - j1 * j8
-    a2: cython.double = j1 * j5 - j2 * j4
-    a3: cython.double = j5 * j6 - j3 * j8
-    a4: cython.double = j0 * j8 - j2 * j6
-    a5: cython.double = j2 * j3 - j0 * j5
-    a6: cython.double = j3 * j7 - j4 * j6
-    a7: cython.double = j1 * j6 - j0 * j7
-    a8: cython.double = j0 * j4 - j1 * j3
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = _adjugate(j0, j1, j2, j3, j4, j5, j6, j7, j8)
     det: cython.double = j0 * a0 + j1 * a3 + j2 * a6
     norm: cython.double = sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3 + a4 * a4 + a5 * a5
                                + a6 * a6 + a7 * a7 + a8 * a8)
@@ -115,15 +113,7 @@ def _inverse(j0: cython.double, j1: cython.double, j2: cython.double, j3: cython
     b6: cython.double = j6 * j0 + j7 * j1 + j8 * j2
     b7: cython.double = j6 * j3 + j7 * j4 + j8 * j5
     b8: cython.double = j6 * j6 + j7 * j7 + j8 * j8 + lam2
-    c0: cython.double = b4 * b8 - b5 * b7            # the adjugate of A
-    c1: cython.double = b2 * b7 - b1 * b8
-    c2: cython.double = b1 * b5 - b2 * b4
-    c3: cython.double = b5 * b6 - b3 * b8
-    c4: cython.double = b0 * b8 - b2 * b6
-    c5: cython.double = b2 * b3 - b0 * b5
-    c6: cython.double = b3 * b7 - b4 * b6
-    c7: cython.double = b1 * b6 - b0 * b7
-    c8: cython.double = b0 * b4 - b1 * b3
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = _adjugate(b0, b1, b2, b3, b4, b5, b6, b7, b8)
     inv = 1.0 / (b0 * c0 + b1 * c3 + b2 * c6)
     c0 = c0 * inv
     c1 = c1 * inv
@@ -327,7 +317,8 @@ def output(law: Law, state: tuple, pos_ref, vel_ref, pos, vel, q, pos_dist):
             and isfinite(q1) and isfinite(q2) and isfinite(q3) and isfinite(d1)
             and isfinite(d2) and isfinite(d3)):
         return None
-    j0, j1, j2, j3, j4, j5, j6, j7, j8 = _jacobian(law.a2, law.a3, law.d3, law.d4, q1, q2, q3)
+    x, y, z, j0, j1, j2, j3, j4, j5, j6, j7, j8 = _kinematics(law.a2, law.a3, law.d3, law.d4,
+                                                              q1, q2, q3)
     m0, m1, m2, m3, m4, m5, m6, m7, m8, damped, lam = _inverse(j0, j1, j2, j3, j4, j5, j6, j7, j8,
                                                        law.onset, law.lambda_max)
     x1: cython.double = pr1 - (p1 + d1)                     # task-space errors
