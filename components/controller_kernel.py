@@ -1,14 +1,17 @@
 """The controllers' inner loop in typed locals: Jacobian, inverse map, TS inference, scaling.
 
-The equations are those of :mod:`components.kinematics` (the Jacobian),
-:mod:`components.task_space` (the inverse-Jacobian map and its damping),
+The equations are those of :mod:`components.kinematics` (the wrist centre and the
+Jacobian), :mod:`components.task_space` (the inverse-Jacobian map and its damping),
 :mod:`components.fuzzy` (equation 9 over the at most four active rules),
 :mod:`components.scaling` (the scaling-factor mechanism) and
-:mod:`components.controllers` (the laws); those modules call these functions, so each
-formula is written once, here, with one float per local variable and no tuple or list
-between the pieces, so that Cython compiles it to plain C arithmetic (docs/performance.md).
-The same source is the pure-Python path, and every expression keeps its order of
-operations, so both give the same bits. Lengths [m], angles [rad], voltages [V].
+:mod:`components.controllers` (the fuzzy and PD laws). Those modules call these
+functions, so each formula is evaluated here; only the laws stay written out once more
+in ``controllers.fuzzy_voltage`` and ``pd_voltage``, readable and used by the continuous
+reference (``puma_cosim.study.reference.monolithic``), and the tests hold the two to each
+other. One float per local variable and no tuple or list between the pieces, so that
+Cython compiles it to plain C arithmetic (docs/performance.md). The same source is the
+pure-Python path, and every expression keeps its order of operations, so both give the
+same bits. Lengths [m], angles [rad], voltages [V].
 """
 
 from __future__ import annotations
