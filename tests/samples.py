@@ -14,9 +14,10 @@ COLUMNS = [f"{inst}.{var}[{k}]" for inst, names in
 
 def fmi_samples(fmu_dir, name, algorithm, step, stop, variant):
     """The :data:`COLUMNS` after every communication step of scenario ``name`` run with
-    the FMUs in ``fmu_dir``: an array of (steps + 1) rows."""
+    the FMUs in ``fmu_dir``: an array of (steps + 1) rows (a step-aware ``variant`` as
+    derived for ``step`` and ``algorithm``)."""
     memory = MemoryRecorder(COLUMNS, interval=1)
-    spec = scenarios.scenario(name, variant=variant)
+    spec = scenarios.scenario(name, variant=variant, step=step, algorithm=algorithm)
     sim = master.Simulation(scenarios.system(spec, fmu_dir), step=step, stop=stop,
                             algorithm=algorithm, observers=[memory], log=lambda *a: None)
     assert sim.run().ok

@@ -38,6 +38,7 @@ def test_the_wheel_installs_one_namespace_with_its_data(installed):
     assert {n.split("/")[0] for n in names} == {"puma_cosim", "-".join(wheel.name.split("-")[:2])
                                                 + ".dist-info"}
     for data in ("puma_cosim/components/rules/paper_table2.json",
+                 "puma_cosim/study/data/fuzzy_sets.json",
                  "puma_cosim/building/native/fmi2_api.c",
                  "puma_cosim/building/native/fmi2/fmi2Functions.h",
                  "puma_cosim/master/native/exchange.c", "puma_cosim/fmu_src/puma_plant.py"):

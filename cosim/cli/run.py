@@ -81,7 +81,11 @@ def load_system(args: argparse.Namespace):
         if variant.chatters and controller == "fuzzy":
             warn(f"the parameter set '{variant.name}' drives the voltages into a limit "
                  f"cycle ({variant.chatters}); see docs/reproduction.md")
-        spec = scenarios.scenario(args.system, controller, variant.name)
+        spec = scenarios.scenario(args.system, controller, variant.name, args.step,
+                                  args.algorithm)
+        fuzzy = controller != "pd"
+        args.variant_basis = spec.variant_basis if fuzzy else None   # for the summary
+        args.variant_values = variant.for_run(args.step, args.algorithm)[0] if fuzzy else None
         return scenarios.system(spec, scenario_fmus()), args.system, controller, args.system
     path = system_file(args)
     try:
@@ -205,6 +209,14 @@ def default_out(name, controller, args, sim, config) -> Path:
     return Path("results") / "-".join([name, *words])
 
 
+def set_line(summary: dict) -> str:
+    """The step-aware set's bounds and rate, for the closing line."""
+    values = summary.get("variant_values") or {}
+    bounds = [values.get(f"scale_max[{k}]") for k in (1, 2, 3)]
+    text = "scale_max " + ", ".join(f"{b:g}" for b in bounds if b is not None)
+    return text + (f"; rate {values['rate']:g} 1/s" if "rate" in values else "")
+
+
 def clear_previous_results(out: Path) -> None:
     """Remove what an earlier run wrote into ``out``, so no stale file mixes with this run."""
     names = ["results.csv", "results.units.json", "summary.json", *FIGURE_NAMES]
@@ -270,6 +282,8 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
         summary = {
             **config,
             "variant_chatters": VARIANTS[variant].chatters if variant else None,
+            "variant_basis": getattr(args, "variant_basis", None),
+            "variant_values": getattr(args, "variant_values", None),
             "start_s": sim.start, "steps": sim.n, "time_reached_s": sim.time,
             "wall_time_s": wall,
             "real_time_factor": (sim.time - sim.start) / wall if wall > 0 else None,
@@ -322,6 +336,8 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     if summary.get("voltage_step_rms_V"):
         steps = ", ".join(f"{x:.3g}" for x in summary["voltage_step_rms_V"])
         line += f"\nvoltages: {summary['voltage_verdict']} (RMS change per step {steps} V)"
+    if summary.get("variant_basis"):
+        line += f"\nfuzzy set: {variant}, {summary['variant_basis']} ({set_line(summary)})"
     line += f"\nresults: {path}, {out / 'summary.json'}"
     if summary.get("figures"):
         line += "\nfigures: " + ", ".join(str(out / f) for f in summary["figures"])

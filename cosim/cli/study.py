@@ -2,6 +2,7 @@
 ``sweep``."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -35,6 +36,16 @@ def add_parsers(sub) -> None:
                            "from the sampled joint loops' margins")
     fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"),
                        help="output folder (default: results/fuzzy-design)")
+    fuzzy.add_argument("--step", type=positive, metavar="H",
+                       help="derive the calm and extended sets for this communication step "
+                       "[s] (one bound per joint; with --algorithm) instead of the 1 ms "
+                       "worst case")
+    fuzzy.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi",
+                       help="with --step: the exchange algorithm (default: jacobi)")
+    fuzzy.add_argument("--table", action="store_true",
+                       help="derive every step of the shipped table of step-aware sets and "
+                       "write it to --out/fuzzy_sets.json (about 10 min; copy it over "
+                       "cosim/study/data/fuzzy_sets.json to ship it)")
     fuzzy.set_defaults(command=design_fuzzy)
 
     compare = sub.add_parser("compare", help="reproduce scenarios A and B: tables, figures, "
@@ -105,9 +116,25 @@ def design_pd(args) -> int:
 
 def design_fuzzy(args) -> int:
     """``puma-cosim design-fuzzy``: the derivation of the calm and extended sets."""
-    from puma_cosim.study import fuzzy_design
+    from puma_cosim.study import fuzzy_design, step_sets
 
     writable_folder(args.out)
+    if args.table:
+        path = step_sets.write_table(args.out / "fuzzy_sets.json",
+                                     log=lambda m: print(m, file=sys.stderr, flush=True))
+        print(f"written: {path}")
+        return EXIT_OK
+    if args.step is not None:
+        try:
+            sets = step_sets.derive(args.step, args.algorithm)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        text = step_sets.report([sets])
+        print(text)
+        write_atomic(args.out / f"sets-{args.algorithm}-h{args.step:g}.json",
+                     json.dumps(dataclasses.asdict(sets), indent=2) + "\n")
+        print(f"written: {args.out}")
+        return EXIT_OK
     design = fuzzy_design.design()
     text = fuzzy_design.report(design)
     print(text)

@@ -60,10 +60,10 @@ def scan_sets() -> list[tuple[str, str, str, dict]]:
                      {"controller.mf_width": w, "controller.rate": rate,
                       "controller.scale_max": bound, **_thresholds(factor)}))
     for bound, w in itertools.product((10.0, 15.0, 29.2, 58.4, 117.0, 234.0), (1.0, 0.5)):
-        sets.append(("calm family (A2/A1 = 33 ms)", f"bound {bound:g}, w {w:g}", "calm",
+        sets.append(("calm family (A2/A1 = 33 ms)", f"bound {bound:g}, w {w:g}", "calm-1ms",
                      {"controller.scale_max": bound, "controller.mf_width": w}))
     for bound, gain in itertools.product((15.0, 29.2, 58.4, 117.0), (0.3, 1.0, 3.0)):
-        sets.append(("extended", f"bound {bound:g}, Ki x {gain:g}", "extended",
+        sets.append(("extended", f"bound {bound:g}, Ki x {gain:g}", "extended-1ms",
                      {"controller.scale_max": bound,
                       **{f"controller.Ki[{k + 1}]": gain * ki
                          for k, ki in enumerate(scenarios.DESIGN_KI)}}))
@@ -74,7 +74,8 @@ def evaluate(case: Case) -> dict:
     """Metrics of one case (every step)."""
     from puma_cosim.study import reference
 
-    lp = reference.loop(case.scenario, "fuzzy", dict(case.overrides), case.variant)
+    lp = reference.loop(case.scenario, "fuzzy", dict(case.overrides), case.variant, case.step,
+                        case.algorithm)
     data = reference.simulate(lp, step=case.step, algorithm=case.algorithm, interval=1,
                               time_grid=case.time_grid)
     m = metrics.tracking_metrics(data)
@@ -160,7 +161,8 @@ def sensitivity(workers: int | None = None, step: float = STEP) -> list[dict]:
 def _samples(case: Case) -> dict:
     from puma_cosim.study import reference
 
-    lp = reference.loop(case.scenario, "fuzzy", dict(case.overrides), case.variant)
+    lp = reference.loop(case.scenario, "fuzzy", dict(case.overrides), case.variant, case.step,
+                        case.algorithm)
     data = reference.simulate(lp, step=case.step, algorithm=case.algorithm, interval=1,
                               time_grid=case.time_grid)
     stack = lambda p: np.column_stack([data[p.format(k)] for k in (1, 2, 3)])  # noqa: E731
@@ -196,7 +198,7 @@ def tradeoff_figure(rows: list[dict], path, dpi: int = 100):
     floor = 1e-6
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
     families = list(dict.fromkeys(r["family"] for r in rows))
-    markers = {"paper-literal": "P", "calm": "*", "extended": "*"}
+    markers = {"paper-literal": "P", "calm-1ms": "*", "extended-1ms": "*"}
     for ax, key, title in zip(axes, ("a", "b"), ("scenario A", "scenario B")):
         for i, family in enumerate(families):
             mine = [r for r in rows if r["family"] == family]
@@ -217,8 +219,8 @@ def tradeoff_figure(rows: list[dict], path, dpi: int = 100):
     axes[0].set_ylabel("steady-state max error [mm]")
     axes[0].legend(fontsize=8, loc="lower right")
     axes[1].text(metrics.CALM_STEP_V * 1.2, 1e-3, "calm | chattering", fontsize=8)
-    fig.suptitle("error against chattering, h = 0.1 ms, Jacobi\n(stars: the calm and "
-                 "extended sets, cross: paper-literal; dotted: 0.05 V and the paper's "
+    fig.suptitle("error against chattering, h = 0.1 ms, Jacobi\n(stars: the calm-1ms and "
+                 "extended-1ms sets, cross: paper-literal; dotted: 0.05 V and the paper's "
                  "0.2 mm; dashed: the goals)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
@@ -228,6 +230,7 @@ def tradeoff_figure(rows: list[dict], path, dpi: int = 100):
 
 def _is_default(row: dict, default: scenarios.ParameterSet) -> bool:
     """The scan's set that equals the named set (its bound, universe, integral)."""
-    return row["label"] in {"calm": ("bound 29.2, w 1",), "extended": ("bound 29.2, Ki x 1",),
+    return row["label"] in {"calm-1ms": ("bound 29.2, w 1",),
+                            "extended-1ms": ("bound 29.2, Ki x 1",),
                             "paper-literal": ("w 1, rate 5, thresholds 1 x, bound 30",)
                             }[default.name]

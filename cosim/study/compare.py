@@ -52,6 +52,7 @@ DOC_FIGURES = ROOT / "docs" / "figures" / "reproduction"
 RECOVERY_LEVEL = metrics.RECOVERY_LEVEL   # m, the goal's "back under 1 mm"
 PULSE_END = 1.3                # s, the end of scenario B's pulse
 CONVERGENCE_STEPS = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5)
+CONVERGENCE_VARIANT = "calm-1ms"   # fuzzy-fixed: one A2/A1 at every step (not per step)
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,8 @@ VARIANTS = (     # keyed as run names them: --controller, else --variant (result
     Variant("fuzzy", "fuzzy", "calm", "adaptive fuzzy, calm set (default)"),
     Variant("extended", "fuzzy", "extended",
             "extended: + feed-forward + integral (beyond the paper)"),
+    Variant("calm-1ms", "fuzzy", "calm-1ms",
+            "adaptive fuzzy, calm-1ms set (the former default: one bound, derived for 1 ms)"),
     Variant("paper-literal", "fuzzy", "paper-literal", "adaptive fuzzy, paper-literal set"),
     Variant("tuned", "fuzzy", "tuned", "adaptive fuzzy, tuned set (chattering)"),
     Variant("fuzzy-fixed", "fuzzy-fixed", "calm", "fuzzy, fixed scaling (calm set)"),
@@ -106,7 +109,7 @@ def run_fmus(scenario: str, controller: str, variant: str, step: float, stop: fl
     from puma_cosim.master import Simulation
     from puma_cosim.master.recorders import MemoryRecorder, Recorder, StepEnvelope, interval_for
 
-    spec = scenarios.scenario(scenario, controller, variant)
+    spec = scenarios.scenario(scenario, controller, variant, step, algorithm)
     system = scenarios.system(spec, fmu_dir())
     interval = interval_for(step, interval_s)
     memory = MemoryRecorder(interval=interval)
@@ -180,15 +183,15 @@ def convergence(steps=CONVERGENCE_STEPS, controllers=("pd", "fuzzy-fixed"),
     from puma_cosim.study import reference
 
     out = {}
-    for ctrl in controllers:
-        lp = reference.loop(scenario, ctrl)
+    for ctrl in controllers:    # the same controller at every step: the fixed calm-1ms T
+        lp = reference.loop(scenario, ctrl, variant=CONVERGENCE_VARIANT)
         t0 = time.perf_counter()
         ref = reference.monolithic(lp, stop=stop, rtol=rtol, atol=atol)
         entry = {"reference_wall_s": time.perf_counter() - t0, "reference_nfev": ref.nfev}
         for alg in reference.ALGORITHMS:
             errs = []
             for h in steps:
-                data, facts = run_fmus(scenario, ctrl, scenarios.DEFAULT_VARIANT, h,
+                data, facts = run_fmus(scenario, ctrl, CONVERGENCE_VARIANT, h,
                                        stop or lp.stop, alg)
                 ok = facts["status"] == "ok" and np.all(np.isfinite(
                     data["plant.pos[1]"]))
@@ -216,7 +219,9 @@ STUDY = (
     ("calm, A2/A1 = 1 s (the paper's A1 = A2)", "calm", {"controller.A2_ratio": 1.0},
      1e-4, "jacobi"),
     ("calm, A2/A1 = 1 s, h = 1 ms", "calm", {"controller.A2_ratio": 1.0}, 1e-3, "jacobi"),
-    ("calm, bound x 2 (margins not kept at 1 ms)", "calm",
+    ("calm-1ms (the former default: one bound for 1 ms)", "calm-1ms", {}, 1e-4, "jacobi"),
+    ("calm-1ms, h = 1 ms", "calm-1ms", {}, 1e-3, "jacobi"),
+    ("calm-1ms, bound x 2 (margins not kept at 1 ms)", "calm-1ms",
      {"controller.scale_max": 2 * scenarios.DESIGN_SCALE_MAX}, 1e-3, "jacobi"),
     ("calm, the paper's thresholds", "calm", _paper_thresholds(), 1e-4, "jacobi"),
     ("extended (beyond the paper)", "extended", {}, 1e-4, "jacobi"),
@@ -248,7 +253,7 @@ def study(stop: float | None = None) -> list[dict]:
     for label, variant, overrides, h, alg in STUDY:
         row = {"label": label, "variant": variant, "step_s": h, "algorithm": alg}
         for scen in ("paper-a", "paper-b"):
-            data = reference.simulate(reference.loop(scen, "fuzzy", overrides, variant),
+            data = reference.simulate(reference.loop(scen, "fuzzy", overrides, variant, h, alg),
                                       step=h, algorithm=alg, stop=stop, interval=1)
             m = metrics.tracking_metrics(data)
             key = scen[-1]
@@ -353,8 +358,13 @@ def variants_table() -> str:
     lines = ["| set | what | parameters on top of the FMU's defaults (the paper's values) "
              "|", "|---|---|---|"]
     for name, ps in scenarios.VARIANTS.items():
+        values, basis = ps.for_run(scenarios.DEFAULT_STEP, "jacobi")
         text = ", ".join(f"{k} = {v:.5g}" if not isinstance(v, bool) else f"{k} = {v}"
-                         for k, v in ps.values.items()) or (
+                         for k, v in values.items())
+        if basis:
+            text = (f"for the run's step and algorithm (the table of step-aware sets below); "
+                    f"{basis}: {text}")
+        text = text or (
             "none: A0 = 10, Ku = 5, w = 1, thresholds 7.9858e-4, 3.7101e-4, "
             "9.3099e-4 rad, rate 5 1/s, bound 30, A1 = A2")
         default = " (default)" if name == scenarios.DEFAULT_VARIANT else ""

@@ -162,29 +162,32 @@ def phase_margin(loop: control.StateSpace) -> float:
     return crossover_margin(loop)[0]
 
 
-def robust(loop: control.StateSpace) -> bool:
-    """Gain margin >= GAIN_MARGIN and phase margin >= PHASE_MARGIN."""
-    return gain_margin(loop) >= GAIN_MARGIN and phase_margin(loop) >= PHASE_MARGIN
+def robust(loop: control.StateSpace, gm: float = GAIN_MARGIN,
+           pm: float = PHASE_MARGIN) -> bool:
+    """Gain margin >= ``gm`` (a factor; GAIN_MARGIN: 6 dB) and phase margin >= ``pm``
+    [deg] (PHASE_MARGIN)."""
+    return gain_margin(loop) >= gm and phase_margin(loop) >= pm
 
 
 def largest_scale(c: dict, T: float, h: float = H_MAX, delay: bool = True, ki: float = 0.0,
-                  tol: float = 1e-3) -> float:
-    """The largest A >= A0 at which joint ``c``'s sampled loop keeps both margins; 0 if
-    it does not at A0.
+                  tol: float = 1e-3, gm: float = GAIN_MARGIN, pm: float = PHASE_MARGIN
+                  ) -> float:
+    """The largest A >= A0 at which joint ``c``'s sampled loop keeps both margins (``gm``
+    a factor, ``pm`` [deg]); 0 if it does not at A0.
 
     Without the integral the loop is linear in A, so the gain margin alone allows
-    A_lim / GAIN_MARGIN; the phase margin may allow less (bisection below that). The
+    A_lim / gm; the phase margin may allow less (bisection below that). The
     integral's fixed gain breaks the linearity: bisection up to 1.5 times the value
     without it.
     """
     def ok(a):
-        return robust(sampled_loop(c, a, T, h, delay, ki))
+        return robust(sampled_loop(c, a, T, h, delay, ki), gm, pm)
     if not ok(A0):
         return 0.0
     if ki:
-        hi = 1.5 * largest_scale(c, T, h, delay)
+        hi = 1.5 * largest_scale(c, T, h, delay, gm=gm, pm=pm)
     else:
-        hi = stability_limit(c, T, h, delay) / GAIN_MARGIN
+        hi = stability_limit(c, T, h, delay) / gm
         if ok(hi):
             return hi
         hi *= 1.0 + tol      # the gain margin holds up to hi: only the phase can fail
@@ -198,12 +201,15 @@ def largest_scale(c: dict, T: float, h: float = H_MAX, delay: bool = True, ki: f
 E12 = (1.0, 1.2, 1.5, 1.8, 2.2, 2.7, 3.3, 3.9, 4.7, 5.6, 6.8, 8.2)
 
 
-def best_ratio(constants: list[dict], decades=(-3, -2, -1)) -> float:
+def best_ratio(constants: list[dict], decades=(-3, -2, -1), h: float = H_MAX,
+               delay: bool = True) -> float:
     """T* [s]: the value of the E12 series in [1 ms, 1 s) that maximises
-    min_k largest_scale(c_k, T) at H_MAX under Jacobi, no integral (a fixed candidate
-    set keeps the result independent of a search tolerance)."""
+    min_k largest_scale(c_k, T) at step ``h`` [s] (default H_MAX) with (``delay``,
+    Jacobi) or without the step of delay, no integral (a fixed candidate set keeps the
+    result independent of a search tolerance)."""
     candidates = [round(m * 10.0 ** d, 12) for d in decades for m in E12]
-    return max(candidates, key=lambda t: min(largest_scale(c, t) for c in constants))
+    return max(candidates, key=lambda t: min(largest_scale(c, t, h, delay)
+                                             for c in constants))
 
 
 def crossover(loop: control.StateSpace) -> float:

@@ -128,18 +128,20 @@ def _set_link(links: tuple, var: str, k: int, value: float) -> tuple:
 
 def loop(name: str = "paper-a", controller: str = "fuzzy",
          overrides: dict[str, float] | None = None,
-         variant: str = scenarios.DEFAULT_VARIANT) -> Loop:
+         variant: str = scenarios.DEFAULT_VARIANT, step: float | None = None,
+         algorithm: str = "jacobi") -> Loop:
     """The built-in scenario ``name`` with ``controller`` as an in-process :class:`Loop`.
 
     ``overrides`` uses the FMI names of a co-simulation run (``--set``), e.g.
     ``{"controller.rate": 20, "controller.threshold[1]": 0.01, "plant.Kb[2]": 0.1}``
-    (applied after the scenario's parameter ``variant``, puma_cosim.study.scenarios.VARIANTS):
+    (applied after the scenario's parameter ``variant``, puma_cosim.study.scenarios.VARIANTS,
+    a step-aware one as derived for ``step`` [s] and ``algorithm``, the loop's step):
     controller ``A0 Ku rate mf_width a2 a3 d3 d4``, ``threshold[k] Kp[k] Kd[k] Ki[k]
     scale_max[k]`` (or without ``[k]`` for all three), plant ``q_start[k]``, the motor
     values ``Ra La Jm Bm Km Kb gear [k]`` and the links' ``mass Ixx Iyy Izz [k]``
     (k = 1..6), trajectory ``radius rate dist_amplitude dist_start dist_duration``.
     """
-    spec = scenarios.scenario(name, controller, variant)
+    spec = scenarios.scenario(name, controller, variant, step, algorithm)
     values = [(f"{inst}.{var}", v) for inst, d in spec.parameters.items() for var, v in d.items()]
     # the overrides after the scenario's values, a whole vector before its elements (an
     # element named as well keeps its own value, as in the master)
@@ -184,7 +186,8 @@ def loop(name: str = "paper-a", controller: str = "fuzzy",
     cparams = replace(cparams, dh=dh)
     arm = replace(PlantParams().arm, links=links)
     return Loop(plant=PlantParams(arm=arm, motors=motors), controller=cparams, trajectory=traj,
-                q_start=tuple(q_start), stop=spec.stop_time, step=spec.step,
+                q_start=tuple(q_start), stop=spec.stop_time,
+                step=spec.step if step is None else step,
                 name=f"{name}-{controller}-{variant}")
 
 

@@ -37,27 +37,42 @@ class ParameterSet:
     """A named parameter set of the fuzzy controller (``--variant``).
 
     ``values`` are FMU start values on top of the FMU's defaults (the paper's values,
-    ``components.controllers.FuzzyControllerParams``); ``chatters`` says where the set
-    drives the voltages into a limit cycle (None: calm at h = 0.1 ms and 1 ms under both
-    algorithms, in A and B; docs/reproduction.md measures every set).
+    ``components.controllers.FuzzyControllerParams``); a set of a ``family`` (``calm``,
+    ``extended``) takes them from the table of sets derived for the run's step and
+    algorithm instead (``puma_cosim.study.set_table``, :meth:`for_run`). ``chatters``
+    says where the set drives the voltages into a limit cycle (None: calm at h = 0.1 ms
+    and 1 ms under both algorithms, in A and B; docs/reproduction.md measures every set).
     """
 
     name: str
     description: str
     values: dict[str, float | bool] = field(default_factory=dict)
     chatters: str | None = None
+    family: str | None = None
 
     @property
     def label(self) -> str:
         """The name, marked when the set chatters."""
         return self.name + (f" (chattering {self.chatters})" if self.chatters else "")
 
+    def for_run(self, step: float | None = None, algorithm: str = "jacobi"
+                ) -> tuple[dict[str, float | bool], str | None]:
+        """(the start values for a run at ``step`` [s] (None: :data:`DEFAULT_STEP`) under
+        ``algorithm``, what they were derived for: None for a fixed set)."""
+        if self.family is None:
+            return dict(self.values), None
+        from puma_cosim.study import set_table
 
-# The derived values of puma_cosim.study.fuzzy_design (tests/study/test_fuzzy_design.py keeps them equal):
-# A2/A1 = 33 ms (E12) maximises the scaling range that keeps 6 dB and 30 deg of margin at
-# h = 1 ms under Jacobi; the bound is that range's end; Ki puts the integral corner at
-# a quarter of each joint's crossover at A0; the calm set's thresholds are twice the
-# joint errors that hold the circle's standing voltages at A0.
+        choice = set_table.lookup(DEFAULT_STEP if step is None else step, algorithm)
+        return choice.sets.values(self.family), choice.describe()
+
+
+# The derived values of puma_cosim.study.fuzzy_design (tests/study/test_fuzzy_design.py keeps
+# them equal), the calm-1ms and extended-1ms sets (the default sets before the sets were
+# derived per step and joint): A2/A1 = 33 ms (E12) maximises the scaling range that keeps
+# 6 dB and 30 deg of margin at h = 1 ms under Jacobi; the bound is that range's end; Ki
+# puts the integral corner at a quarter of each joint's crossover at A0; the calm set's
+# thresholds are twice the joint errors that hold the circle's standing voltages at A0.
 DESIGN_RATIO = 0.033             # s, A2/A1
 DESIGN_SCALE_MAX = 29.2          # 1/rad
 DESIGN_KI = (12000.0, 9600.0, 19300.0)         # V/(rad s)
@@ -65,13 +80,22 @@ DESIGN_THRESHOLD = (0.128, 0.00259, 0.00226)   # rad
 
 VARIANTS: dict[str, ParameterSet] = {s.name: s for s in (
     ParameterSet(
-        "calm", "the paper's control law with A2/A1, bound and thresholds derived from "
-        "the sampled loops' margins (puma_cosim.study.fuzzy_design)",
+        "calm", "the paper's control law with A2/A1, a bound per joint, the growth rate and "
+        "the thresholds derived from the sampled loops' margins for the run's step and "
+        "algorithm (puma_cosim.study.step_sets)", family="calm"),
+    ParameterSet(
+        "extended", "beyond the paper: the calm set's scaling with feed-forward of the "
+        "standing voltage and integral action, the paper's thresholds; derived for the "
+        "run's step and algorithm", family="extended"),
+    ParameterSet(
+        "calm-1ms", "the former default calm set: derived once for the worst case "
+        "h = 1 ms under Jacobi, one bound for all joints, used at every step "
+        "(puma_cosim.study.fuzzy_design)",
         {"A2_ratio": DESIGN_RATIO, **_per_joint("scale_max", (DESIGN_SCALE_MAX,) * 3),
          **_per_joint("threshold", DESIGN_THRESHOLD)}),
     ParameterSet(
-        "extended", "beyond the paper: the calm set's scaling with feed-forward of the "
-        "standing voltage and integral action, the paper's thresholds",
+        "extended-1ms", "the former extended set: calm-1ms's scaling with feed-forward and "
+        "integral action, the paper's thresholds",
         {"A2_ratio": DESIGN_RATIO, **_per_joint("scale_max", (DESIGN_SCALE_MAX,) * 3),
          "feedforward": True, "integral": True, **_per_joint("Ki", DESIGN_KI)}),
     ParameterSet("paper-literal", "the FMU defaults: the paper's values (A1 = A2)",
@@ -97,6 +121,7 @@ class Scenario:
     parameters: dict[str, dict[str, float]] = field(default_factory=dict)
     stop_time: float = STOP_TIME
     step: float = DEFAULT_STEP
+    variant_basis: str | None = None     # what a step-aware set was derived for
 
 
 def _vector(name: str, values) -> dict[str, float]:
@@ -121,10 +146,13 @@ def start_angles() -> tuple[float, float, float]:
     return inverse_kinematics(START_POSITION, DHParams(), *START_BRANCH)
 
 
-def scenario(name: str, controller: str = "fuzzy", variant: str = DEFAULT_VARIANT) -> Scenario:
+def scenario(name: str, controller: str = "fuzzy", variant: str = DEFAULT_VARIANT,
+             step: float | None = None, algorithm: str = "jacobi") -> Scenario:
     """The built-in scenario ``paper-a`` or ``paper-b`` with ``controller``
     (``fuzzy``, ``fuzzy-fixed`` or ``pd``); a fuzzy controller gets the parameter set
-    ``variant`` (:data:`VARIANTS`; fuzzy-fixed keeps its rate at 0)."""
+    ``variant`` (:data:`VARIANTS`; fuzzy-fixed keeps its rate at 0), a step-aware one
+    as derived for the run's ``step`` [s] (None: the scenario's, :data:`DEFAULT_STEP`)
+    and ``algorithm``."""
     if variant not in VARIANTS:
         raise KeyError(f"unknown variant {variant!r}; one of {', '.join(VARIANTS)}")
     if name not in SCENARIOS:
@@ -134,8 +162,10 @@ def scenario(name: str, controller: str = "fuzzy", variant: str = DEFAULT_VARIAN
     parameters = {"plant": {**_vector("q_start", start_angles()),
                             **_vector("tau_ext", (0.0, 0.0, 0.0))}, "controller": {},
                   "trajectory": {}}
+    basis = None
     if controller in ("fuzzy", "fuzzy-fixed"):
-        parameters["controller"].update(VARIANTS[variant].values)
+        values, basis = VARIANTS[variant].for_run(step, algorithm)
+        parameters["controller"].update(values)
     if controller == "fuzzy-fixed":
         parameters["controller"]["rate"] = 0.0
     description = SCENARIOS[name]
@@ -148,7 +178,7 @@ def scenario(name: str, controller: str = "fuzzy", variant: str = DEFAULT_VARIAN
         name=name, description=f"{description}; controller {controller}",
         components={"trajectory": "CircleTrajectory", "plant": "PumaPlant",
                     "controller": CONTROLLERS[controller]},
-        connections=_wiring(), parameters=parameters)
+        connections=_wiring(), parameters=parameters, variant_basis=basis)
 
 
 SCENARIOS = {

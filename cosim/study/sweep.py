@@ -181,14 +181,14 @@ def _backend():
 
 
 def run_system(run: Run, fmu_dir: str):
-    """The system of ``run``: its built-in scenario, or its SSP file (read once per
-    process)."""
+    """The system of ``run``: its built-in scenario (a step-aware set as derived for the
+    run's step and algorithm), or its SSP file (read once per process)."""
     from puma_cosim.master.ssp import read_ssp
     from puma_cosim.study import scenarios
 
     if run.scenario in scenarios.SCENARIOS:
-        return scenarios.system(scenarios.scenario(run.scenario, run.controller, run.variant),
-                                Path(fmu_dir))
+        return scenarios.system(scenarios.scenario(run.scenario, run.controller, run.variant,
+                                                   run.step, run.algorithm), Path(fmu_dir))
     systems = _WORKER.setdefault("systems", {})
     if run.scenario not in systems:
         systems[run.scenario] = read_ssp(run.scenario)
@@ -204,7 +204,7 @@ def check_runs(runs: Sequence[Run], fmu_dir: str) -> None:
     seen: dict = {}
     for run in runs:
         system = run_system(run, fmu_dir)
-        key = (run.scenario, run.controller, run.variant)
+        key = (run.scenario, run.controller, run.variant)   # same FMUs whatever the step
         if key not in seen:
             seen[key] = read_model_descriptions(system, _backend())
         overrides = vector_shorthand(run.overrides, seen[key])   # as Simulation takes them

@@ -13,18 +13,32 @@ PULSE_END = 1.3
 
 
 def run(scenario, variant, step, algorithm):
-    data = reference.simulate(reference.loop(scenario, "fuzzy", variant=variant), step=step,
-                              algorithm=algorithm, interval=1)
+    lp = reference.loop(scenario, "fuzzy", variant=variant, step=step, algorithm=algorithm)
+    data = reference.simulate(lp, step=step, algorithm=algorithm, interval=1)
     return metrics.tracking_metrics(data)
 
 
 @pytest.mark.parametrize("step,algorithm", CORNERS)
 @pytest.mark.parametrize("scenario", ["paper-a", "paper-b"])
 def test_default_set_is_calm(scenario, step, algorithm):
+    """The set derived for the run's step and algorithm: calm everywhere, and at the
+    paper's 0.1 ms at most 1.5 mm in A and 3 mm in B (the issue's targets)."""
     m = run(scenario, "calm", step, algorithm)
     assert m["voltage_verdict"] == "calm"
     assert max(m["voltage_step_rms_V"]) <= 0.05
     assert m["peak_voltage_V"] <= 60.0
+    if step == 1e-4:
+        assert m["steady_state_max_error_m"] <= (1.5e-3 if scenario == "paper-a" else 3e-3)
+
+
+@pytest.mark.parametrize("scenario", ["paper-a", "paper-b"])
+def test_the_former_single_set_stays_calm_and_larger(scenario):
+    """calm-1ms (one bound for all joints, derived for 1 ms): calm at 0.1 ms, but its
+    error is what the per-step set improves on."""
+    former, derived = run(scenario, "calm-1ms", 1e-4, "jacobi"), run(scenario, "calm", 1e-4,
+                                                                      "jacobi")
+    assert former["voltage_verdict"] == "calm"
+    assert former["steady_state_max_error_m"] > 2 * derived["steady_state_max_error_m"]
 
 
 @pytest.mark.parametrize("step,algorithm", CORNERS)

@@ -29,8 +29,8 @@ def test_fmi_run_equals_the_unoptimized_in_process_loop(project_fmus, name, algo
                                                         step, stop, variant):
     fmu_dir = Path(project_fmus["PumaPlant"]).parent
     got = fmi_samples(fmu_dir, name, algorithm, step, stop, variant)
-    loop = reference.simulate(reference.loop(name, "fuzzy", variant=variant), step=step,
-                              algorithm=algorithm, stop=stop, interval=1)
+    lp = reference.loop(name, "fuzzy", variant=variant, step=step, algorithm=algorithm)
+    loop = reference.simulate(lp, step=step, algorithm=algorithm, stop=stop, interval=1)
     want = np.column_stack([loop[c] for c in COLUMNS])
     assert got.shape == want.shape == (round(stop / step) + 1, len(COLUMNS))
     assert np.max(np.abs(got - want)) <= TOL

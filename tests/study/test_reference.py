@@ -10,7 +10,7 @@ from puma_cosim.study import compare, reference
 @pytest.mark.parametrize("algorithm,variant", [("jacobi", "calm"),
                                                ("gauss-seidel", "extended")])
 def test_in_process_loop_equals_the_fmu_cosimulation(algorithm, variant):
-    lp = reference.loop("paper-b", "fuzzy", variant=variant)
+    lp = reference.loop("paper-b", "fuzzy", variant=variant, step=1e-4, algorithm=algorithm)
     mine = reference.simulate(lp, step=1e-4, algorithm=algorithm, stop=0.03)
     fmus, facts = compare.run_fmus("paper-b", "fuzzy", variant, 1e-4, 0.03, algorithm)
     assert facts["status"] == "ok" and len(mine) == len(fmus)
