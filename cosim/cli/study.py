@@ -20,6 +20,7 @@ def add_parsers(sub) -> None:
     """The study's sub-commands."""
     from puma_cosim.study.compare import QUICK_STOP, QUICK_VARIANTS, VARIANTS as COMPARED
     from puma_cosim.study.scenarios import CONTROLLERS, VARIANTS
+    from puma_cosim.study.sweep_spec import BUILTIN as BUILTIN_SPECS
 
     design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
                             "largest stable gain against h, Bode and step figures")
@@ -66,6 +67,14 @@ def add_parsers(sub) -> None:
                          help="also rewrite docs/reproduction.md's tables and its figures")
     compare.set_defaults(command=compare_main)
 
+    front = sub.add_parser("frontier", help="the calm frontier: steady-state error against "
+                           "the phase margin kept (30, 20, 10, 5 deg) at 0.1 ms and 1 ms")
+    front.add_argument("--out", type=Path, default=Path("results/frontier"),
+                       help="output folder (default: results/frontier)")
+    front.add_argument("--docs", action="store_true",
+                       help="also rewrite docs/reproduction.md's frontier table and figure")
+    front.set_defaults(command=frontier_main)
+
     figures = sub.add_parser("fuzzy-figures",
                              help="membership functions and rule surface (paper Figs. 4, 5)")
     figures.add_argument("--out", type=Path, default=Path("results/fuzzy"),
@@ -76,8 +85,16 @@ def add_parsers(sub) -> None:
         "sweep", help="grid or Monte Carlo sweep of a scenario on Dask",
         description="Run a scenario many times with parameters varied (docs/user-guide.md, "
         "'Sweeps'); one CSV row per run, a figure of the error distribution.")
-    sweep.add_argument("system", metavar="SCENARIO|FILE.ssp",
-                       help="built-in scenario name or .ssp file")
+    sweep.add_argument("system", metavar="SCENARIO|FILE.ssp", nargs="?",
+                       help="built-in scenario name or .ssp file (not with --spec)")
+    sweep.add_argument("--spec", metavar="NAME|FILE.toml",
+                       help="a sweep specification: a built-in one ("
+                       + ", ".join(BUILTIN_SPECS) + ") or a TOML file (docs/user-guide.md, "
+                       "'Sweep specifications'); its runs cross scenarios, controllers and "
+                       "spreads")
+    sweep.add_argument("--docs", action="store_true",
+                       help="with --spec monte-carlo: also rewrite docs/reproduction.md's "
+                       "Monte Carlo table and figures")
     sweep.add_argument("--controller", choices=tuple(CONTROLLERS),
                        help="controller of a built-in scenario (default: fuzzy)")
     sweep.add_argument("--variant", choices=tuple(VARIANTS), help=variant_help())
@@ -175,6 +192,20 @@ def compare_main(args) -> int:
     return EXIT_OK
 
 
+def frontier_main(args) -> int:
+    """``puma-cosim frontier``: the calm frontier (about 5 min)."""
+    from puma_cosim.study import compare, frontier
+
+    if args.docs and not compare.DOC.is_file():
+        raise UsageError(f"--docs rewrites {compare.DOC}, which only a checkout of the "
+                         "repository has (this is an installed package)")
+    writable_folder(args.out)
+    result = frontier.run(args.out, docs=args.docs, log=lambda m: print(m, file=sys.stderr))
+    print(result["table"])
+    print(f"written: {args.out}/frontier.md, frontier.json, frontier.png")
+    return EXIT_OK
+
+
 def fuzzy_figures(args) -> int:
     """``puma-cosim fuzzy-figures``: the paper's Figures 4 and 5."""
     from puma_cosim.study.fuzzy_figures import write_fuzzy_figures
@@ -191,6 +222,12 @@ def sweep_main(args) -> int:
     from puma_cosim.errors import CosimError
     from puma_cosim.study.sweep import check_runs, configuration, plan_sweep, run_sweep
 
+    if args.spec is not None:
+        return spec_sweep(args)
+    if args.docs:
+        raise UsageError("--docs goes with --spec")
+    if args.system is None:
+        raise UsageError("sweep needs a SCENARIO or FILE.ssp, or --spec")
     name = args.system
     if args.system not in scenarios.SCENARIOS:
         path = system_file(args)
@@ -208,3 +245,36 @@ def sweep_main(args) -> int:
     with lock_out(out), interrupt_on(signal.SIGINT, signal.SIGTERM):  # one sweep per folder
         refuse_other_configuration(out, config, args.force, "sweep.json")
         return run_sweep(args, runs, fmu_dir, fixed, name, out)
+
+
+SPEC_CONFLICTS = ("controller", "variant", "step", "stop", "grid", "monte_carlo", "uniform",
+                  "normal", "set")
+
+
+def spec_sweep(args) -> int:
+    """``puma-cosim sweep --spec NAME|FILE``: the runs a specification file describes."""
+    from puma_cosim.errors import CosimError
+    from puma_cosim.study import sweep_spec
+    from puma_cosim.study.compare import DOC
+    from puma_cosim.study.sweep import check_runs
+
+    given = [f"--{k.replace('_', '-')}" for k in SPEC_CONFLICTS if getattr(args, k)]
+    if args.system is not None or given:
+        raise UsageError("--spec describes the whole sweep: give no "
+                         + ("SCENARIO and no " if args.system is not None else "")
+                         + ", ".join(given or ["--grid, --set, ..."]))
+    if args.docs and not DOC.is_file():
+        raise UsageError(f"--docs rewrites {DOC}, which only a checkout of the repository "
+                         "has (this is an installed package)")
+    fmu_dir = scenario_fmus()
+    try:
+        spec = sweep_spec.load(args.spec)
+        runs = sweep_spec.plan(spec, fmu_dir)        # before anything is written or started
+        check_runs(runs, fmu_dir)
+    except CosimError as error:
+        raise UsageError(str(error)) from error
+    out = args.out or Path("results") / f"sweep-{Path(spec.path).stem}"
+    config = {"spec": spec.as_dict()}
+    with lock_out(out), interrupt_on(signal.SIGINT, signal.SIGTERM):
+        refuse_other_configuration(out, config, args.force, "sweep.json")
+        return sweep_spec.run(args, spec, runs, fmu_dir, out, docs=args.docs)

@@ -48,6 +48,7 @@ from puma_cosim.files import replacing, write_atomic
 from puma_cosim.study.scenarios import DEFAULT_VARIANT
 
 PSEUDO = ("step", "stop")           # run settings that --grid/--uniform may vary
+LABELS = ("case", "scenario", "spread", "draw")   # a spec's group columns (sweep_spec)
 METRICS = ("rms_error_m", "max_error_m", "steady_state_max_error_m",
            "steady_state_rms_error_m", "final_error_m", "peak_voltage_V", "electric_energy_J",
            "voltage_step_rms_V[1]", "voltage_step_rms_V[2]", "voltage_step_rms_V[3]",
@@ -71,6 +72,7 @@ class Run:
     stop: float | None
     overrides: dict = field(default_factory=dict)
     varied: dict = field(default_factory=dict)      # the swept values (for the CSV)
+    labels: dict = field(default_factory=dict)      # columns naming the run's group (a spec's)
 
 
 # --------------------------------------------------------------------------- spec
@@ -330,15 +332,17 @@ def gather(client, runs: Sequence[Run], fmu_dir: Path | None,
 
 
 def _first_columns(run: Run) -> dict:
-    return {"index": run.index, **{f"param:{k}": v for k, v in run.varied.items()}}
+    return {"index": run.index, **run.labels,
+            **{f"param:{k}": v for k, v in run.varied.items()}}
 
 
 def write_csv(rows: Iterable[dict], path: Path) -> Path:
     """One row per run; columns: index, param:*, status, message, steps, wall, metrics."""
     rows = list(rows)
     params = sorted({k for r in rows for k in r if k.startswith("param:")})
-    columns = ["index", *params, "status", "message", "steps", "wall_time_s", *METRICS,
-               "worker_pid"]
+    labels = list(dict.fromkeys(k for r in rows for k in r if k in LABELS))
+    columns = ["index", *labels, *params, "status", "message", "steps", "wall_time_s",
+               *METRICS, "worker_pid"]
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
