@@ -384,7 +384,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
     bounds = scaling.bounds(cp.scaling()) if fuzzy_mode else None
 
     def rhs(t, y):
-        x = y[0:9]
+        x = y[0:9].tolist()          # the compiled plant takes lists
         e, de, rate = errors(t, x)
         if fuzzy_mode:
             scale = (tuple(min(a, top) for a, top in zip(y[9:12], bounds)) if adaptive
@@ -392,7 +392,7 @@ def monolithic(lp: Loop, stop: float | None = None, rtol: float = 1e-10,
             v = controllers.fuzzy_voltage(cp, fz, scale, e, de, ff_gain, rate)
         else:
             v = controllers.pd_voltage(cp, e, de)
-        dx = list(plant.derivatives(t, x, (*v, 0.0, 0.0, 0.0), pp))
+        dx = list(plant.derivatives(t, x, [*v, 0.0, 0.0, 0.0], pp))
         if adaptive:
             grow = cp.rate * cp.A0
             dx += [grow if armed[i] and y[9 + i] < bounds[i] else 0.0 for i in range(3)]
