@@ -519,7 +519,7 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
     """Run everything (module docstring); returns the data written to compare.json.
     ``log(text)`` says what is running (default: the logger ``puma_cosim.study.compare``,
     level INFO)."""
-    from puma_cosim.study import calm_study, fuzzy_design, pd_design, plots
+    from puma_cosim.study import calm_study, fuzzy_design, pd_design, plots, set_table, step_sets
 
     log = log or logger.info
     out = Path(out)
@@ -556,6 +556,7 @@ def compare(out: Path = Path("results/compare"), quick: bool = False, stop: floa
         log("fuzzy sets: the derivation from the linear joint models")
         fd = fuzzy_design.design()
         tables["fuzzy-design"] = fuzzy_design.report(fd)
+        tables["step-sets"] = step_sets.report(set_table.table())
         result["fuzzy_design"] = {**fd.rounded(), "exact": {
             "A2_ratio": fd.ratio, "scale_max": fd.scale_max, "Ki": fd.Ki,
             "threshold": fd.thresholds}}

@@ -21,8 +21,9 @@ meets the same plants as the others, the 20 % plants are the 50 % ones scaled do
 The runs go to Dask as any sweep's (``puma_cosim.study.sweep``); outputs: ``sweep.csv``
 (a row per run: ``case``, ``scenario``, ``spread``, ``draw``, the drawn values, the
 metrics), ``sweep.json`` (the spec, the counts, the wall time and per group the
-distribution), ``summary.md`` (the table) and ``cdf_<spread>.png`` (the steady-state
-error's distribution per controller, A and B).
+distribution), ``summary.md`` (the table; for a spec that varies the plant only, also
+what its plants are: ``puma_cosim.study.mc_analysis``) and ``cdf_<spread>.png`` (the
+steady-state error's distribution per controller, A and B).
 """
 from __future__ import annotations
 
@@ -207,6 +208,12 @@ def plan(spec: Spec, fmu_dir) -> list[Run]:
 
 
 # --------------------------------------------------------------------------- results
+def analysable(spec: Spec) -> bool:
+    """Whether :mod:`puma_cosim.study.mc_analysis` applies: the built-in scenarios' plant
+    varied, nothing else."""
+    return all(name.startswith("plant.") for name in spec.relative) and not spec.fixed
+
+
 def _quantile(values: list[float], q: float) -> float:
     """The q-quantile of ``values`` (linear interpolation; nan if empty)."""
     if not values:
@@ -302,7 +309,7 @@ def cdf_figures(rows: list[dict], out: Path, dpi: int = 100) -> list[Path]:
             ax.axvline(0.2, color="k", ls=":", lw=0.8)
             ax.set(xscale="log", title=f"{scenario}, +-{100 * spread:g} %",
                    xlabel="steady-state max error [mm] (floor 1e-6)")
-            ax.legend(fontsize=7, loc="upper left")
+            ax.legend(fontsize=7, loc="lower right")
         axes[0][0].set_ylabel("share of the runs")
         fig.suptitle("Monte Carlo of the plant's parameters: CDF over all runs (solid) and "
                      "the calm ones (dotted); 0.2 mm dotted", fontsize=9)
@@ -353,6 +360,12 @@ def run(args, spec: Spec, runs: list[Run], fmu_dir, out: Path, docs: bool = Fals
     with replacing(out / "sweep.csv") as part:
         write_csv(rows, part)
     text = table(stats)
+    if analysable(spec) and not stopped_by:
+        from puma_cosim.study import mc_analysis
+
+        facts = mc_analysis.analyse(rows, spec)
+        text += "\n\n" + mc_analysis.table(rows, facts)
+        summary["plants"] = {f"{k[0]}:{k[1]}": f for k, f in facts.items()}
     write_atomic(out / "summary.md", f"# {spec.title}\n\n{text}\n")
     figures = cdf_figures(rows, out)
     write_atomic(out / "sweep.json", json.dumps(summary, indent=2) + "\n")

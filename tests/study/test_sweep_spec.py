@@ -100,7 +100,10 @@ def test_a_reduced_monte_carlo_runs_the_fmus_on_dask(tmp_path, capsys):
     assert summary["runs"] == 6 and summary["failed"] == 0
     assert [(g["case"], g["runs"]) for g in summary["groups"]] == [("calm", 3), ("pd", 3)]
     assert (out / "cdf_50.png").stat().st_size > 1000
-    assert "| +-50 % | B | calm | 3 (0) |" in (out / "summary.md").read_text()
+    text = (out / "summary.md").read_text()
+    assert "| +-50 % | B | calm | 3 (0) |" in text
+    assert "| +-50 % | pd | 3/3 | 3 |" in text       # the plants: feasible, PD loop stable
+    assert len(summary["plants"]) == 3
     # a row is the FMUs' run of the drawn plant: the in-process loop of its values agrees
     row = rows[1]
     drawn = {k.removeprefix("param:"): float(v) for k, v in row.items()
