@@ -193,7 +193,7 @@ def compare_main(args) -> int:
 
 
 def frontier_main(args) -> int:
-    """``puma-cosim frontier``: the calm frontier (about 5 min)."""
+    """``puma-cosim frontier``: the calm frontier (2-6 min)."""
     from puma_cosim.study import compare, frontier
 
     if args.docs and not compare.DOC.is_file():
