@@ -40,3 +40,17 @@ def test_a_fixed_set_says_nothing_of_a_step(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["variant_basis"] is None and summary["variant_values"]["scale_max[1]"] == 29.2
     assert "fuzzy set:" not in capsys.readouterr().out
+
+
+def test_design_fuzzy_derives_the_sets_of_one_step(tmp_path, capsys):
+    from puma_cosim.study import set_table
+
+    out = tmp_path / "design"
+    assert cli.main(["design-fuzzy", "--step", "2e-3", "--algorithm", "gauss-seidel",
+                     "--out", str(out)]) == 0
+    written = json.loads((out / "sets-gauss-seidel-h0.002.json").read_text())
+    shipped = set_table.lookup(2e-3, "gauss-seidel").sets
+    assert tuple(written["calm_scale_max"]) == shipped.calm_scale_max
+    assert "| 2 ms | gauss-seidel | 33 |" in capsys.readouterr().out
+    assert cli.main(["design-fuzzy", "--step", "5e-3", "--out", str(out)]) == 2
+    assert "no set keeps 6 dB and 30 deg at h = 0.005 s under jacobi" in capsys.readouterr().err
