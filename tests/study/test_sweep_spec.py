@@ -72,8 +72,10 @@ def test_the_draws_are_within_the_spread_paired_and_reproducible(project_fmus):
 def test_a_bad_spec_is_one_line_and_exit_2(tmp_path, capsys, change, words):
     path = reduced(tmp_path, **change)
     assert cli.main(["sweep", "--spec", str(path), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert words in err and len(err.splitlines()) == 1
+    # one line (beside the notice of a first build of the FMUs, if this run made them)
+    err = [line for line in capsys.readouterr().err.splitlines()
+           if "building the FMUs" not in line]
+    assert len(err) == 1 and words in err[0]
     assert not (tmp_path / "o").exists()
 
 
