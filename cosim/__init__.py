@@ -8,11 +8,20 @@ Its messages (the FMUs' log, build notices, warnings) go to the ``logging`` logg
 routes or silences them as it configures ``logging`` (docs/user-guide.md, "Messages").
 """
 import logging
-from importlib.metadata import PackageNotFoundError, version
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
-try:
-    __version__ = version("puma-cosim")
-except PackageNotFoundError:      # run from a checkout that was never installed
-    __version__ = "unknown"
+
+def __getattr__(name: str):
+    """``__version__``, read from the installed metadata when first asked for
+    (importlib.metadata is not imported by a command that does not need it)."""
+    if name != "__version__":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        value = version("puma-cosim")
+    except PackageNotFoundError:      # run from a checkout that was never installed
+        value = "unknown"
+    globals()["__version__"] = value
+    return value

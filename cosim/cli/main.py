@@ -17,7 +17,6 @@ import argparse
 import signal
 import sys
 
-from puma_cosim import __version__
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.cli import files, run, study
 from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser,
@@ -44,13 +43,27 @@ exit codes: 0 ok, 1 run stopped early (results kept), 2 bad input, 130 interrupt
 """
 
 
+class Version(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help=None):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import puma_cosim
+
+        print(f"{parser.prog} {puma_cosim.__version__}")
+        parser.exit()
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of every command."""
     parser = Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.",
         epilog=EPILOG)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--version", action=Version, help="show the version and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="name", required=True, metavar="COMMAND")
     files.add_parsers(sub)

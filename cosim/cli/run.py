@@ -241,7 +241,7 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     closing line."""
     from puma_cosim.master import RunStatus
     from puma_cosim.master.recorders import Recorder, RecordingError, StepEnvelope, read_results
-    from puma_cosim.study import metrics, plots
+    from puma_cosim.study import metrics
     from puma_cosim.study.metrics import significant
     from puma_cosim.study.scenarios import VARIANTS
 
@@ -300,6 +300,8 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
         if data is None:
             summary["results"] = None
         elif len(data) > 1 and not args.no_figures and not failure:
+            from puma_cosim.study import plots      # matplotlib: only to draw
+
             title = ", ".join(str(w) for w in (name, controller) if w) + (
                 f" ({variant})" if variant else "")
             summary["figures"] = [p.name for p in plots.write_figures(data, out, title,

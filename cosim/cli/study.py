@@ -18,7 +18,7 @@ from puma_cosim.files import write_atomic
 
 def add_parsers(sub) -> None:
     """The study's sub-commands."""
-    from puma_cosim.study.compare import QUICK_STOP, QUICK_VARIANTS, VARIANTS as COMPARED
+    from puma_cosim.study.compared import QUICK_STOP, QUICK_VARIANTS, VARIANTS as COMPARED
     from puma_cosim.study.scenarios import CONTROLLERS, VARIANTS
     from puma_cosim.study.sweep_spec import BUILTIN as BUILTIN_SPECS
 

@@ -35,7 +35,6 @@ import logging
 import math
 import shutil
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +42,7 @@ import numpy as np
 from puma_cosim.components.scaling import PAPER_THRESHOLD
 
 from puma_cosim.study import metrics, scenarios
+from puma_cosim.study.compared import QUICK_STOP, QUICK_VARIANTS, VARIANTS, Variant
 
 logger = logging.getLogger(__name__)
 
@@ -53,31 +53,6 @@ RECOVERY_LEVEL = metrics.RECOVERY_LEVEL   # m, the goal's "back under 1 mm"
 PULSE_END = 1.3                # s, the end of scenario B's pulse
 CONVERGENCE_STEPS = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5)
 CONVERGENCE_VARIANT = "calm-1ms"   # fuzzy-fixed: one A2/A1 at every step (not per step)
-
-
-@dataclass(frozen=True)
-class Variant:
-    """A controller variant of the comparison."""
-
-    key: str
-    controller: str          # scenarios.CONTROLLERS
-    params: str              # scenarios.VARIANTS
-    label: str
-
-
-VARIANTS = (     # keyed as run names them: --controller, else --variant (results/paper-a-KEY)
-    Variant("fuzzy", "fuzzy", "calm", "adaptive fuzzy, calm set (default)"),
-    Variant("extended", "fuzzy", "extended",
-            "extended: + feed-forward + integral (beyond the paper)"),
-    Variant("calm-1ms", "fuzzy", "calm-1ms",
-            "adaptive fuzzy, calm-1ms set (the former default: one bound, derived for 1 ms)"),
-    Variant("paper-literal", "fuzzy", "paper-literal", "adaptive fuzzy, paper-literal set"),
-    Variant("tuned", "fuzzy", "tuned", "adaptive fuzzy, tuned set (chattering)"),
-    Variant("fuzzy-fixed", "fuzzy-fixed", "calm", "fuzzy, fixed scaling (calm set)"),
-    Variant("pd", "pd", "calm", "PD (designed gains)"),
-)
-QUICK_VARIANTS = ("fuzzy", "extended", "pd")
-QUICK_STOP = 0.2               # s, the stop time of --quick
 VOLTAGE_FIGURE = ("fuzzy", "extended", "tuned")   # the paper's voltage figures
 ERROR_FLOOR = 1e-9             # m: the error figures' floor, far below any run's error
 DPI = 120                      # the comparison figures: 840 px at 7 in
