@@ -132,9 +132,19 @@ def main(args: argparse.Namespace) -> int:
     recording = recording_options(args, sim)
     config = configuration(args, origin, controller, sim, overrides, recording)
     out = args.out or default_out(name, controller, args, sim, config)
-    with lock_out(out):
+    with figure_process(args, sim, recording) as figures, lock_out(out):
         refuse_other_configuration(out, config, args.force)
-        return run_locked(args, sim, out, name, controller, console, recording, config)
+        return run_locked(args, sim, out, name, controller, console, recording, config,
+                          figures)
+
+
+def figure_process(args, sim, recording):
+    """The process that will draw the figures (:mod:`puma_cosim.study.figure_process`):
+    forked now, before the run's FMUs are loaded and ``--out`` is locked, when the run
+    records at least two rows and figures are asked for; else one drawing here."""
+    from puma_cosim.study.figure_process import FigureProcess
+
+    return FigureProcess(fork=not args.no_figures and sim.n_steps >= recording["interval"])
 
 
 def recording_options(args, sim) -> dict:
@@ -235,10 +245,10 @@ def clear_previous_results(out: Path) -> None:
 
 
 def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
-               recording: dict, config: dict) -> int:
+               recording: dict, config: dict, figures) -> int:
     """Run ``sim`` into ``out`` (locked): initialize (a refusal of the start values is bad
     input, and nothing in ``out`` is touched), then results, summary, figures, the
-    closing line."""
+    closing line; ``figures``: a :class:`puma_cosim.study.figure_process.FigureProcess`."""
     from puma_cosim.master import RunStatus
     from puma_cosim.master.recorders import Recorder, RecordingError, StepEnvelope, read_results
     from puma_cosim.study import metrics
@@ -300,12 +310,10 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
         if data is None:
             summary["results"] = None
         elif len(data) > 1 and not args.no_figures and not failure:
-            from puma_cosim.study import plots      # matplotlib: only to draw
-
             title = ", ".join(str(w) for w in (name, controller) if w) + (
                 f" ({variant})" if variant else "")
-            summary["figures"] = [p.name for p in plots.write_figures(data, out, title,
-                                                                     envelope=envelope)]
+            summary["figures"] = [p.name for p in figures.draw(data, out, title,
+                                                               envelope.table())]
         try:
             write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         except OSError as error:

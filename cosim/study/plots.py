@@ -11,29 +11,48 @@
 Each figure is drawn only when its columns were recorded; files are written
 atomically (to a temporary name, then renamed), so a crash never leaves a
 half-written PNG.
+
+Drawn for speed (docs/performance.md): a bare ``Figure`` on an Agg canvas (no pyplot),
+the layout computed once from the texts (:mod:`puma_cosim.study.figure_layout`), lines
+over time reduced to their axes' pixel columns (:mod:`puma_cosim.study.decimate`), and
+the pixels written as an RGB PNG (:mod:`puma_cosim.study.png`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable, NamedTuple
 
-import matplotlib
+import matplotlib as mpl
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from puma_cosim.files import write_atomic
+from puma_cosim.study import figure_layout as layout, png
+from puma_cosim.study.decimate import decimate_lines
+from puma_cosim.study.metrics import AXES, task_space_error
 
-from puma_cosim.files import replacing  # noqa: E402
-from puma_cosim.study.metrics import AXES, task_space_error  # noqa: E402
+DPI = 120
+
+
+def _figure(size: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _save(fig, path: Path) -> Path:
-    try:
-        with replacing(path) as part:
-            fig.savefig(part, dpi=120, format="png")
-    finally:
-        plt.close(fig)
-    return path
+    """Draw ``fig`` (its lines decimated to the final layout) and write it as PNG."""
+    decimate_lines(fig)
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    rgb = rgba[:, :, :3]
+    if rgba[:, :, 3].min() < 255:     # a transparent figure colour (rcParams): on white
+        alpha = rgba[:, :, 3:] / 255.0
+        rgb = np.round(rgb * alpha + 255 * (1 - alpha)).astype(np.uint8)
+    return write_atomic(path, png.encode(rgb, {"Software": f"Matplotlib version"
+                                               f"{mpl.__version__}, https://matplotlib.org/"}))
 
 
 def _has(results: np.ndarray, pattern: str) -> bool:
@@ -94,10 +113,22 @@ def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> Non
         height.plot(t, pos[:, 2] * 1e3, color=f"C{k}", lw=1.2)
     start = next(iter(paths.values()))[0]
     plane.scatter(start[0], start[1], color="C3", s=14, zorder=3, label="start")
-    plane.set(xlabel="x [m]", ylabel="y [m]", title="xy plane")
+    plane.set(xlabel="x [m]", ylabel="y [m]")
+    plane.set_title("xy plane", y=1.0)      # placed by the caller's layout
     plane.set_aspect("equal", adjustable="datalim")
     plane.legend(fontsize=8, loc="center")
-    height.set(xlabel="time [s]", ylabel="z [mm]", title="height z")
+    height.set(xlabel="time [s]", ylabel="z [mm]")
+    height.set_title("height z", y=1.0)
+
+
+class FigureJob(NamedTuple):
+    """Figures to draw: ``draw()`` writes them and returns their paths (``count`` of
+    them); ``cost``: their drawing time [s] for paper-a as measured (docs/performance.md),
+    by which the jobs are shared out."""
+
+    draw: Callable[[], list[Path]]
+    cost: float
+    count: int = 1
 
 
 def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
@@ -108,65 +139,126 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
     ``envelope``: a :class:`puma_cosim.master.recorders.StepEnvelope` of the voltages; the voltage
     figure then shades, between recorded rows, the range every step covered.
     """
-    out_dir = Path(out_dir)
-    written: list[Path] = []
-    t = results["time"]
-    pos_name, ref_name = plant + ".pos[{}]", trajectory + ".pos_ref[{}]"
+    jobs = figure_jobs(results, out_dir, title, plant, trajectory, controller,
+                       None if envelope is None else envelope.table())
+    return [path for job in jobs for path in job.draw()]
 
+
+def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str = "plant",
+                trajectory: str = "trajectory", controller: str = "controller",
+                envelope_table=None) -> list:
+    """The figures of :func:`write_figures` (``envelope_table``: the envelope's
+    ``table()``), in its order, as :class:`FigureJob` (the three scaling figures one job:
+    they share a figure). They are independent: separate processes may draw them
+    (:mod:`puma_cosim.study.figure_process`)."""
+    out_dir = Path(out_dir)
+    t = results["time"]
+    jobs = []
+    pos_name, ref_name = plant + ".pos[{}]", trajectory + ".pos_ref[{}]"
     if _has(results, pos_name) and _has(results, ref_name):
         pos, ref = _stack(results, pos_name), _stack(results, ref_name)
-        fig, (plane, height) = plt.subplots(1, 2, figsize=(10, 4.6), layout="constrained",
-                                            width_ratios=(1, 1.15))
-        path_axes(plane, height, t, ref, {"wrist centre": pos})
-        fig.suptitle(_title(title, "path in task space"))
-        written.append(_save(fig, out_dir / "path_3d.png"))
-
-        error = task_space_error(results, plant, trajectory)
-        fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
-                                          layout="constrained")
-        for k, axis in zip(range(3), "xyz"):
-            top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
-        top.set(ylabel="error [mm]", title=_title(title, "task-space error"))
-        top.legend(fontsize=8)
-        if error_semilogy(bottom, t, error, color="k", lw=1):
-            floor_note(bottom)
-        bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
-        bottom.set(xlabel="time [s]", ylabel="|error| [mm]")
         dist_name = trajectory + ".pos_dist[1]"
-        if dist_name in results.dtype.names and np.any(results[dist_name] != 0.0):
-            on = t[results[dist_name] != 0.0]
-            for ax in (top, bottom):
-                ax.axvspan(on[0], on[-1], color="0.85", zorder=0,
-                           label="disturbance pulse" if ax is bottom else None)
-        bottom.legend(fontsize=8)
-        written.append(_save(fig, out_dir / "task_error.png"))
-
+        dist = results[dist_name] if dist_name in results.dtype.names else None
+        jobs.append(FigureJob(lambda: [_save(_path_figure(t, pos, ref, title),
+                                             out_dir / "path_3d.png")], 0.17))
+        jobs.append(FigureJob(lambda: [_save(_error_figure(
+            t, pos, ref, task_space_error(results, plant, trajectory), dist, title),
+            out_dir / "task_error.png")], 0.17))
     scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
     if _has(results, scale_name) and _has(results, err_name):
-        for k in AXES:
-            fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
-            error = results[err_name.format(k)]
-            line, = ax.plot(t, error, "C0", lw=1)
-            clipped = _clip_start(ax, t, error)
-            ax.set(xlabel="time [s]", title=_title(title, f"scaling factor and error, joint {k}"))
-            ax.set_ylabel(f"joint {k} error J⁻¹e [rad]", color="C0")
-            ax.tick_params(axis="y", colors="C0")
-            right = ax.twinx()
-            scale, = right.plot(t, results[scale_name.format(k)], "C3", lw=1.2)
-            right.set_ylabel("input scaling factor A [1/rad]", color="C3")
-            right.tick_params(axis="y", colors="C3")
-            fig.legend([line, scale], [f"joint error J⁻¹e{clipped}", "scaling factor A"],
-                       loc="outside lower center", ncol=1 if clipped else 2, fontsize=8)
-            written.append(_save(fig, out_dir / f"scaling_joint{k}.png"))
-
+        def scaling() -> list[Path]:
+            figure, written = ScalingFigure(), []
+            for k in AXES:
+                figure.show(k, t, results[err_name.format(k)], results[scale_name.format(k)],
+                            title)
+                written.append(_save(figure.fig, out_dir / f"scaling_joint{k}.png"))
+            return written
+        jobs.append(FigureJob(scaling, 0.35, 3))
     v_name = controller + ".v[{}]"
     if _has(results, v_name):
-        fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
-        voltage_axes(ax, t, {k: results[v_name.format(k)] for k in AXES},
-                     None if envelope is None else envelope.table(), v_name)
-        ax.set(xlabel="time [s]", ylabel="voltage [V]", title=_title(title, "motor voltages"))
-        written.append(_save(fig, out_dir / "voltages.png"))
-    return written
+        voltages = {k: results[v_name.format(k)] for k in AXES}
+        jobs.append(FigureJob(lambda: [_save(_voltage_figure(t, voltages, envelope_table,
+                                                             v_name, title),
+                                             out_dir / "voltages.png")], 0.11))
+    return jobs
+
+
+def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str) -> Figure:
+    fig = _figure((7, 3.6))
+    ax = fig.add_subplot()
+    voltage_axes(ax, t, voltages, envelope_table, name)
+    ax.set(xlabel="time [s]", ylabel="voltage [V]")
+    ax.set_title(_title(title, "motor voltages"), y=1.0)
+    layout.single(fig, ax)
+    return fig
+
+
+def _path_figure(t, pos, ref, title: str) -> Figure:
+    fig = _figure((10, 4.6))
+    plane, height = fig.subplots(1, 2)
+    path_axes(plane, height, t, ref, {"wrist centre": pos})
+    layout.row(fig, (plane, height), (1, 1.15), fig.suptitle(_title(title, "path in task space")))
+    return fig
+
+
+def _error_figure(t, pos, ref, error, dist, title: str) -> Figure:
+    """The error's components over time above its norm on a log axis, the disturbance
+    pulse shaded (``dist``: its x component, or None)."""
+    fig = _figure((7, 5.5))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for k, axis in zip(range(3), "xyz"):
+        top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
+    top.set_ylabel("error [mm]")
+    top.set_title(_title(title, "task-space error"), y=1.0)
+    top.legend(fontsize=8)
+    if error_semilogy(bottom, t, error, color="k", lw=1):
+        floor_note(bottom)
+    bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
+    bottom.set(xlabel="time [s]", ylabel="|error| [mm]")
+    if dist is not None and np.any(dist != 0.0):
+        on = t[dist != 0.0]
+        for ax in (top, bottom):
+            ax.axvspan(on[0], on[-1], color="0.85", zorder=0,
+                       label="disturbance pulse" if ax is bottom else None)
+    bottom.legend(fontsize=8)
+    layout.column(fig, (top, bottom))
+    return fig
+
+
+class ScalingFigure:
+    """The figure of a joint's scaling factor against its error, made once and drawn for
+    each joint in turn (its axes and ticks are made once)."""
+
+    def __init__(self):
+        self.fig = _figure((7, 4))
+        self.ax = self.fig.add_subplot()
+        self.ax.set_xlabel("time [s]")
+        self.ax.tick_params(axis="y", colors="C0")
+        self.line, = self.ax.plot([], [], "C0", lw=1)
+        self.right = self.ax.twinx()
+        self.right.set_ylabel("input scaling factor A [1/rad]", color="C3")
+        self.right.tick_params(axis="y", colors="C3")
+        self.scale, = self.right.plot([], [], "C3", lw=1.2)
+        self.legend = None
+
+    def show(self, k: int, t, error, scale, title: str) -> None:
+        """Joint ``k``: its error and scaling factor over ``t``, laid out."""
+        ax, right = self.ax, self.right
+        self.line.set_data(t, error)
+        self.scale.set_data(t, scale)
+        for each in (ax, right):
+            each.set_autoscale_on(True)
+            each.relim()
+            each.autoscale_view()
+        clipped = _clip_start(ax, t, error)
+        ax.set_title(_title(title, f"scaling factor and error, joint {k}"), y=1.0)
+        ax.set_ylabel(f"joint {k} error J⁻¹e [rad]", color="C0")
+        if self.legend is not None:
+            self.legend.remove()
+        self.legend = self.fig.legend(
+            [self.line, self.scale], [f"joint error J⁻¹e{clipped}", "scaling factor A"],
+            loc="lower center", ncol=1 if clipped else 2, fontsize=8)
+        layout.single(self.fig, ax, right, self.legend)
 
 
 def voltage_axes(ax, t: np.ndarray, voltages: dict, envelope=None,
