@@ -83,9 +83,9 @@ class FigureProcess:
         if self.pid is not None:
             try:
                 os.kill(self.pid, signal.SIGKILL)
-            except ProcessLookupError:
+                os.waitpid(self.pid, 0)
+            except (ProcessLookupError, ChildProcessError):   # reaped elsewhere
                 pass
-            os.waitpid(self.pid, 0)
             self.pid = None
 
     def __enter__(self) -> "FigureProcess":
@@ -145,7 +145,10 @@ def _draw_in_two(jobs) -> tuple:
             second = pickle.load(pipe)
     except (OSError, EOFError, pickle.UnpicklingError):
         second = _draw_all([jobs[i] for i in theirs])   # it died: draw its share here
-    os.waitpid(pid, 0)
+    try:
+        os.waitpid(pid, 0)
+    except ChildProcessError:
+        pass
     for answer in (first, second):
         if answer[0] != "ok":
             return answer
@@ -177,7 +180,7 @@ def _serve(job_fd: int, answer_fd: int, mask) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        _detach(keep=(job_fd, answer_fd))
+        _detach()
         from puma_cosim.study.plots import figure_jobs
 
         with os.fdopen(job_fd, "rb") as pipe:
@@ -189,15 +192,12 @@ def _serve(job_fd: int, answer_fd: int, mask) -> None:
         os._exit(0)
 
 
-def _detach(keep: tuple[int, ...]) -> None:
-    """Standard streams to /dev/null, every other inherited descriptor but ``keep``
-    closed (the run's lock and results are not this process's to hold)."""
+def _detach() -> None:
+    """Standard streams to /dev/null: a reader of the run's output (a pipe) sees its end
+    when the run ends. Other inherited descriptors stay open: closing them would leave
+    their Python objects to close the same numbers later, reused by then (the run's
+    lock on ``--out`` is not among them: the fork comes first)."""
     null = os.open(os.devnull, os.O_RDWR)
     for fd in (0, 1, 2):
         os.dup2(null, fd)
     os.close(null)
-    start = 3
-    for fd in sorted(keep):
-        os.closerange(start, fd)
-        start = fd + 1
-    os.closerange(start, os.sysconf("SC_OPEN_MAX"))
