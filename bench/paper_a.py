@@ -26,6 +26,21 @@ Printed: ``wall`` (the whole run), ``loop`` (stepping only), real-time factor
 (simulated / wall), peak RSS of the child, and the ratios against the targets of
 docs/performance.md: each the median over the repetitions of the ratio of two figures
 of the same repetition.
+
+Whole processes, side by side in every repetition (``wall``: from starting the process
+to its exit, as a user waits for it; :data:`PROCESSES`):
+
+* ``cli``          ``puma-cosim run paper-a.ssp`` with its results and six figures;
+* ``cli-nofig``    the same with ``--no-figures``;
+* ``libcosim``     libcosimpy's whole process on the same SSP (import, load, run);
+* ``cli-1step`` and ``libcosim-1step``: both for one step (``--stop`` = h, no figures:
+                   one recorded row), what starting up costs;
+
+and the figures alone (paper-a's six, from a recorded run): ``figures-here`` draws them
+in one process after importing matplotlib (``loop``: the import), ``figures-forked``
+through :class:`puma_cosim.study.figure_process.FigureProcess`, whose child has
+imported matplotlib meanwhile, as it does while a run steps. ``--processes`` runs only
+these.
 """
 from __future__ import annotations
 
@@ -107,6 +122,8 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         reference.simulate(lp, step=step, stop=stop, interval=round(stop / step))
         t2 = time.perf_counter()
         wall, loop = loading + t2 - t0, t2 - t1
+    elif case in ("figures-here", "figures-forked"):
+        return figures_child(case, fmu_dir, out)
     elif case == "libcosim":
         from libcosimpy.CosimExecution import CosimExecution
 
@@ -124,10 +141,120 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
             "process": time.perf_counter() - t_start}
 
 
+def figures_child(case: str, fmu_dir: str, out: str) -> dict:
+    """Draw paper-a's six figures from the run recorded by :func:`record_run`: ``wall``
+    the drawing, ``loop`` importing matplotlib in this process (0 when forked)."""
+    import pickle
+
+    with open(Path(fmu_dir) / FIGURE_DATA, "rb") as f:
+        data, table = pickle.load(f)
+    loading = 0.0
+    if case == "figures-forked":
+        from puma_cosim.study.figure_process import FigureProcess
+
+        drawer = FigureProcess()
+        time.sleep(3.0)                   # its child imports matplotlib, as beside a run
+        t0 = time.perf_counter()
+        written = drawer.draw(data, out, "paper-a.ssp", table)
+    else:
+        t0 = time.perf_counter()
+        from puma_cosim.study import plots
+        loading = time.perf_counter() - t0
+
+        class Envelope:
+            def table(self):
+                return table
+        t0 = time.perf_counter()
+        written = plots.write_figures(data, out, "paper-a.ssp", envelope=Envelope())
+    wall = time.perf_counter() - t0
+    assert len(written) == 6, written
+    return {"wall": wall, "loop": loading, "rss_mb": peak_rss_mb(),
+            "process": time.perf_counter() - t0}
+
+
+FIGURE_DATA = "figure-data.pkl"
+
+
+def record_run(fmu_dir: str) -> None:
+    """paper-a as ``puma-cosim run`` records it (every 1 ms, the voltages' every-step
+    envelope), pickled into ``fmu_dir`` for :func:`figures_child`."""
+    import pickle
+
+    from puma_cosim import master
+    from puma_cosim.master.recorders import Recorder, StepEnvelope, interval_for, read_results
+    from puma_cosim.master import ssp
+
+    with tempfile.TemporaryDirectory(prefix="bench_") as tmp:
+        interval = interval_for(1e-4)
+        envelope = StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
+        recorder = Recorder(Path(tmp) / "results.csv", interval=interval)
+        sim = master.Simulation(ssp.read_ssp(Path(fmu_dir) / "paper-a.ssp"),
+                                observers=[recorder, envelope], log=lambda *a: None)
+        assert sim.initialize().ok and sim.step_to(sim.stop).ok
+        sim.close()
+        data = read_results(recorder.path)
+    with open(Path(fmu_dir) / FIGURE_DATA, "wb") as f:
+        pickle.dump((data, envelope.table()), f)
+
+
+# ------------------------------------------------------------------ whole processes
+def cli_command() -> list[str]:
+    """``puma-cosim`` as installed beside this Python (else ``python -m puma_cosim.cli``)."""
+    script = Path(sys.executable).with_name("puma-cosim")
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "puma_cosim.cli"]
+
+
+LIBCOSIM = ("import sys\n"
+            "from libcosimpy.CosimExecution import CosimExecution\n"
+            "ex = CosimExecution.from_ssp_file(sys.argv[1], step_size=round(float(sys.argv[2]) * 1e9))\n"
+            "assert ex.simulate_until(target_time=round(float(sys.argv[3]) * 1e9))\n")
+
+
+def process_argv(case: str, step: float, stop: float, fmu_dir: Path, out: str) -> list[str]:
+    """The command line of a whole-process case (:data:`PROCESSES`)."""
+    ssp = str(fmu_dir / "paper-a.ssp")
+    if case.startswith("libcosim"):
+        return [sys.executable, "-c", LIBCOSIM, ssp, repr(step), repr(stop)]
+    extra = ["--no-figures"] if case == "cli-nofig" else []
+    return [*cli_command(), "run", ssp, "--step", repr(step), "--stop", repr(stop),
+            "--out", out, *extra]
+
+
+PROCESSES = [("cli", 1e-4, 2.0), ("cli-nofig", 1e-4, 2.0), ("libcosim", 1e-4, 2.0),
+             ("cli-1step", 1e-4, 1e-4), ("libcosim-1step", 1e-4, 1e-4)]
+"""The whole-process cases, (case, h, stop). Another set of FMUs (say, built with
+``--model-code python`` against the default compiled ones) is one more entry here
+whose :func:`process_argv` points at that folder, and a ratio row in :func:`main`."""
+FIGURES = [("figures-here", 1e-4, 2.0), ("figures-forked", 1e-4, 2.0)]
+
+
+PROCESS_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+"""The processes' environment: this one's, with Python's bytecode cache as an installed
+package has it (a checkout run with PYTHONDONTWRITEBYTECODE compiles its modules anew
+in every process: 60-80 ms of each start here)."""
+
+
+def measure_process(case, step, stop, fmu_dir) -> dict:
+    """One whole-process case: its wall time, from starting it to its exit (``rss_mb``:
+    NaN; ru_maxrss of a child counts the parent's pages it started with)."""
+    with tempfile.TemporaryDirectory(prefix="bench_") as out, \
+            tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.run(process_argv(case, step, stop, fmu_dir, out), env=PROCESS_ENV,
+                              stdout=subprocess.DEVNULL, stderr=err)
+        wall = time.perf_counter() - t0
+        if proc.returncode:
+            err.seek(0)
+            raise RuntimeError(f"{case} h={step} stop={stop} failed:\n"
+                               f"{err.read().decode(errors='replace')[-2000:]}")
+    return {"wall": wall, "loop": float("nan"), "rss_mb": float("nan")}
+
+
 # ------------------------------------------------------------------ parent side
-def prepare(folder: Path) -> Path:
-    """The FMUs (with the native layer, and with pythonfmu's binary in ``folder/pythonfmu``),
-    paper-a.ssp and the empty Affine FMU in ``folder``."""
+def prepare(folder: Path, full: bool = True) -> Path:
+    """The FMUs (with the native layer, and, if ``full``, with pythonfmu's binary in
+    ``folder/pythonfmu``), paper-a.ssp, the empty Affine FMU and a recorded run of
+    paper-a for the figures (:func:`record_run`) in ``folder``."""
     from pythonfmu.builder import FmuBuilder
 
     from puma_cosim.building import builder as build
@@ -135,13 +262,20 @@ def prepare(folder: Path) -> Path:
     from puma_cosim.study import scenarios
 
     build.build_all(folder)
-    build.build_all(folder / "pythonfmu", native=False)
+    if full:
+        build.build_all(folder / "pythonfmu", native=False)
     ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder), folder / "paper-a.ssp")
     FmuBuilder.build_FMU(ROOT / "tests" / "tiny_fmus" / "affine.py", dest=folder)
+    subprocess.run([sys.executable, __file__, "--record", str(folder)], check=True,
+                   capture_output=True)
+    for case, step, stop in PROCESSES:       # the bytecode cache, and a first run of each
+        measure_process(case, step, stop, folder)
     return folder
 
 
 def measure(case, step, stop, fmu_dir) -> dict:
+    if (case, step, stop) in PROCESSES:
+        return measure_process(case, step, stop, fmu_dir)
     with tempfile.TemporaryDirectory(prefix="bench_") as out:
         proc = subprocess.run([sys.executable, __file__, "--child", case, repr(step), repr(stop),
                                str(fmu_dir), out], capture_output=True, text=True,
@@ -160,6 +294,8 @@ def main() -> None:
     parser.add_argument("--reps", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="3 repetitions, no 20 s runs")
     parser.add_argument("--json", type=Path, help="also write the medians here")
+    parser.add_argument("--processes", action="store_true",
+                        help="only the whole processes and the figures")
     args = parser.parse_args()
     reps = 3 if args.quick else args.reps
     cases = [(c, h, 2.0) for h in (1e-4, 1e-3)
@@ -167,8 +303,11 @@ def main() -> None:
     cases += [("floor", 1e-4, 2.0), ("fmi-pyloop", 1e-4, 2.0), ("fmi-pyfmu", 1e-4, 2.0)]
     if not args.quick:
         cases += [("fmi", 1e-4, 20.0), ("fmi+rec", 1e-4, 20.0), ("inproc", 1e-4, 20.0)]
+    if args.processes:
+        cases = []
+    cases += PROCESSES + FIGURES
     with tempfile.TemporaryDirectory(prefix="bench_fmus_") as tmp:
-        fmu_dir = prepare(Path(tmp))
+        fmu_dir = prepare(Path(tmp), full=not args.processes)
         results: dict = {c: [] for c in cases}
         for rep in range(reps):
             for c in cases:
@@ -178,11 +317,11 @@ def main() -> None:
 
     print(f"machine: {os.cpu_count()} cores, {os.uname().machine}, Python "
           f"{sys.version.split()[0]}; medians of {reps} repetitions (child processes)")
-    print(f"\n{'case':10s} {'h [s]':>7s} {'stop':>5s} {'wall [s]':>9s} {'loop [s]':>9s} "
+    print(f"\n{'case':14s} {'h [s]':>7s} {'stop':>6s} {'wall [s]':>9s} {'loop [s]':>9s} "
           f"{'RTF':>6s} {'us/step':>8s} {'peak RSS [MB]':>14s}")
     for (c, h, stop), m in med.items():
         steps = round(stop / h)
-        print(f"{c:10s} {h:7.0e} {stop:5.0f} {m['wall']:9.3f} {m['loop']:9.3f} "
+        print(f"{c:14s} {h:7.0e} {stop:6g} {m['wall']:9.3f} {m['loop']:9.3f} "
               f"{stop / m['wall']:6.2f} {m['loop'] / steps * 1e6:8.1f} {m['rss_mb']:14.1f}")
 
     def ratio(a, b, key="wall"):
@@ -190,6 +329,38 @@ def main() -> None:
         shortly after the other, so that a slow phase of the machine hits both)."""
         return statistics.median(x[key] / y[key] for x, y in zip(results[a], results[b]))
 
+    rows = [] if args.processes else core_rows(args, med, ratio)
+    rows += process_rows(med, ratio)
+    print(f"\n{'figure':48s} {'value':>9s}  target")
+    for name, value, target in rows:
+        print(f"{name:48s} {value:9.3f}  {target}")
+    if args.json:
+        args.json.write_text(json.dumps({f"{c}|{h}|{s}": m for (c, h, s), m in med.items()},
+                                        indent=1))
+
+
+def process_rows(med, ratio) -> list:
+    """The whole processes' and the figures' rows: (name, value, target)."""
+    rows = [("puma-cosim run paper-a.ssp, figures [s]", med[PROCESSES[0]]["wall"], "-"),
+            ("  the same, --no-figures [s]", med[PROCESSES[1]]["wall"], "-"),
+            ("libcosim's whole process [s]", med[PROCESSES[2]]["wall"], "-"),
+            ("run with figures / libcosim, whole process", ratio(PROCESSES[0], PROCESSES[2]),
+             "<= 0.5"),
+            ("run --no-figures / libcosim, whole process", ratio(PROCESSES[1], PROCESSES[2]),
+             "-"),
+            ("one step: puma-cosim run [s]", med[PROCESSES[3]]["wall"], "-"),
+            ("one step: libcosim's process [s]", med[PROCESSES[4]]["wall"], "-"),
+            ("one step: run / libcosim", ratio(PROCESSES[3], PROCESSES[4]), "<= 1.1"),
+            ("six figures, one process [s]", med[FIGURES[0]]["wall"], "-"),
+            ("  importing matplotlib first [s]", med[FIGURES[0]]["loop"], "-"),
+            ("six figures, forked as in a run [s]", med[FIGURES[1]]["wall"], "<= 0.4")]
+    # the model-code comparison (FMUs of --model-code python against compiled): its
+    # rows here, from its entries in PROCESSES
+    return rows
+
+
+def core_rows(args, med, ratio) -> list:
+    """The rows of the in-process cases: (name, value, target)."""
     rows = []
     a4 = ("fmi", 1e-4, 2.0)
     rows.append(("paper-a h=1e-4 wall [s] (init + loop)", med[a4]["wall"], "<= 1.0"))
@@ -221,16 +392,13 @@ def main() -> None:
         for c in ("fmi", "fmi+rec"):
             rows.append((f"{c}: RSS(20 s) / RSS(2 s)",
                          ratio((c, 1e-4, 20.0), (c, 1e-4, 2.0), "rss_mb"), "~1 (flat)"))
-    print(f"\n{'figure':44s} {'value':>9s}  target")
-    for name, value, target in rows:
-        print(f"{name:44s} {value:9.3f}  {target}")
-    if args.json:
-        args.json.write_text(json.dumps({f"{c}|{h}|{s}": m for (c, h, s), m in med.items()},
-                                        indent=1))
+    return rows
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+    if len(sys.argv) > 1 and sys.argv[1] == "--record":
+        record_run(sys.argv[2])
+    elif len(sys.argv) > 1 and sys.argv[1] == "--child":
         print(json.dumps(child(sys.argv[2], float(sys.argv[3]), float(sys.argv[4]),
                                sys.argv[5], sys.argv[6])))
     else:
