@@ -65,7 +65,8 @@ def results(n=2001, scale=1.0, offset=0.0):
     names, cols = ["time"], [t]
     for k in (1, 2, 3):
         for name, value in ((f"plant.pos[{k}]", 0.2 * np.sin(t + k)),
-                            (f"trajectory.pos_ref[{k}]", 0.2 * np.sin(t + k) + 1e-3),
+                            (f"trajectory.pos_ref[{k}]",   # the error over decades
+                             0.2 * np.sin(t + k) + 0.05 * np.exp(-6 * t)),
                             (f"controller.scale[{k}]", offset + scale * (10 + t)),
                             (f"controller.dq_err[{k}]", offset + scale * np.cos(5 * t)),
                             (f"controller.v[{k}]", 30 * np.sin(3 * t + k))):
@@ -131,6 +132,34 @@ def test_the_forked_drawing_writes_the_same_figures_as_drawing_here(tmp_path):
     assert [p.name for p in drawn_here] == [p.name for p in drawn_there] == names
     for name in names:
         assert (here / name).read_bytes() == (there / name).read_bytes(), name
+
+
+SEQUENCE = """\
+import sys
+sys.path.insert(0, {tests!r})
+from test_figures import results
+from puma_cosim.study.figure_process import FigureProcess
+data = results()
+for _ in range(3):               # forked, then drawn here (the fonts open), forked again
+    with FigureProcess() as process:
+        assert len(process.draw(data, {out!r}, "run")) == 6
+    FigureProcess(fork=False).draw(data, {out!r}, "run")
+"""
+
+
+def test_forked_processes_draw_after_this_one_has_drawn_or_not(tmp_path):
+    """In a fresh interpreter, as a run: the children's fonts are their own. (A child
+    that closed its inherited descriptors lost them once this process had drawn log
+    axes: mathtext keeps the fonts it opened, whose file objects then closed numbers
+    reused for the child's fonts.)"""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = SEQUENCE.format(tests=str(Path(__file__).parent), out=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
 
 
 def test_an_error_while_drawing_is_raised_in_the_run(tmp_path):
