@@ -3,7 +3,8 @@
 :class:`FigureProcess` forks when it is made, before the run loads its FMUs: the child
 ignores SIGINT and SIGTERM (an interrupted run stops orderly and still draws its
 figures), imports :mod:`puma_cosim.study.plots` (matplotlib, about half a second, beside
-the run) and waits for one job. :meth:`FigureProcess.draw` sends it the results and
+the run; without the setters' docstrings, :func:`_skip_setter_docs`) and waits for
+one job. :meth:`FigureProcess.draw` sends it the results and
 waits for the answer: the child forks once more and the two processes draw half of the
 figures each (:func:`split`). The command's wall time includes all of it: ``draw``
 returns when every figure is written, and raises what drawing raised. Where there is
@@ -181,6 +182,7 @@ def _serve(job_fd: int, answer_fd: int, mask) -> None:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         _detach()
+        _skip_setter_docs()
         from puma_cosim.study.plots import figure_jobs
 
         with os.fdopen(job_fd, "rb") as pipe:
@@ -190,6 +192,18 @@ def _serve(job_fd: int, answer_fd: int, mask) -> None:
         pass
     finally:
         os._exit(0)
+
+
+def _skip_setter_docs() -> None:
+    """matplotlib writes the docstring of every artist class's ``set`` from its setters
+    (``matplotlib.artist.kwdoc``) as it imports them: 0.13-0.25 s of the import here,
+    text a process that only draws never shows. Not done if matplotlib is imported
+    already (the parent drew before)."""
+    if "matplotlib.figure" in sys.modules:
+        return
+    import matplotlib.artist
+
+    matplotlib.artist.kwdoc = lambda *args, **kwargs: ""
 
 
 def _detach() -> None:

@@ -123,8 +123,8 @@ def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> Non
 
 class FigureJob(NamedTuple):
     """Figures to draw: ``draw()`` writes them and returns their paths (``count`` of
-    them); ``cost``: their drawing time [s] for paper-a as measured (docs/performance.md),
-    by which the jobs are shared out."""
+    them); ``cost``: their drawing time [s] for paper-a as measured, each the first in a
+    new process (docs/performance.md), by which the jobs are shared out."""
 
     draw: Callable[[], list[Path]]
     cost: float
@@ -160,10 +160,10 @@ def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str 
         dist_name = trajectory + ".pos_dist[1]"
         dist = results[dist_name] if dist_name in results.dtype.names else None
         jobs.append(FigureJob(lambda: [_save(_path_figure(t, pos, ref, title),
-                                             out_dir / "path_3d.png")], 0.17))
+                                             out_dir / "path_3d.png")], 0.19))
         jobs.append(FigureJob(lambda: [_save(_error_figure(
             t, pos, ref, task_space_error(results, plant, trajectory), dist, title),
-            out_dir / "task_error.png")], 0.17))
+            out_dir / "task_error.png")], 0.21))
     scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
     if _has(results, scale_name) and _has(results, err_name):
         def scaling() -> list[Path]:
@@ -173,13 +173,13 @@ def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str 
                             title)
                 written.append(_save(figure.fig, out_dir / f"scaling_joint{k}.png"))
             return written
-        jobs.append(FigureJob(scaling, 0.35, 3))
+        jobs.append(FigureJob(scaling, 0.36, 3))
     v_name = controller + ".v[{}]"
     if _has(results, v_name):
         voltages = {k: results[v_name.format(k)] for k in AXES}
         jobs.append(FigureJob(lambda: [_save(_voltage_figure(t, voltages, envelope_table,
                                                              v_name, title),
-                                             out_dir / "voltages.png")], 0.11))
+                                             out_dir / "voltages.png")], 0.12))
     return jobs
 
 
