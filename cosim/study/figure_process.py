@@ -3,8 +3,8 @@
 :class:`FigureProcess` forks when it is made, before the run loads its FMUs: the child
 ignores SIGINT and SIGTERM (an interrupted run stops orderly and still draws its
 figures), imports :mod:`puma_cosim.study.plots` (matplotlib, about half a second, beside
-the run; without the setters' docstrings, :func:`_skip_setter_docs`) and waits for
-one job. :meth:`FigureProcess.draw` sends it the results and
+the run; without the setters' docstrings, :func:`_skip_setter_docs`), draws a small
+figure once (:func:`puma_cosim.study.plots.warm_up`) and waits for one job. :meth:`FigureProcess.draw` sends it the results and
 waits for the answer: the child forks once more and the two processes draw half of the
 figures each (:func:`split`). The command's wall time includes all of it: ``draw``
 returns when every figure is written, and raises what drawing raised. Where there is
@@ -13,6 +13,7 @@ draws in this process.
 """
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import signal
@@ -183,8 +184,10 @@ def _serve(job_fd: int, answer_fd: int, mask) -> None:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         _detach()
         _skip_setter_docs()
-        from puma_cosim.study.plots import figure_jobs
+        from puma_cosim.study.plots import figure_jobs, warm_up
 
+        warm_up()
+        gc.freeze()     # out of the collections: fewer shared pages copied after a fork
         with os.fdopen(job_fd, "rb") as pipe:
             job = pickle.load(pipe)
         _reply(answer_fd, _draw_in_two(figure_jobs(**job)))

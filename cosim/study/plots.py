@@ -121,6 +121,20 @@ def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> Non
     height.set_title("height z", y=1.0)
 
 
+def warm_up() -> None:
+    """Draw a small figure with what the run's figures use (a log axis with its
+    mathtext labels, a title, a legend) in memory: matplotlib's first drawing loads
+    fonts and builds the mathtext parser (55-95 ms), which a process forked to draw
+    can do while the run steps."""
+    fig = _figure((2, 1.5))
+    ax = fig.add_subplot()
+    ax.semilogy([0, 1], [1e-3, 1e2], label="a")
+    ax.set_xlabel("time [s]")
+    ax.set_title("warm-up", y=1.0)
+    ax.legend(fontsize=8)
+    fig.canvas.draw()
+
+
 class FigureJob(NamedTuple):
     """Figures to draw: ``draw()`` writes them and returns their paths (``count`` of
     them); ``cost``: their drawing time [s] for paper-a as measured, each the first in a
