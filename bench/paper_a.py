@@ -152,7 +152,7 @@ def figures_child(case: str, fmu_dir: str, out: str) -> dict:
     if case == "figures-forked":
         from puma_cosim.study.figure_process import FigureProcess
 
-        drawer = FigureProcess()
+        drawer = FigureProcess(span=(0.0, 2.0))
         time.sleep(3.0)                   # its child imports matplotlib, as beside a run
         t0 = time.perf_counter()
         written = drawer.draw(data, out, "paper-a.ssp", table)

@@ -144,7 +144,8 @@ def figure_process(args, sim, recording):
     records at least two rows and figures are asked for; else one drawing here."""
     from puma_cosim.study.figure_process import FigureProcess
 
-    return FigureProcess(fork=not args.no_figures and sim.n_steps >= recording["interval"])
+    return FigureProcess(fork=not args.no_figures and sim.n_steps >= recording["interval"],
+                         span=(sim.start, sim.stop))
 
 
 def recording_options(args, sim) -> dict:

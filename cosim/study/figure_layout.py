@@ -24,10 +24,15 @@ def _px(fig, points: float) -> float:
     return points * fig.dpi / 72
 
 
-def _extent(fig, renderer, text: str, size):
-    """The bounding box [px] of ``text`` at font ``size`` as a figure draws it (through
-    matplotlib's cache of text metrics, which the draw then finds filled)."""
-    return Text(0, 0, text, fontsize=size, figure=fig).get_window_extent(renderer)
+def _extents(fig, renderer, texts, size) -> list:
+    """The bounding boxes [px] of ``texts`` at font ``size`` as a figure draws them
+    (through matplotlib's cache of text metrics, which the draw then finds filled)."""
+    probe = Text(0, 0, "", fontsize=size, figure=fig)
+    boxes = []
+    for text in texts:
+        probe.set_text(text)
+        boxes.append(probe.get_window_extent(renderer))
+    return boxes
 
 
 def tick_label_extent(axis, renderer) -> float:
@@ -43,8 +48,8 @@ def tick_label_extent(axis, renderer) -> float:
     tol = 1e-10 * (hi_t - lo_t)
     shown = locs[(loc_t >= lo_t - tol) & (loc_t <= hi_t + tol)]
     fig, size = axis.get_figure(root=True), mpl.rcParams[f"{name}tick.labelsize"]
-    boxes = [_extent(fig, renderer, text, size)
-             for text in axis.get_major_formatter().format_ticks(shown) if text]
+    texts = [text for text in axis.get_major_formatter().format_ticks(shown) if text]
+    boxes = _extents(fig, renderer, texts, size)
     return max((b.width if name == "y" else b.height for b in boxes), default=0.0)
 
 
@@ -91,7 +96,7 @@ def offset_height(axes, renderer) -> float:
     for ax in axes:
         text = ax.yaxis.get_major_formatter().get_offset()
         if text and ax.yaxis.offsetText.get_visible():
-            box = _extent(ax.figure, renderer, text, mpl.rcParams["ytick.labelsize"])
+            box, = _extents(ax.figure, renderer, [text], mpl.rcParams["ytick.labelsize"])
             height = max(height, box.height + _px(ax.figure, OFFSET_PAD))
     return height
 

@@ -2,14 +2,16 @@
 
 :class:`FigureProcess` forks when it is made, before the run loads its FMUs: the child
 ignores SIGINT and SIGTERM (an interrupted run stops orderly and still draws its
-figures), imports :mod:`puma_cosim.study.plots` (matplotlib, about half a second, beside
-the run; without the setters' docstrings, :func:`_skip_setter_docs`), draws a small
-figure once (:func:`puma_cosim.study.plots.warm_up`) and waits for one job. :meth:`FigureProcess.draw` sends it the results and
-waits for the answer: the child forks once more and the two processes draw half of the
-figures each (:func:`split`). The command's wall time includes all of it: ``draw``
-returns when every figure is written, and raises what drawing raised. Where there is
-no fork (no ``os.fork``, or another Python thread runs) or the child is gone, ``draw``
-draws in this process.
+figures), imports :mod:`puma_cosim.study.plots` (matplotlib; without the setters'
+docstrings, :func:`_skip_setter_docs`) and forks once more, before either opens a font
+(matplotlib's fonts read through a file offset that forked processes would share).
+Each of the two makes its share of the figures before their data (:data:`GROUPS`,
+:class:`puma_cosim.study.plots.Blanks`) and waits. :meth:`FigureProcess.draw` sends the
+results to the child, which hands them on; each draws its share and ``draw`` returns
+when every figure is written, raising what drawing raised. The command's wall time
+includes all of it. Where there is no fork (no ``os.fork``, or another Python thread
+runs) or the child is gone, ``draw`` draws in this process; a child forked from a
+process that had matplotlib loaded draws alone.
 """
 from __future__ import annotations
 
@@ -25,9 +27,10 @@ from pathlib import Path
 
 class FigureProcess:
     """The process that will draw a run's figures (module docstring); a context manager
-    that ends it if no figures were asked for. ``fork=False``: none, ``draw`` draws here."""
+    that ends it if no figures were asked for. ``fork=False``: none, ``draw`` draws here;
+    ``span``: the run's start and stop time [s], for the figures' time axes."""
 
-    def __init__(self, fork: bool = True):
+    def __init__(self, fork: bool = True, span: tuple[float, float] | None = None):
         self.pid: int | None = None
         self._job = self._answer = None
         if not (fork and hasattr(os, "fork")) or threading.active_count() > 1:
@@ -41,7 +44,7 @@ class FigureProcess:
         try:                                                       # ignores them
             pid = os.fork()
             if pid == 0:
-                _serve(job_r, answer_w, blocked)                   # does not return
+                _serve(job_r, answer_w, blocked, span)             # does not return
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         os.close(job_r)
@@ -65,15 +68,13 @@ class FigureProcess:
         if self.pid is None:
             return None
         try:
-            with os.fdopen(self._job, "wb") as pipe:
-                self._job = None
-                pickle.dump(job, pipe, protocol=pickle.HIGHEST_PROTOCOL)
-            with os.fdopen(self._answer, "rb") as pipe:
-                self._answer = None
-                return pickle.load(pipe)
+            _send(self._job, job)
+            self._job = None
+            return _receive(self._answer)
         except (OSError, EOFError, pickle.UnpicklingError):
             return None
         finally:
+            self._answer = None
             self.close()
 
     def close(self) -> None:
@@ -109,18 +110,37 @@ def split(costs: list[float]) -> tuple[list[int], list[int]]:
     return sorted(groups[0]), sorted(groups[1])
 
 
+def groups(costs: dict[str, float]) -> tuple[set[str], set[str]]:
+    """The kinds of figures (``costs``: their drawing times) of the two drawing
+    processes, by :func:`split`."""
+    kinds = list(costs)
+    first, second = split([costs[k] for k in kinds])
+    return {kinds[i] for i in first}, {kinds[i] for i in second}
+
+
+def _send(fd: int, item) -> None:
+    with os.fdopen(fd, "wb") as pipe:
+        pickle.dump(item, pipe, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _receive(fd: int):
+    with os.fdopen(fd, "rb") as pipe:
+        return pickle.load(pipe)
+
+
 def _result(answer) -> list[Path]:
     if answer[0] == "ok":
-        return [Path(p) for p in answer[1]]
+        return [Path(p) for paths in answer[1] for p in paths]
     _, error, text = answer
     error.add_note(f"in the process drawing the figures:\n{text}")
     raise error
 
 
 def _draw_all(jobs) -> tuple:
-    """``("ok", paths)`` of drawing ``jobs`` in turn, or ``("error", exception, traceback)``."""
+    """``("ok", [each job's paths])`` of drawing ``jobs`` in turn, or ``("error",
+    exception, traceback)``."""
     try:
-        return "ok", [str(p) for job in jobs for p in job.draw()]
+        return "ok", [[str(p) for p in job.draw()] for job in jobs]
     except Exception as error:           # handed to the parent, raised there
         try:
             pickle.dumps(error)
@@ -129,84 +149,96 @@ def _draw_all(jobs) -> tuple:
         return "error", error, traceback.format_exc()
 
 
-def _draw_in_two(jobs) -> tuple:
-    """:func:`_draw_all` of ``jobs``, half of them (by cost) in a forked process."""
-    if len(jobs) < 2:
-        return _draw_all(jobs)
-    mine, theirs = split([job.cost for job in jobs])
-    read, write = os.pipe()
-    pid = os.fork()
-    if pid == 0:
-        os.close(read)
-        _reply(write, _draw_all([jobs[i] for i in theirs]))
-        os._exit(0)
-    os.close(write)
-    first = _draw_all([jobs[i] for i in mine])
-    try:
-        with os.fdopen(read, "rb") as pipe:
-            second = pickle.load(pipe)
-    except (OSError, EOFError, pickle.UnpicklingError):
-        second = _draw_all([jobs[i] for i in theirs])   # it died: draw its share here
-    try:
-        os.waitpid(pid, 0)
-    except ChildProcessError:
-        pass
-    for answer in (first, second):
-        if answer[0] != "ok":
-            return answer
-    # each job's paths in the jobs' order: job i wrote what it returned
-    by_job = dict(zip(mine, _per_job(jobs, mine, first[1])))
-    by_job.update(zip(theirs, _per_job(jobs, theirs, second[1])))
-    return "ok", [p for i in range(len(jobs)) for p in by_job[i]]
-
-
-def _per_job(jobs, indices: list[int], paths: list[str]) -> list[list[str]]:
-    out, at = [], 0
-    for i in indices:
-        out.append(paths[at:at + jobs[i].count])
-        at += jobs[i].count
-    return out
-
-
 def _reply(fd: int, answer) -> None:
     try:
-        with os.fdopen(fd, "wb") as pipe:
-            pickle.dump(answer, pipe, protocol=pickle.HIGHEST_PROTOCOL)
+        _send(fd, answer)
     except OSError:                          # the parent is gone
         pass
 
 
-def _serve(job_fd: int, answer_fd: int, mask) -> None:
-    """The child: import the figures' module, draw the one job asked for, exit."""
+def _serve(job_fd: int, answer_fd: int, mask, span) -> None:
+    """The child: import the figures' module, fork the second drawing process, make its
+    share of the figures' blanks for the time ``span``, draw the job asked for, exit."""
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         _detach()
-        _skip_setter_docs()
-        from puma_cosim.study.plots import figure_jobs, warm_up
+        fresh = _skip_setter_docs()
+        from puma_cosim.study import plots
 
-        warm_up()
-        gc.freeze()     # out of the collections: fewer shared pages copied after a fork
-        with os.fdopen(job_fd, "rb") as pipe:
-            job = pickle.load(pipe)
-        _reply(answer_fd, _draw_in_two(figure_jobs(**job)))
+        if not fresh:                        # its fonts may be open: one process
+            _answer_job(job_fd, answer_fd, plots, plots.Blanks(span), None)
+        first, second = groups(plots.COSTS)
+        forward_r, forward_w = os.pipe()
+        back_r, back_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:                         # the second: its share, answered to the first
+            for fd in (job_fd, answer_fd, forward_w, back_r):
+                os.close(fd)
+            blanks = plots.Blanks(span, second)
+            gc.freeze()      # out of the collections: fewer pages written after the fork
+            job = _receive(forward_r)
+            _reply(back_w, _draw_all([j for j in plots.figure_jobs(**job, blanks=blanks)
+                                      if j.kind in second]))
+            os._exit(0)
+        os.close(forward_r)
+        os.close(back_w)
+        _answer_job(job_fd, answer_fd, plots, plots.Blanks(span, first),
+                    (first, forward_w, back_r, pid))
     except BaseException:                    # no job (EOF: the run wants no figures)
         pass
     finally:
         os._exit(0)
 
 
-def _skip_setter_docs() -> None:
+def _answer_job(job_fd: int, answer_fd: int, plots, blanks, second) -> None:
+    """Draw the job read from ``job_fd`` on ``blanks`` and answer it on ``answer_fd``;
+    ``second``: (the kinds drawn here, the second process's job pipe, its answer
+    pipe, its pid), or None to draw everything here."""
+    gc.freeze()
+    job = _receive(job_fd)
+    jobs = plots.figure_jobs(**job, blanks=blanks)
+    if second is None:
+        _reply(answer_fd, _draw_all(jobs))
+        os._exit(0)
+    kinds, forward, back, pid = second
+    try:
+        _send(forward, job)
+    except OSError:
+        pass
+    mine = [i for i, j in enumerate(jobs) if j.kind in kinds]
+    theirs = [i for i in range(len(jobs)) if i not in mine]
+    answers = {tuple(mine): _draw_all([jobs[i] for i in mine])}
+    try:
+        answers[tuple(theirs)] = _receive(back)
+    except (OSError, EOFError, pickle.UnpicklingError):     # it died: its share here
+        answers[tuple(theirs)] = _draw_all([jobs[i] for i in theirs])
+    try:
+        os.waitpid(pid, 0)
+    except ChildProcessError:
+        pass
+    failed = [a for a in answers.values() if a[0] != "ok"]
+    if failed:
+        _reply(answer_fd, failed[0])
+    else:                                    # each job's paths, in the jobs' order
+        by_job = {i: paths for indices, (_, lists) in answers.items()
+                  for i, paths in zip(indices, lists)}
+        _reply(answer_fd, ("ok", [by_job[i] for i in range(len(jobs))]))
+    os._exit(0)
+
+
+def _skip_setter_docs() -> bool:
     """matplotlib writes the docstring of every artist class's ``set`` from its setters
     (``matplotlib.artist.kwdoc``) as it imports them: 0.13-0.25 s of the import here,
-    text a process that only draws never shows. Not done if matplotlib is imported
-    already (the parent drew before)."""
+    text a process that only draws never shows. Whether matplotlib was still to be
+    imported (else nothing is done: the parent had drawn before)."""
     if "matplotlib.figure" in sys.modules:
-        return
+        return False
     import matplotlib.artist
 
     matplotlib.artist.kwdoc = lambda *args, **kwargs: ""
+    return True
 
 
 def _detach() -> None:

@@ -121,28 +121,46 @@ def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> Non
     height.set_title("height z", y=1.0)
 
 
-def warm_up() -> None:
-    """Draw a small figure with what the run's figures use (a log axis with its
-    mathtext labels, a title, a legend) in memory: matplotlib's first drawing loads
-    fonts and builds the mathtext parser (55-95 ms), which a process forked to draw
-    can do while the run steps."""
-    fig = _figure((2, 1.5))
-    ax = fig.add_subplot()
-    ax.semilogy([0, 1], [1e-3, 1e2], label="a")
-    ax.set_xlabel("time [s]")
-    ax.set_title("warm-up", y=1.0)
-    ax.legend(fontsize=8)
-    fig.canvas.draw()
+COSTS = {"path": 0.19, "error": 0.21, "scaling": 0.36, "voltages": 0.12}
+"""s: each kind of figure's drawing time for paper-a (the scaling kind: its three), each
+the first in a new process, as measured (docs/performance.md): how
+:mod:`puma_cosim.study.figure_process` shares them out."""
+
+
+class Blanks:
+    """The run's figures of ``kinds`` (of :data:`COSTS`) before their data: each figure
+    with its axes and their ticks, for the run's time ``span`` [s] where the axis is
+    time, so that drawing them after the run makes neither. Nothing is drawn (a process
+    forked later opens its own fonts). :mod:`puma_cosim.study.figure_process` makes them
+    while the run steps; :func:`figure_jobs` takes each once."""
+
+    def __init__(self, span: tuple[float, float] | None = None, kinds=tuple(COSTS)):
+        self.made = {kind: _BLANKS[kind]() for kind in kinds}
+        lo, hi = span if span and span[1] > span[0] else (0.0, 1.0)
+        for kind, made in self.made.items():
+            axes = (made.ax, made.right) if kind == "scaling" else made[1]
+            if kind == "error":
+                axes[1].set_yscale("log")
+            for ax in axes:
+                if not (kind == "path" and ax is axes[0]):     # the xy plane: not time
+                    ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+                for axis in (ax.xaxis, ax.yaxis):
+                    axis.get_major_ticks(len(axis.get_majorticklocs()))
+                    axis.get_minor_ticks(len(axis.get_minorticklocs()))
+                ax.set_autoscalex_on(True)
+
+    def take(self, kind: str):
+        """The blank of ``kind`` (``path``, ``error``, ``voltages``: (figure, axes);
+        ``scaling``: a :class:`ScalingFigure`), or None if taken or not made."""
+        return self.made.pop(kind, None)
 
 
 class FigureJob(NamedTuple):
-    """Figures to draw: ``draw()`` writes them and returns their paths (``count`` of
-    them); ``cost``: their drawing time [s] for paper-a as measured, each the first in a
-    new process (docs/performance.md), by which the jobs are shared out."""
+    """Figures of ``kind`` (of :data:`COSTS`) to draw: ``draw()`` writes them and returns
+    their paths."""
 
+    kind: str
     draw: Callable[[], list[Path]]
-    cost: float
-    count: int = 1
 
 
 def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
@@ -160,12 +178,13 @@ def write_figures(results: np.ndarray, out_dir: Path, title: str = "",
 
 def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str = "plant",
                 trajectory: str = "trajectory", controller: str = "controller",
-                envelope_table=None) -> list:
+                envelope_table=None, blanks: Blanks | None = None) -> list:
     """The figures of :func:`write_figures` (``envelope_table``: the envelope's
     ``table()``), in its order, as :class:`FigureJob` (the three scaling figures one job:
-    they share a figure). They are independent: separate processes may draw them
-    (:mod:`puma_cosim.study.figure_process`)."""
+    they share a figure), on ``blanks`` where given. They are independent: separate
+    processes may draw them (:mod:`puma_cosim.study.figure_process`)."""
     out_dir = Path(out_dir)
+    take = blanks.take if blanks is not None else (lambda kind: None)
     t = results["time"]
     jobs = []
     pos_name, ref_name = plant + ".pos[{}]", trajectory + ".pos_ref[{}]"
@@ -173,33 +192,45 @@ def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str 
         pos, ref = _stack(results, pos_name), _stack(results, ref_name)
         dist_name = trajectory + ".pos_dist[1]"
         dist = results[dist_name] if dist_name in results.dtype.names else None
-        jobs.append(FigureJob(lambda: [_save(_path_figure(t, pos, ref, title),
-                                             out_dir / "path_3d.png")], 0.19))
-        jobs.append(FigureJob(lambda: [_save(_error_figure(
-            t, pos, ref, task_space_error(results, plant, trajectory), dist, title),
-            out_dir / "task_error.png")], 0.21))
+        jobs.append(FigureJob("path", lambda: [_save(
+            _path_figure(t, pos, ref, title, take("path")), out_dir / "path_3d.png")]))
+        jobs.append(FigureJob("error", lambda: [_save(_error_figure(
+            t, pos, ref, task_space_error(results, plant, trajectory), dist, title,
+            take("error")), out_dir / "task_error.png")]))
     scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
     if _has(results, scale_name) and _has(results, err_name):
         def scaling() -> list[Path]:
-            figure, written = ScalingFigure(), []
+            figure, written = take("scaling") or ScalingFigure(), []
             for k in AXES:
                 figure.show(k, t, results[err_name.format(k)], results[scale_name.format(k)],
                             title)
                 written.append(_save(figure.fig, out_dir / f"scaling_joint{k}.png"))
             return written
-        jobs.append(FigureJob(scaling, 0.36, 3))
+        jobs.append(FigureJob("scaling", scaling))
     v_name = controller + ".v[{}]"
     if _has(results, v_name):
         voltages = {k: results[v_name.format(k)] for k in AXES}
-        jobs.append(FigureJob(lambda: [_save(_voltage_figure(t, voltages, envelope_table,
-                                                             v_name, title),
-                                             out_dir / "voltages.png")], 0.12))
+        jobs.append(FigureJob("voltages", lambda: [_save(_voltage_figure(
+            t, voltages, envelope_table, v_name, title, take("voltages")),
+            out_dir / "voltages.png")]))
     return jobs
 
 
-def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str) -> Figure:
-    fig = _figure((7, 3.6))
-    ax = fig.add_subplot()
+def _blank(size, axes):
+    """A new figure of ``size`` [in] and its axes, ``axes(figure)``."""
+    fig = _figure(size)
+    return fig, tuple(axes(fig))
+
+
+_BLANKS = {"path": lambda: _blank((10, 4.6), lambda f: f.subplots(1, 2)),
+           "error": lambda: _blank((7, 5.5), lambda f: f.subplots(2, 1, sharex=True)),
+           "voltages": lambda: _blank((7, 3.6), lambda f: [f.add_subplot()]),
+           "scaling": lambda: ScalingFigure()}
+
+
+def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str,
+                    blank=None) -> Figure:
+    fig, (ax,) = blank or _BLANKS["voltages"]()
     voltage_axes(ax, t, voltages, envelope_table, name)
     ax.set(xlabel="time [s]", ylabel="voltage [V]")
     ax.set_title(_title(title, "motor voltages"), y=1.0)
@@ -207,19 +238,17 @@ def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str) ->
     return fig
 
 
-def _path_figure(t, pos, ref, title: str) -> Figure:
-    fig = _figure((10, 4.6))
-    plane, height = fig.subplots(1, 2)
+def _path_figure(t, pos, ref, title: str, blank=None) -> Figure:
+    fig, (plane, height) = blank or _BLANKS["path"]()
     path_axes(plane, height, t, ref, {"wrist centre": pos})
     layout.row(fig, (plane, height), (1, 1.15), fig.suptitle(_title(title, "path in task space")))
     return fig
 
 
-def _error_figure(t, pos, ref, error, dist, title: str) -> Figure:
+def _error_figure(t, pos, ref, error, dist, title: str, blank=None) -> Figure:
     """The error's components over time above its norm on a log axis, the disturbance
     pulse shaded (``dist``: its x component, or None)."""
-    fig = _figure((7, 5.5))
-    top, bottom = fig.subplots(2, 1, sharex=True)
+    fig, (top, bottom) = blank or _BLANKS["error"]()
     for k, axis in zip(range(3), "xyz"):
         top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
     top.set_ylabel("error [mm]")

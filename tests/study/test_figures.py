@@ -183,6 +183,7 @@ def test_a_process_not_asked_for_figures_ends_at_once_and_survives_interrupts():
 
 
 def test_the_jobs_are_shared_out_by_cost():
+    assert figure_process.groups(plots.COSTS) == ({"scaling", "voltages"}, {"path", "error"})
     assert figure_process.split([0.19, 0.21, 0.36, 0.12]) == ([2, 3], [0, 1])
     assert figure_process.split([0.33, 0.25, 0.6, 0.17]) == ([2], [0, 1, 3])
     assert figure_process.split([1.0]) == ([0], [])
