@@ -40,7 +40,8 @@ and the figures alone (paper-a's six, from a recorded run): ``figures-here`` dra
 in one process after importing matplotlib (``loop``: the import), ``figures-forked``
 through :class:`puma_cosim.study.figure_process.FigureProcess`, whose child has
 imported matplotlib meanwhile, as it does while a run steps. ``--processes`` runs only
-these.
+these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s runs beside (another
+checkout's, say main's), each ratio of the same repetition.
 """
 from __future__ import annotations
 
@@ -210,14 +211,19 @@ LIBCOSIM = ("import sys\n"
             "assert ex.simulate_until(target_time=round(float(sys.argv[3]) * 1e9))\n")
 
 
+AGAINST: list[str] = []
+"""Another ``puma-cosim`` (``--against``, say another checkout's): its ``cli*`` cases too."""
+
+
 def process_argv(case: str, step: float, stop: float, fmu_dir: Path, out: str) -> list[str]:
     """The command line of a whole-process case (:data:`PROCESSES`)."""
     ssp = str(fmu_dir / "paper-a.ssp")
     if case.startswith("libcosim"):
         return [sys.executable, "-c", LIBCOSIM, ssp, repr(step), repr(stop)]
-    extra = ["--no-figures"] if case == "cli-nofig" else []
-    return [*cli_command(), "run", ssp, "--step", repr(step), "--stop", repr(stop),
-            "--out", out, *extra]
+    cli = AGAINST if case.endswith("@against") else cli_command()
+    extra = ["--no-figures"] if case.startswith("cli-nofig") else []
+    return [*cli, "run", ssp, "--step", repr(step), "--stop", repr(stop), "--out", out,
+            *extra]
 
 
 PROCESSES = [("cli", 1e-4, 2.0), ("cli-nofig", 1e-4, 2.0), ("libcosim", 1e-4, 2.0),
@@ -274,7 +280,7 @@ def prepare(folder: Path, full: bool = True) -> Path:
 
 
 def measure(case, step, stop, fmu_dir) -> dict:
-    if (case, step, stop) in PROCESSES:
+    if (case, step, stop) in PROCESSES:     # (PROCESSES with --against's cases)
         return measure_process(case, step, stop, fmu_dir)
     with tempfile.TemporaryDirectory(prefix="bench_") as out:
         proc = subprocess.run([sys.executable, __file__, "--child", case, repr(step), repr(stop),
@@ -296,7 +302,13 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="also write the medians here")
     parser.add_argument("--processes", action="store_true",
                         help="only the whole processes and the figures")
+    parser.add_argument("--against", metavar="PUMA_COSIM",
+                        help="also time this puma-cosim's runs (another checkout's)")
     args = parser.parse_args()
+    if args.against:
+        AGAINST[:] = [args.against]
+        PROCESSES.extend([(f"{c}@against", h, stop) for c, h, stop in PROCESSES
+                          if c.startswith("cli")])
     reps = 3 if args.quick else args.reps
     cases = [(c, h, 2.0) for h in (1e-4, 1e-3)
              for c in ("fmi", "fmi+rec", "fmi+cli", "inproc", "libcosim")]
@@ -354,6 +366,11 @@ def process_rows(med, ratio) -> list:
             ("six figures, one process [s]", med[FIGURES[0]]["wall"], "-"),
             ("  importing matplotlib first [s]", med[FIGURES[0]]["loop"], "-"),
             ("six figures, forked as in a run [s]", med[FIGURES[1]]["wall"], "<= 0.4")]
+    for case, h, stop in PROCESSES:
+        if case.endswith("@against"):
+            mine = (case.removesuffix("@against"), h, stop)
+            rows.append((f"{case}: wall [s]", med[(case, h, stop)]["wall"], "-"))
+            rows.append((f"  {mine[0]} / {case}", ratio(mine, (case, h, stop)), "-"))
     # the model-code comparison (FMUs of --model-code python against compiled): its
     # rows here, from its entries in PROCESSES
     return rows
