@@ -217,20 +217,21 @@ AGAINST: list[str] = []
 
 def process_argv(case: str, step: float, stop: float, fmu_dir: Path, out: str) -> list[str]:
     """The command line of a whole-process case (:data:`PROCESSES`)."""
-    ssp = str(fmu_dir / "paper-a.ssp")
+    ssp = str(fmu_dir / ("python-model-code" if case.startswith("cli-py") else ".")
+              / "paper-a.ssp")
     if case.startswith("libcosim"):
         return [sys.executable, "-c", LIBCOSIM, ssp, repr(step), repr(stop)]
     cli = AGAINST if case.endswith("@against") else cli_command()
-    extra = ["--no-figures"] if case.startswith("cli-nofig") else []
+    extra = ["--no-figures"] if case.startswith(("cli-nofig", "cli-py-nofig")) else []
     return [*cli, "run", ssp, "--step", repr(step), "--stop", repr(stop), "--out", out,
             *extra]
 
 
 PROCESSES = [("cli", 1e-4, 2.0), ("cli-nofig", 1e-4, 2.0), ("libcosim", 1e-4, 2.0),
-             ("cli-1step", 1e-4, 1e-4), ("libcosim-1step", 1e-4, 1e-4)]
-"""The whole-process cases, (case, h, stop). Another set of FMUs (say, built with
-``--model-code python`` against the default compiled ones) is one more entry here
-whose :func:`process_argv` points at that folder, and a ratio row in :func:`main`."""
+             ("cli-1step", 1e-4, 1e-4), ("libcosim-1step", 1e-4, 1e-4),
+             ("cli-py-nofig", 1e-4, 2.0)]
+"""The whole-process cases, (case, h, stop); ``cli-py-nofig``: ``cli-nofig`` with the FMUs
+built with ``--model-code python`` (the model's sources only, in ``python-model-code/``)."""
 FIGURES = [("figures-here", 1e-4, 2.0), ("figures-forked", 1e-4, 2.0)]
 
 
@@ -268,6 +269,9 @@ def prepare(folder: Path, full: bool = True) -> Path:
     from puma_cosim.study import scenarios
 
     build.build_all(folder)
+    build.build_all(folder / "python-model-code", model_code="python")
+    ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder / "python-model-code"),
+                  folder / "python-model-code" / "paper-a.ssp")
     if full:
         build.build_all(folder / "pythonfmu", native=False)
     ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder), folder / "paper-a.ssp")
@@ -371,8 +375,9 @@ def process_rows(med, ratio) -> list:
             mine = (case.removesuffix("@against"), h, stop)
             rows.append((f"{case}: wall [s]", med[(case, h, stop)]["wall"], "-"))
             rows.append((f"  {mine[0]} / {case}", ratio(mine, (case, h, stop)), "-"))
-    # the model-code comparison (FMUs of --model-code python against compiled): its
-    # rows here, from its entries in PROCESSES
+    rows.append(("run --no-figures, --model-code python FMUs [s]", med[PROCESSES[5]]["wall"], "-"))
+    rows.append(("run --no-figures: compiled / python model code", ratio(PROCESSES[1],
+                                                                         PROCESSES[5]), "<= 0.4"))
     return rows
 
 
@@ -382,6 +387,8 @@ def core_rows(args, med, ratio) -> list:
     a4 = ("fmi", 1e-4, 2.0)
     rows.append(("paper-a h=1e-4 wall [s] (init + loop)", med[a4]["wall"], "<= 1.0"))
     rows.append(("paper-a h=1e-4 loop only [s]", med[a4]["loop"], "(<= 1.0)"))
+    rows.append(("in-process step, h=1e-4 [us]", med[("inproc", 1e-4, 2.0)]["loop"] / 2e4 * 1e6,
+                 "<= 8"))
     for h in (1e-4, 1e-3):
         rows.append((f"FMI / in-process, h={h:g} (loop)",
                      ratio(("fmi", h, 2.0), ("inproc", h, 2.0), "loop"), "<= 1.3"))

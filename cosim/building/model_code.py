@@ -20,6 +20,7 @@ need only libc and libm; their glibc symbol versions are lowered to the FMUs' fl
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import logging
 import os
@@ -61,11 +62,15 @@ def unavailable_reason(cc: str = "cc") -> str | None:
 
 
 def compiler_version() -> str:
-    """Cython's version, or ``"none"``: it decides the compiled code, so FMU caches key on it."""
-    try:
-        import Cython
-    except ImportError:
+    """Cython's version, or ``"none"``: it decides the compiled code, so FMU caches key on
+    it. Read from its distribution's folder name, without importing Cython (a run asks)."""
+    spec = importlib.util.find_spec("Cython")
+    if spec is None or not spec.origin:
         return "none"
+    for info in Path(spec.origin).parents[1].glob("[Cc]ython-*.dist-info"):
+        return info.name.removesuffix(".dist-info").split("-", 1)[1]
+    import Cython
+
     return Cython.__version__
 
 

@@ -160,3 +160,13 @@ def test_an_extension_that_does_not_match_its_source_is_not_run(tmp_path):
                            capture_output=True, text=True, timeout=60)
     assert stale.stdout.strip().endswith("trajectory.py"), stale.stderr
     assert stale.stderr.count("do not match their sources") == 1
+
+
+def test_the_caches_key_on_cythons_version_without_importing_it():
+    probe = ("import sys; from puma_cosim.building import model_code; "
+             "v = model_code.compiler_version(); print(v, 'Cython' in sys.modules)")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=60)
+    import Cython
+
+    assert run.stdout.split() == [Cython.__version__, "False"]
