@@ -138,7 +138,8 @@ def derivatives(t: float, x: Sequence[float], u: Sequence[float],
         If a state, input or the result is NaN or infinite; names the first
         offending variable (``"v[2]"``, ``"q[1]"``, ...) and ``t``.
     """
-    out = plant_kernel.rhs(constants(p).kernel, x, u)
+    out = plant_kernel.rhs(constants(p).kernel, x if type(x) is list else list(x),
+                           u if type(u) is list else list(u))
     if not math.isfinite(out[3] + out[4] + out[5] + out[6] + out[7] + out[8]
                          + out[0] + out[1] + out[2]):
         _diagnose(t, x, u, out)
@@ -158,7 +159,8 @@ def step(t: float, x: Sequence[float], h: float, u: Sequence[float], p: PlantPar
     """
     if not (h > 0.0 and isinstance(substeps, int) and substeps >= 1):
         return integrators.integrate(derivatives, t, x, h, u, p, substeps)
-    y = plant_kernel.rk4(constants(p).kernel, x, u, h, substeps)
+    y = plant_kernel.rk4(constants(p).kernel, x if type(x) is list else list(x),
+                         u if type(u) is list else list(u), h, substeps)
     if not math.isfinite(y[0] + y[1] + y[2] + y[3] + y[4] + y[5] + y[6] + y[7] + y[8]):
         return integrators.integrate(derivatives, t, x, h, u, p, substeps)
     return y

@@ -210,16 +210,15 @@ def _rhs(k: Coefficients, q1: cython.double, q2: cython.double, q3: cython.doubl
             (v3 - k.ra3 * i3 - k.kbr3 * w3) * k.il3)
 
 
-def rhs(k: Coefficients, x, u) -> list:
-    """dx/dt at state ``x`` (a sequence of 9 floats) and input ``u`` (6 floats), as a list
-    of 9 floats."""
+def rhs(k: Coefficients, x: list, u: list) -> list:
+    """dx/dt at state ``x`` (9 floats) and input ``u`` (6 floats), as a list of 9 floats."""
     return list(_rhs(k, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8],
                      u[0], u[1], u[2], u[3], u[4], u[5]))
 
 
-def rk4(k: Coefficients, x, u, h: float, substeps: int) -> list:
-    """The state after a communication step of ``h`` [s] > 0 from ``x`` (a sequence of 9
-    floats), ``u`` (6) held, by
+def rk4(k: Coefficients, x: list, u: list, h: float, substeps: int) -> list:
+    """The state after a communication step of ``h`` [s] > 0 from ``x`` (9 floats), ``u`` (6)
+    held, by
     classical RK4 in ``substeps`` >= 1 equal substeps: :func:`components.integrators.integrate`
     of :func:`rhs`, to the bit (the plant is time-invariant, so no time is needed)."""
     n: cython.Py_ssize_t = substeps

@@ -21,16 +21,6 @@ from dataclasses import dataclass
 
 from .params import Vec3
 
-try:
-    import cython
-except ImportError:                      # plain Python without Cython
-    from . import cython_shim as cython
-
-if cython.compiled:
-    from cython.cimports.libc.math import cos, sin
-else:
-    from math import cos, sin
-
 EDGE_TOL = 1e-9
 """Tolerance of the pulse edges [s]."""
 
@@ -69,7 +59,7 @@ SCENARIO_B = CircleTrajectoryParams(dist_amplitude=0.005)
 
 def reference(t: float, p: CircleTrajectoryParams = SCENARIO_A) -> tuple[Vec3, Vec3]:
     """Reference position [m] and velocity [m/s] of the wrist centre at ``t`` [s]."""
-    s, c = sin(p.rate * t), cos(p.rate * t)
+    s, c = math.sin(p.rate * t), math.cos(p.rate * t)
     rw = p.radius * p.rate
     cx, cy, cz = p.centre
     return ((cx + p.radius * s, cy + p.radius * c, cz), (rw * c, -rw * s, 0.0))

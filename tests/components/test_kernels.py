@@ -164,6 +164,7 @@ def test_the_fuzzy_output_is_the_readable_law_on_the_nine_rule_equation(q, dx, d
 
 
 def test_the_trajectory_is_the_circle_to_the_bit_of_math():
+    """(The trajectory stays plain Python: compiled, it read its dataclass slower.)"""
     p = trajectory.SCENARIO_A
     for t in (0.0, 0.3, 1.2, 1.9999):
         (x, y, z), (vx, vy, _) = trajectory.reference(t, p)
@@ -178,5 +179,5 @@ def test_the_installed_package_runs_its_compiled_kernels_where_it_was_compiled()
     or missing extension would fall back to the source without failing anything else."""
     if not list(FOLDER.glob("plant_kernel.cpython-*.so")):
         pytest.skip("this install of the package is plain Python (no Cython or compiler)")
-    for module in (plant_kernel, controller_kernel, trajectory):
+    for module in (plant_kernel, controller_kernel):
         assert module.__file__.endswith(".so"), module.__file__

@@ -146,19 +146,19 @@ def test_an_extension_that_does_not_match_its_source_is_not_run(tmp_path):
     folder.mkdir(parents=True)
     (folder.parent / "__init__.py").write_text("")
     here = Path(extension_check.__file__).parent
-    for name in ("__init__", "extension_check", "cython_shim", "trajectory", "params"):
+    for name in ("__init__", "extension_check", "cython_shim", "plant_kernel"):
         (folder / f"{name}.py").write_bytes((here / f"{name}.py").read_bytes())
-    (folder / f"trajectory{SUFFIX}").write_bytes((built / f"trajectory{SUFFIX}").read_bytes())
+    (folder / f"plant_kernel{SUFFIX}").write_bytes((built / f"plant_kernel{SUFFIX}").read_bytes())
     (folder / extension_check.RECORD).write_bytes((built / extension_check.RECORD).read_bytes())
-    probe = "import pkg.components.trajectory as t; print(t.__file__)"
+    probe = "import pkg.components.plant_kernel as m; print(m.__file__)"
     fresh = subprocess.run([sys.executable, "-W", "always", "-c", probe], cwd=tmp_path,
                            capture_output=True, text=True, timeout=60)
     assert fresh.stdout.strip().endswith(SUFFIX) and "do not match" not in fresh.stderr
-    with open(folder / "trajectory.py", "a") as f:
+    with open(folder / "plant_kernel.py", "a") as f:
         f.write("\n# edited\n")
     stale = subprocess.run([sys.executable, "-W", "always", "-c", probe], cwd=tmp_path,
                            capture_output=True, text=True, timeout=60)
-    assert stale.stdout.strip().endswith("trajectory.py"), stale.stderr
+    assert stale.stdout.strip().endswith("plant_kernel.py"), stale.stderr
     assert stale.stderr.count("do not match their sources") == 1
 
 
