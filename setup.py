@@ -9,7 +9,6 @@ compiler the package installs as plain Python, with a warning.
 """
 import ast
 import importlib.util
-import json
 from pathlib import Path
 
 from setuptools import Extension, setup
@@ -35,7 +34,7 @@ def _extension_check():
     return module
 
 
-COMPILED, CFLAGS = _constant("COMPILED"), _constant("CFLAGS")
+COMPILED, CFLAGS, DIRECTIVES = _constant("COMPILED"), _constant("CFLAGS"), _constant("DIRECTIVES")
 
 
 class OptionalBuildExt(build_ext):
@@ -49,13 +48,10 @@ class OptionalBuildExt(build_ext):
             return
         if not self.extensions:
             return
-        check = _extension_check()
-        record = {}
-        for ext in self.extensions:
-            name = ext.name.rsplit(".", 1)[1]
-            record[name] = check.source_digest(HERE / "components" / f"{name}.py")
-        out = Path(self.get_ext_fullpath(self.extensions[0].name)).parent / check.RECORD
-        out.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+        folder = Path(self.get_ext_fullpath(self.extensions[0].name)).parent
+        _extension_check().write_record(folder, [ext.name.rsplit(".", 1)[1]
+                                                 for ext in self.extensions],
+                                        HERE / "components")
 
     def build_extension(self, ext):
         try:
@@ -74,8 +70,7 @@ def extensions() -> list:
     modules = [Extension(f"puma_cosim.components.{name}", [f"components/{name}.py"],
                          extra_compile_args=flags) for name in COMPILED]
     return cythonize(modules, language_level=3, quiet=True, build_dir="build/cython",
-                     compiler_directives={"cdivision": False, "binding": False,
-                                          "embedsignature": True})
+                     compiler_directives=DIRECTIVES)
 
 
 setup(ext_modules=extensions(), cmdclass={"build_ext": OptionalBuildExt})

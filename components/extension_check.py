@@ -32,10 +32,25 @@ def source_digest(path: Path) -> str:
     return f"{len(data)}-{zlib.crc32(data):08x}"
 
 
+def compiled_modules(folder: Path) -> list[str]:
+    """The modules of ``folder`` that have an extension beside them."""
+    return sorted({p.name.split(".", 1)[0] for p in Path(folder).glob("*.cpython-*.so")})
+
+
+def write_record(folder: Path, names, sources: Path | None = None) -> Path:
+    """Write :data:`RECORD` into ``folder`` for the modules ``names``, from their sources
+    in ``sources`` (default ``folder``); returns its path."""
+    sources = Path(sources or folder)
+    record = {name: source_digest(sources / f"{name}.py") for name in names}
+    path = Path(folder) / RECORD
+    path.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return path
+
+
 def stale_modules(folder: Path) -> list[str]:
     """The modules of ``folder`` with an extension that does not match its source."""
     folder = Path(folder)
-    names = sorted({p.name.split(".", 1)[0] for p in folder.glob("*.cpython-*.so")})
+    names = compiled_modules(folder)
     if not names:
         return []
     record = folder / RECORD
@@ -59,7 +74,7 @@ class _SourceFirst:
 def prefer_fresh_sources(package: str, folder: Path) -> list[str]:
     """Import every stale module of ``package`` (in ``folder``) from its source; returns them."""
     if os.environ.get(SWITCH) == "python":
-        stale = sorted({p.name.split(".", 1)[0] for p in Path(folder).glob("*.cpython-*.so")})
+        stale = compiled_modules(folder)
     else:
         stale = stale_modules(folder)
         if stale:

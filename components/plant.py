@@ -113,6 +113,11 @@ def _diagnose(t, x, u, out):
     raise NonFiniteError(bad, out[names.index(bad)], t, "derivative")
 
 
+def _as_list(values: Sequence[float]) -> list:
+    """``values`` as the list the kernel takes (a list itself is not copied)."""
+    return values if type(values) is list else list(values)
+
+
 def derivatives(t: float, x: Sequence[float], u: Sequence[float],
                 p: PlantParams) -> list[float]:
     """Right-hand side dx/dt of the plant.
@@ -138,8 +143,7 @@ def derivatives(t: float, x: Sequence[float], u: Sequence[float],
         If a state, input or the result is NaN or infinite; names the first
         offending variable (``"v[2]"``, ``"q[1]"``, ...) and ``t``.
     """
-    out = plant_kernel.rhs(constants(p).kernel, x if type(x) is list else list(x),
-                           u if type(u) is list else list(u))
+    out = plant_kernel.rhs(constants(p).kernel, _as_list(x), _as_list(u))
     if not math.isfinite(out[3] + out[4] + out[5] + out[6] + out[7] + out[8]
                          + out[0] + out[1] + out[2]):
         _diagnose(t, x, u, out)
@@ -159,8 +163,7 @@ def step(t: float, x: Sequence[float], h: float, u: Sequence[float], p: PlantPar
     """
     if not (h > 0.0 and isinstance(substeps, int) and substeps >= 1):
         return integrators.integrate(derivatives, t, x, h, u, p, substeps)
-    y = plant_kernel.rk4(constants(p).kernel, x if type(x) is list else list(x),
-                         u if type(u) is list else list(u), h, substeps)
+    y = plant_kernel.rk4(constants(p).kernel, _as_list(x), _as_list(u), h, substeps)
     if not math.isfinite(y[0] + y[1] + y[2] + y[3] + y[4] + y[5] + y[6] + y[7] + y[8]):
         return integrators.integrate(derivatives, t, x, h, u, p, substeps)
     return y

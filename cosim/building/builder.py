@@ -35,6 +35,7 @@ from xml.etree import ElementTree as ET
 from pythonfmu.builder import FmuBuilder
 
 from puma_cosim import components, fmu_src
+from puma_cosim.components import extension_check
 from puma_cosim.building import BuildError, model_code
 from puma_cosim.building.model_code import MODEL_CODE, add_extensions
 from puma_cosim.building.shim import install_shim
@@ -161,7 +162,7 @@ def helper_sources() -> list[Path]:
     return [COMPONENTS, *sorted(FMU_SOURCES.glob("*_support.py")), FMI_RULES]
 
 
-BUILD_OUTPUTS = ("__pycache__", "*.pyc", "*.c", "*.so", "__cython__", "compiled_sources.json")
+BUILD_OUTPUTS = ("__pycache__", "*.pyc", "*.c", "*.so", "__cython__", extension_check.RECORD)
 """What an install leaves beside the sources (bytecode, the compiled model code and its C):
 never shipped nor digested; an FMU gets its compiled model code from :func:`add_extensions`."""
 

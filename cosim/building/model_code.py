@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import json
 import logging
 import os
 import shutil
@@ -43,6 +42,9 @@ MODEL_CODE = ("compiled", "python")
 
 CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-fno-strict-aliasing",
           "-fwrapv", "-DNDEBUG", "-Wno-unused-function", "-Wno-unreachable-code")
+DIRECTIVES = {"cdivision": False, "boundscheck": True, "wraparound": True, "binding": False,
+              "embedsignature": True}
+"""Cython's directives: Python's division semantics (a ZeroDivisionError, not C's)."""
 SUFFIX = sysconfig.get_config_var("EXT_SUFFIX")        # .cpython-311-x86_64-linux-gnu.so
 
 
@@ -79,8 +81,7 @@ def _cythonize(source: Path, module: str, c_file: Path) -> None:
 
     options = Main.CompilationOptions(
         Main.default_options, output_file=str(c_file), language_level=3,
-        compiler_directives={"cdivision": False, "boundscheck": True, "wraparound": True,
-                             "binding": False, "embedsignature": True})
+        compiler_directives=DIRECTIVES)
     result = Main.compile_single(str(source), options, full_module_name=module)
     if result.num_errors:
         raise BuildError(f"Cython could not compile {source} ({result.num_errors} errors)")
@@ -98,7 +99,7 @@ def compile_modules(folder: Path, package: str, modules=COMPILED, cc: str = "cc"
                     floor: tuple[int, ...] | None = (2, 28)) -> list[Path]:
     """Compile ``folder/<m>.py`` for each of ``modules`` into ``folder/<m><EXT_SUFFIX>``,
     the extension of module ``package.<m>``, and record their sources' digests
-    (``components.extension_check``); returns the extensions' paths.
+    (``components.extension_check``, replacing any record there); returns the extensions' paths.
 
     Raises :class:`ModelCodeUnavailable` without Cython or a C compiler, and
     :class:`BuildError` if a module does not compile.
@@ -116,7 +117,9 @@ def compile_modules(folder: Path, package: str, modules=COMPILED, cc: str = "cc"
             outs = list(pool.map(lambda n: _finish(n, build, folder, cc, floor), modules))
     finally:
         shutil.rmtree(build, ignore_errors=True)
-    _record(folder, modules)
+    from puma_cosim.components import extension_check
+
+    extension_check.write_record(folder, modules)
     return outs
 
 
@@ -127,15 +130,6 @@ def _finish(name: str, build: Path, folder: Path, cc: str, floor) -> Path:
         from puma_cosim.building import glibc_floor
         glibc_floor.lower_glibc(out, floor)
     return out
-
-
-def _record(folder: Path, modules) -> None:
-    from puma_cosim.components import extension_check
-
-    record = folder / extension_check.RECORD
-    known = json.loads(record.read_text(encoding="utf-8")) if record.is_file() else {}
-    known.update({name: extension_check.source_digest(folder / f"{name}.py") for name in modules})
-    record.write_text(json.dumps(known, indent=1, sort_keys=True) + "\n", encoding="utf-8")
 
 
 def digest(modules=COMPILED) -> str:
