@@ -70,6 +70,33 @@ def wrist(a2: float, a3: float, d3: float, d4: float, q1: float, q2: float, q3: 
              j6 * w1 + j7 * w2 + j8 * w3))
 
 
+@cython.cclass
+class Wrist:
+    """:func:`wrist` for one arm's DH lengths ``a2 a3 d3 d4`` [m], written into the
+    caller's lists (a plant's outputs between steps)."""
+
+    a2: cython.double
+    a3: cython.double
+    d3: cython.double
+    d4: cython.double
+
+    def __init__(self, a2: float, a3: float, d3: float, d4: float):
+        self.a2, self.a3, self.d3, self.d4 = a2, a3, d3, d4
+
+    def publish(self, q: list, w: list, pos: list, vel: list) -> None:
+        """The wrist centre [m] into ``pos`` and its velocity [m/s] into ``vel`` at joint
+        angles ``q`` [rad] and rates ``w`` [rad/s] (3 floats each)."""
+        w1: cython.double = w[0]
+        w2: cython.double = w[1]
+        w3: cython.double = w[2]
+        x, y, z, j0, j1, j2, j3, j4, j5, j6, j7, j8 = _kinematics(
+            self.a2, self.a3, self.d3, self.d4, q[0], q[1], q[2])
+        pos[0], pos[1], pos[2] = x, y, z
+        vel[0] = j0 * w1 + j1 * w2 + j2 * w3
+        vel[1] = j3 * w1 + j4 * w2 + j5 * w3
+        vel[2] = j6 * w1 + j7 * w2 + j8 * w3
+
+
 # ----------------------------------------------------------------------- inverse map
 @cython.cfunc
 @cython.inline
@@ -216,7 +243,9 @@ class Law:
     ``lambda_max`` [m/rad]; the fuzzy law's ``surface``, ``Ku`` [V], ``ratio`` A2/A1 [s],
     ``v_max`` [V], the scaling mechanism's ``A0`` [1/rad] and per joint ``thr`` [rad],
     ``adaptive``; the feed-forward gains ``ff`` [V s/rad] (``feedforward`` on) and the
-    ``integral`` switch; the PD gains ``kp`` [V/rad], ``kd`` [V s/rad] (``pd`` on).
+    ``integral`` switch with its gains ``ki`` [V/(rad s)]; the scaling state's growth
+    rho A0 [1/(rad s)] and bounds ``top`` [1/rad]; the PD gains ``kp`` [V/rad], ``kd``
+    [V s/rad] (``pd`` on).
     """
 
     a2: cython.double
@@ -239,6 +268,13 @@ class Law:
     ff2: cython.double
     ff3: cython.double
     integral: cython.bint
+    ki1: cython.double
+    ki2: cython.double
+    ki3: cython.double
+    growth: cython.double
+    top1: cython.double
+    top2: cython.double
+    top3: cython.double
     pd: cython.bint
     kp1: cython.double
     kp2: cython.double
@@ -251,7 +287,9 @@ class Law:
                  Ku: float = 0.0, ratio: float = 0.0, v_max: float = 0.0, A0: float = 0.0,
                  threshold: tuple = (0.0, 0.0, 0.0), adaptive: bool = False,
                  ff: tuple | None = None, integral: bool = False,
-                 kp: tuple | None = None, kd: tuple = (0.0, 0.0, 0.0)):
+                 kp: tuple | None = None, kd: tuple = (0.0, 0.0, 0.0),
+                 ki: tuple = (0.0, 0.0, 0.0), growth: float = 0.0,
+                 top: tuple = (0.0, 0.0, 0.0)):
         self.a2, self.a3, self.d3, self.d4 = dh
         self.onset, self.lambda_max = singularity
         self.surface = surface
@@ -261,6 +299,9 @@ class Law:
         self.feedforward = ff is not None
         self.ff1, self.ff2, self.ff3 = ff if ff is not None else (0.0, 0.0, 0.0)
         self.integral = integral
+        self.ki1, self.ki2, self.ki3 = ki
+        self.growth = growth
+        self.top1, self.top2, self.top3 = top
         self.pd = kp is not None
         self.kp1, self.kp2, self.kp3 = kp if kp is not None else (0.0, 0.0, 0.0)
         self.kd1, self.kd2, self.kd3 = kd
@@ -272,54 +313,39 @@ def _clip(v: cython.double, top: cython.double) -> cython.double:
     return min(top, max(-top, v))
 
 
-def output(law: Law, state: tuple, pos_ref, vel_ref, pos, vel, q, pos_dist):
-    """The outputs for the inputs held now (docs/controller.md): the voltages v [V], the
-    scaling factors used A [1/rad] (None for the PD law), the joint errors dq [rad], 3
-    each, and whether the inverse map was damped; or None if an input or a result is
-    not finite.
-
-    ``state``: the scaling state [1/rad] and the integral parts [V] of the fuzzy law;
-    then the reference ``pos_ref`` [m] and ``vel_ref`` [m/s], the measured position
-    ``pos`` [m] and velocity ``vel`` [m/s], the joint angles ``q`` [rad] and the
-    position disturbance ``pos_dist`` [m], 3 each.
-    """
-    s1: cython.double
-    s2: cython.double
-    s3: cython.double
-    n1: cython.double
-    n2: cython.double
-    n3: cython.double
-    pr1: cython.double
-    pr2: cython.double
-    pr3: cython.double
-    vr1: cython.double
-    vr2: cython.double
-    vr3: cython.double
-    p1: cython.double
-    p2: cython.double
-    p3: cython.double
-    w1: cython.double
-    w2: cython.double
-    w3: cython.double
-    q1: cython.double
-    q2: cython.double
-    q3: cython.double
-    d1: cython.double
-    d2: cython.double
-    d3: cython.double
-    s1, s2, s3, n1, n2, n3 = state
-    pr1, pr2, pr3 = pos_ref
-    vr1, vr2, vr3 = vel_ref
-    p1, p2, p3 = pos
-    w1, w2, w3 = vel
-    q1, q2, q3 = q
-    d1, d2, d3 = pos_dist
+@cython.cfunc
+def _output(law: Law, s1: cython.double, s2: cython.double, s3: cython.double,
+            n1: cython.double, n2: cython.double, n3: cython.double, pos_ref, vel_ref, pos,
+            vel, q, pos_dist
+            ) -> tuple[cython.bint, cython.double, cython.double, cython.double,
+                       cython.double, cython.double, cython.double, cython.double,
+                       cython.double, cython.double, cython.bint]:
+    """:func:`output` in C: whether inputs and results are finite, then v, A, dq and
+    damped."""
+    pr1: cython.double = pos_ref[0]
+    pr2: cython.double = pos_ref[1]
+    pr3: cython.double = pos_ref[2]
+    vr1: cython.double = vel_ref[0]
+    vr2: cython.double = vel_ref[1]
+    vr3: cython.double = vel_ref[2]
+    p1: cython.double = pos[0]
+    p2: cython.double = pos[1]
+    p3: cython.double = pos[2]
+    w1: cython.double = vel[0]
+    w2: cython.double = vel[1]
+    w3: cython.double = vel[2]
+    q1: cython.double = q[0]
+    q2: cython.double = q[1]
+    q3: cython.double = q[2]
+    d1: cython.double = pos_dist[0]
+    d2: cython.double = pos_dist[1]
+    d3: cython.double = pos_dist[2]
     if not (isfinite(pr1) and isfinite(pr2) and isfinite(pr3) and isfinite(vr1)
             and isfinite(vr2) and isfinite(vr3) and isfinite(p1) and isfinite(p2)
             and isfinite(p3) and isfinite(w1) and isfinite(w2) and isfinite(w3)
             and isfinite(q1) and isfinite(q2) and isfinite(q3) and isfinite(d1)
             and isfinite(d2) and isfinite(d3)):
-        return None
+        return (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
     x, y, z, j0, j1, j2, j3, j4, j5, j6, j7, j8 = _kinematics(law.a2, law.a3, law.d3, law.d4,
                                                               q1, q2, q3)
     m0, m1, m2, m3, m4, m5, m6, m7, m8, damped, lam = _inverse(j0, j1, j2, j3, j4, j5, j6, j7, j8,
@@ -369,6 +395,25 @@ def output(law: Law, state: tuple, pos_ref, vel_ref, pos, vel, q, pos_dist):
         v2 = _clip(v2, top)
         v3 = _clip(v3, top)
     if not isfinite(v1 + v2 + v3 + e1 + e2 + e3):
+        return (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
+    return (True, v1, v2, v3, a1, a2, a3, e1, e2, e3, damped)
+
+
+def output(law: Law, state: tuple, pos_ref, vel_ref, pos, vel, q, pos_dist):
+    """The outputs for the inputs held now (docs/controller.md): the voltages v [V], the
+    scaling factors used A [1/rad] (None for the PD law), the joint errors dq [rad], 3
+    each, and whether the inverse map was damped; or None if an input or a result is
+    not finite.
+
+    ``state``: the scaling state [1/rad] and the integral parts [V] of the fuzzy law;
+    then the reference ``pos_ref`` [m] and ``vel_ref`` [m/s], the measured position
+    ``pos`` [m] and velocity ``vel`` [m/s], the joint angles ``q`` [rad] and the
+    position disturbance ``pos_dist`` [m], 3 each.
+    """
+    ok, v1, v2, v3, a1, a2, a3, e1, e2, e3, damped = _output(
+        law, state[0], state[1], state[2], state[3], state[4], state[5], pos_ref, vel_ref,
+        pos, vel, q, pos_dist)
+    if not ok:
         return None
     return ((v1, v2, v3), None if law.pd else (a1, a2, a3), (e1, e2, e3), damped)
 
@@ -387,3 +432,124 @@ def scale_next(s1: float, s2: float, s3: float, e1: float, e2: float, e3: float,
     ``inc`` up to its ``top`` while |e| < its threshold ``t``, else ``a0``."""
     return (_grown(s1, e1, t1, inc, top1, a0), _grown(s2, e2, t2, inc, top2, a0),
             _grown(s3, e3, t3, inc, top3, a0))
+
+
+@cython.cfunc
+@cython.inline
+def _integrated(n: cython.double, v: cython.double, e: cython.double, ki: cython.double,
+                h: cython.double, top: cython.double) -> cython.double:
+    return n if fabs(v) >= top and e * v > 0.0 else n + ki * h * e
+
+
+def integral_next(n1: float, n2: float, n3: float, v1: float, v2: float, v3: float,
+                  e1: float, e2: float, e3: float, k1: float, k2: float, k3: float,
+                  h: float, top: float) -> tuple:
+    """The integral parts after a step of ``h`` [s] (components.controllers.integral_next):
+    per joint n + ki h e, or n while the voltage v is held at the limit ``top`` in the
+    direction the error e pushes it."""
+    return (_integrated(n1, v1, e1, k1, h, top), _integrated(n2, v2, e2, k2, h, top),
+            _integrated(n3, v3, e3, k3, h, top))
+
+
+@cython.cclass
+class Stepper:
+    """A controller's state between communication steps and the outputs it published,
+    stepped in place: what an FMU's doStep and the in-process loop call.
+
+    State: the scaling state ``s`` [1/rad] and the integral parts ``n`` [V]; outputs: the
+    voltages ``v`` [V], the scaling factors used ``a`` [1/rad], the joint errors ``e``
+    [rad] and ``damped``, 3 each. Inputs are any six indexable triples (lists or tuples):
+    pos_ref [m], vel_ref [m/s], pos [m], vel [m/s], q [rad], pos_dist [m].
+    """
+
+    law: Law
+    s1: cython.double
+    s2: cython.double
+    s3: cython.double
+    n1: cython.double
+    n2: cython.double
+    n3: cython.double
+    v1: cython.double
+    v2: cython.double
+    v3: cython.double
+    a1: cython.double
+    a2: cython.double
+    a3: cython.double
+    e1: cython.double
+    e2: cython.double
+    e3: cython.double
+    damped: cython.bint
+
+    def __init__(self, law: Law):
+        self.law = law
+        self.load((law.A0, law.A0, law.A0, 0.0, 0.0, 0.0))
+        self.hold((0.0, 0.0, 0.0), (law.A0, law.A0, law.A0), (0.0, 0.0, 0.0), False)
+
+    def load(self, state) -> None:
+        """Take the state (s1, s2, s3, n1, n2, n3)."""
+        self.s1, self.s2, self.s3, self.n1, self.n2, self.n3 = state
+
+    def state(self) -> tuple:
+        """The state (s1, s2, s3, n1, n2, n3)."""
+        return (self.s1, self.s2, self.s3, self.n1, self.n2, self.n3)
+
+    def hold(self, v, a, e, damped: bool) -> None:
+        """Take published outputs: v, a (None for the PD law), e (3 each) and damped."""
+        self.v1, self.v2, self.v3 = v
+        if a is not None:
+            self.a1, self.a2, self.a3 = a
+        self.e1, self.e2, self.e3 = e
+        self.damped = damped
+
+    def last(self) -> tuple:
+        """The published outputs: (v, a or None for the PD law, e, damped)."""
+        return ((self.v1, self.v2, self.v3),
+                None if self.law.pd else (self.a1, self.a2, self.a3),
+                (self.e1, self.e2, self.e3), self.damped)
+
+    @cython.cfunc
+    def _take(self, pos_ref, vel_ref, pos, vel, q, pos_dist) -> cython.bint:
+        ok, v1, v2, v3, a1, a2, a3, e1, e2, e3, damped = _output(
+            self.law, self.s1, self.s2, self.s3, self.n1, self.n2, self.n3, pos_ref,
+            vel_ref, pos, vel, q, pos_dist)
+        if not ok:
+            return False
+        self.v1, self.v2, self.v3, self.a1, self.a2, self.a3 = v1, v2, v3, a1, a2, a3
+        self.e1, self.e2, self.e3, self.damped = e1, e2, e3, damped
+        return True
+
+    def initialize(self, pos_ref, vel_ref, pos, vel, q, pos_dist) -> cython.bint:
+        """The outputs of the inputs (exitInitializationMode), the state not advanced;
+        False, nothing changed, if an input or a result is not finite."""
+        return self._take(pos_ref, vel_ref, pos, vel, q, pos_dist)
+
+    def advance(self, h: cython.double, pos_ref, vel_ref, pos, vel, q, pos_dist
+                ) -> cython.bint:
+        """doStep(t_n, h [s]): the outputs of the inputs with the state of t_n, then the
+        state advanced to t_n + h (components.scaling.scale_next, integral_next); False,
+        nothing changed, if an input or a result is not finite."""
+        if not self._take(pos_ref, vel_ref, pos, vel, q, pos_dist):
+            return False
+        law: Law = self.law
+        if law.pd:
+            return True
+        if law.adaptive:
+            inc: cython.double = law.growth * h
+            self.s1 = _grown(self.s1, self.e1, law.thr1, inc, law.top1, law.A0)
+            self.s2 = _grown(self.s2, self.e2, law.thr2, inc, law.top2, law.A0)
+            self.s3 = _grown(self.s3, self.e3, law.thr3, inc, law.top3, law.A0)
+        else:
+            self.s1 = self.s2 = self.s3 = law.A0
+        if law.integral:
+            self.n1 = _integrated(self.n1, self.v1, self.e1, law.ki1, h, law.v_max)
+            self.n2 = _integrated(self.n2, self.v2, self.e2, law.ki2, h, law.v_max)
+            self.n3 = _integrated(self.n3, self.v3, self.e3, law.ki3, h, law.v_max)
+        return True
+
+    def publish(self, v: list, e: list, a) -> None:
+        """Write the published outputs into ``v``, ``e`` and ``a`` (lists; ``a`` may be
+        None)."""
+        v[0], v[1], v[2] = self.v1, self.v2, self.v3
+        e[0], e[1], e[2] = self.e1, self.e2, self.e3
+        if a is not None:
+            a[0], a[1], a[2] = self.a1, self.a2, self.a3

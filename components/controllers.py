@@ -35,7 +35,7 @@ from typing import NamedTuple
 from . import controller_kernel
 from .fuzzy import RuleBase, TSFuzzySystem, default_rules
 from .params import DHParams, MotorParams, Vec3
-from .scaling import PAPER_THRESHOLD, ScalingParams, initial_scale, scale_next
+from .scaling import PAPER_THRESHOLD, ScalingParams, bounds
 from .task_space import SingularityParams
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
@@ -187,25 +187,15 @@ def pd_voltage(p: PDControllerParams, dq: Vec3, ddq: Vec3) -> Vec3:
 
 
 class _Controller:
-    """Shared stepping, bad-input and state handling; subclasses implement ``_compute``."""
+    """Shared stepping, bad-input and state handling over the kernel's
+    :class:`components.controller_kernel.Stepper` (built from ``self.law``)."""
 
     kind = "controller"
 
     def __init__(self) -> None:
-        self.last_output = self._zero_output()
+        self.stepper = controller_kernel.Stepper(self.law)
 
     # -- to implement ------------------------------------------------------
-    def _zero_output(self) -> ControllerOutput:
-        raise NotImplementedError
-
-    def _state(self) -> tuple:
-        """The state :func:`controller_kernel.output` reads: the scaling state [1/rad] and
-        the integral parts [V], 3 each."""
-        return (0.0,) * 6
-
-    def _advance(self, out: ControllerOutput, h: float) -> None:
-        """Advance internal state over a step of ``h`` after output ``out``."""
-
     def _state_extra(self) -> dict:
         return {}
 
@@ -213,6 +203,15 @@ class _Controller:
         pass
 
     # -- public ----------------------------------------------------------
+    @property
+    def last_output(self) -> ControllerOutput:
+        """The outputs published last."""
+        return ControllerOutput(*self.stepper.last())
+
+    @last_output.setter
+    def last_output(self, out: ControllerOutput) -> None:
+        self.stepper.hold(out.v, out.scale, out.dq_err, out.damped)
+
     def output(self, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
                pos_dist: Vec3 = ZERO3) -> ControllerOutput:
         """Outputs for the given inputs and the current state (no state change).
@@ -228,23 +227,25 @@ class _Controller:
         pos_dist : 3 floats
             Additive measurement disturbance on ``pos`` [m].
         """
-        r = controller_kernel.output(self.law, self._state(), pos_ref, vel_ref, pos, vel, q,
-                                     pos_dist)
+        r = controller_kernel.output(self.law, self.stepper.state(), pos_ref, vel_ref, pos,
+                                     vel, q, pos_dist)
         if r is None:                   # an input, or a result, is not finite
-            bad = find_bad_input(pos_ref, vel_ref, pos, vel, q, pos_dist)
-            if bad is not None:
-                return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
-            return self.last_output._replace(bad_input="inputs (overflow)",
-                                             bad_value=math.inf)
+            return self._refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
         return ControllerOutput(*r)
+
+    def _refused(self, *inputs) -> ControllerOutput:
+        """The previous outputs, naming the first non-finite input (else an overflow)."""
+        bad = find_bad_input(*inputs)
+        if bad is not None:
+            return self.last_output._replace(bad_input=bad[0], bad_value=bad[1])
+        return self.last_output._replace(bad_input="inputs (overflow)", bad_value=math.inf)
 
     def initialize(self, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
                    pos_dist: Vec3 = ZERO3) -> ControllerOutput:
         """Initial outputs from the initial inputs; the state is not advanced."""
-        out = self.output(pos_ref, vel_ref, pos, vel, q, pos_dist)
-        if out.bad_input is None:
-            self.last_output = out
-        return out
+        if self.stepper.initialize(pos_ref, vel_ref, pos, vel, q, pos_dist):
+            return self.last_output
+        return self._refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
 
     def step(self, h: float, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
              pos_dist: Vec3 = ZERO3) -> ControllerOutput:
@@ -255,12 +256,9 @@ class _Controller:
         """
         if not (h >= 0.0 and math.isfinite(h)):
             raise ValueError(f"step size must be finite and >= 0, got {h}")
-        out = self.output(pos_ref, vel_ref, pos, vel, q, pos_dist)
-        if out.bad_input is not None:
-            return out
-        self._advance(out, h)
-        self.last_output = out
-        return out
+        if self.stepper.advance(h, pos_ref, vel_ref, pos, vel, q, pos_dist):
+            return self.last_output
+        return self._refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
 
     def reset(self) -> None:
         """Back to the initial state."""
@@ -299,27 +297,32 @@ class FuzzyController(_Controller):
 
     def __init__(self, params: FuzzyControllerParams = None):
         self.params = p = params if params is not None else FuzzyControllerParams()
-        self.scaling = p.scaling()
+        self.scaling = sp = p.scaling()
         self.fuzzy = TSFuzzySystem(p.rules, p.mf_width)
-        self.scale_state: Vec3 = initial_scale(self.scaling)
-        self.integral_state: Vec3 = ZERO3
         self._ff_gain = standing_voltage_gain(p.motor) if p.feedforward else None
         self.law = controller_kernel.Law(
             _lengths(p.dh), _damping(p.singularity), self.fuzzy.surface, p.Ku, p.A2_ratio,
-            p.v_max, p.A0, tuple(p.threshold), p.adaptive, self._ff_gain, p.integral)
+            p.v_max, p.A0, tuple(p.threshold), p.adaptive, self._ff_gain, p.integral,
+            ki=tuple(p.Ki), growth=sp.rate * sp.A0, top=bounds(sp))
         super().__init__()
 
-    def _zero_output(self) -> ControllerOutput:
-        return ControllerOutput(ZERO3, initial_scale(self.scaling), ZERO3, False)
+    @property
+    def scale_state(self) -> Vec3:
+        """The scaling state s_i [1/rad] (components.scaling)."""
+        return self.stepper.state()[:3]
 
-    def _state(self):
-        return self.scale_state + self.integral_state
+    @scale_state.setter
+    def scale_state(self, s: Vec3) -> None:
+        self.stepper.load(tuple(s) + self.integral_state)
 
-    def _advance(self, out, h):
-        p = self.params
-        self.scale_state = scale_next(self.scale_state, out.dq_err, h, self.scaling)
-        if p.integral:
-            self.integral_state = integral_next(self.integral_state, out, h, p)
+    @property
+    def integral_state(self) -> Vec3:
+        """The integral parts of the voltages [V] (:func:`integral_next`)."""
+        return self.stepper.state()[3:]
+
+    @integral_state.setter
+    def integral_state(self, n: Vec3) -> None:
+        self.stepper.load(self.scale_state + tuple(n))
 
     def _state_extra(self):
         return {"scale_state": list(self.scale_state),
@@ -369,11 +372,12 @@ def integral_next(state: Vec3, out: ControllerOutput, h: float,
 
     Per joint: s + Ki h dq(t_n), except while the command is held at the voltage limit
     in the direction the error pushes it (conditional integration: no wind-up at the
-    limit), then s.
+    limit), then s (evaluated by :func:`components.controller_kernel.integral_next`, which
+    the controllers' stepper uses).
     """
-    top = p.v_max
-    return tuple(state[k] if abs(out.v[k]) >= top and out.dq_err[k] * out.v[k] > 0.0
-                 else state[k] + p.Ki[k] * h * out.dq_err[k] for k in range(3))
+    (v1, v2, v3), (e1, e2, e3), (k1, k2, k3) = out.v, out.dq_err, p.Ki
+    return controller_kernel.integral_next(*state, v1, v2, v3, e1, e2, e3, k1, k2, k3, h,
+                                           p.v_max)
 
 
 class PDController(_Controller):
@@ -391,6 +395,3 @@ class PDController(_Controller):
         self.law = controller_kernel.Law(_lengths(p.dh), _damping(p.singularity),
                                          v_max=p.v_max, kp=tuple(p.Kp), kd=tuple(p.Kd))
         super().__init__()
-
-    def _zero_output(self) -> ControllerOutput:
-        return ControllerOutput(ZERO3, None, ZERO3, False)

@@ -169,6 +169,19 @@ def step(t: float, x: Sequence[float], h: float, u: Sequence[float], p: PlantPar
     return y
 
 
+def stepper(x: Sequence[float], p: PlantParams) -> plant_kernel.Stepper:
+    """The plant of ``p`` at state ``x`` (9 floats), stepped in place
+    (:class:`components.plant_kernel.Stepper`: :func:`step` to the bit, for an FMU's
+    doStep and the in-process loop; its closed form is fitted now)."""
+    return plant_kernel.Stepper(constants(p).kernel, list(x))
+
+
+def wrist(p: PlantParams) -> controller_kernel.Wrist:
+    """:func:`outputs` of ``p`` into the caller's lists."""
+    dh = p.arm.dh
+    return controller_kernel.Wrist(dh.a2, dh.a3, dh.d3, dh.d4)
+
+
 def outputs(x: Sequence[float], p: PlantParams) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Wrist centre position [m] and velocity [m/s] in the base frame."""
     dh = p.arm.dh

@@ -216,28 +216,17 @@ def rhs(k: Coefficients, x: list, u: list) -> list:
                      u[0], u[1], u[2], u[3], u[4], u[5]))
 
 
-def rk4(k: Coefficients, x: list, u: list, h: float, substeps: int) -> list:
-    """The state after a communication step of ``h`` [s] > 0 from ``x`` (9 floats), ``u`` (6)
-    held, by
-    classical RK4 in ``substeps`` >= 1 equal substeps: :func:`components.integrators.integrate`
-    of :func:`rhs`, to the bit (the plant is time-invariant, so no time is needed)."""
-    n: cython.Py_ssize_t = substeps
+@cython.cfunc
+def _rk4(k: Coefficients, y1: cython.double, y2: cython.double, y3: cython.double,
+         y4: cython.double, y5: cython.double, y6: cython.double, y7: cython.double,
+         y8: cython.double, y9: cython.double, v1: cython.double, v2: cython.double,
+         v3: cython.double, e1: cython.double, e2: cython.double, e3: cython.double,
+         h: cython.double, n: cython.Py_ssize_t
+         ) -> tuple[cython.double, cython.double, cython.double, cython.double, cython.double,
+                    cython.double, cython.double, cython.double, cython.double]:
+    """The state after a communication step of ``h`` [s] from y, the inputs held: classical
+    RK4 in ``n`` >= 1 equal substeps of :func:`_rhs`."""
     m: cython.Py_ssize_t
-    v1: cython.double = u[0]
-    v2: cython.double = u[1]
-    v3: cython.double = u[2]
-    e1: cython.double = u[3]
-    e2: cython.double = u[4]
-    e3: cython.double = u[5]
-    y1: cython.double = x[0]
-    y2: cython.double = x[1]
-    y3: cython.double = x[2]
-    y4: cython.double = x[3]
-    y5: cython.double = x[4]
-    y6: cython.double = x[5]
-    y7: cython.double = x[6]
-    y8: cython.double = x[7]
-    y9: cython.double = x[8]
     dt: cython.double = h / n
     half: cython.double = 0.5 * dt
     sixth: cython.double = dt / 6.0
@@ -264,4 +253,78 @@ def rk4(k: Coefficients, x: list, u: list, h: float, substeps: int) -> list:
         y7 = y7 + sixth * (a7 + 2.0 * (b7 + c7) + f7)
         y8 = y8 + sixth * (a8 + 2.0 * (b8 + c8) + f8)
         y9 = y9 + sixth * (a9 + 2.0 * (b9 + c9) + f9)
-    return [y1, y2, y3, y4, y5, y6, y7, y8, y9]
+    return (y1, y2, y3, y4, y5, y6, y7, y8, y9)
+
+
+def rk4(k: Coefficients, x: list, u: list, h: float, substeps: int) -> list:
+    """The state after a communication step of ``h`` [s] > 0 from ``x`` (9 floats), ``u`` (6)
+    held, by classical RK4 in ``substeps`` >= 1 equal substeps:
+    :func:`components.integrators.integrate` of :func:`rhs`, to the bit (the plant is
+    time-invariant, so no time is needed)."""
+    return list(_rk4(k, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8],
+                     u[0], u[1], u[2], u[3], u[4], u[5], h, substeps))
+
+
+@cython.cclass
+class Stepper:
+    """A plant's state between communication steps, stepped in place: what an FMU's
+    doStep and the in-process loop call, with no list between the steps.
+
+    ``advance`` is :func:`rk4` to the bit; ``publish`` writes q [rad], dq [rad/s] and
+    i [A] into the caller's lists.
+    """
+
+    k: Coefficients
+    y1: cython.double
+    y2: cython.double
+    y3: cython.double
+    y4: cython.double
+    y5: cython.double
+    y6: cython.double
+    y7: cython.double
+    y8: cython.double
+    y9: cython.double
+
+    def __init__(self, k: Coefficients, x: list):
+        self.k = k
+        self.load(x)
+
+    def load(self, x: list) -> None:
+        """Take the state ``x`` (9 floats: q, dq, i)."""
+        self.y1, self.y2, self.y3 = x[0], x[1], x[2]
+        self.y4, self.y5, self.y6 = x[3], x[4], x[5]
+        self.y7, self.y8, self.y9 = x[6], x[7], x[8]
+
+    def state(self) -> list:
+        """The state as a list of 9 floats (q, dq, i)."""
+        return [self.y1, self.y2, self.y3, self.y4, self.y5, self.y6, self.y7, self.y8,
+                self.y9]
+
+    def advance(self, v: list, e: list, h: cython.double, substeps: cython.Py_ssize_t
+                ) -> cython.bint:
+        """One communication step of ``h`` [s] > 0 in ``substeps`` RK4 substeps, the
+        voltages ``v`` [V] and external torques ``e`` [N m] (3 each) held. False, and the
+        state unchanged, if an input or the new state is not finite or ``substeps`` < 1
+        (the caller's checked path then names what)."""
+        v1: cython.double = v[0]
+        v2: cython.double = v[1]
+        v3: cython.double = v[2]
+        e1: cython.double = e[0]
+        e2: cython.double = e[1]
+        e3: cython.double = e[2]
+        if substeps < 1 or not (h > 0.0 and isfinite(v1 + v2 + v3 + e1 + e2 + e3)):
+            return False
+        y1, y2, y3, y4, y5, y6, y7, y8, y9 = _rk4(
+            self.k, self.y1, self.y2, self.y3, self.y4, self.y5, self.y6, self.y7, self.y8,
+            self.y9, v1, v2, v3, e1, e2, e3, h, substeps)
+        if not isfinite(y1 + y2 + y3 + y4 + y5 + y6 + y7 + y8 + y9):
+            return False
+        self.y1, self.y2, self.y3, self.y4, self.y5 = y1, y2, y3, y4, y5
+        self.y6, self.y7, self.y8, self.y9 = y6, y7, y8, y9
+        return True
+
+    def publish(self, q: list, dq: list, i: list) -> None:
+        """Write the state into ``q``, ``dq`` and ``i`` (3 floats each)."""
+        q[0], q[1], q[2] = self.y1, self.y2, self.y3
+        dq[0], dq[1], dq[2] = self.y4, self.y5, self.y6
+        i[0], i[1], i[2] = self.y7, self.y8, self.y9

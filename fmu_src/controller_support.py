@@ -49,31 +49,35 @@ class ControllerPorts:
         for name, holder in self.dh.items():
             declare(slave, name, holder, "parameter", "m",
                     f"DH length {name} the controller's Jacobian uses")
-        self.controller = None
+        self.values = self._values()   # the input lists, in the stepper's order
+        self.controller = self.stepper = None
 
     def kinematics(self) -> DHParams:
         return DHParams(**{name: holder[0] for name, holder in self.dh.items()})
 
     def _values(self):
-        return [tuple(self.inputs[name]) for name in INPUT_NAMES]
+        return [self.inputs[name] for name in INPUT_NAMES]
 
-    def _publish(self, out) -> None:
-        self.v[:], self.dq_err[:] = out.v, out.dq_err
-        if self.scale is not None:
-            self.scale[:] = out.scale
+    def _publish(self) -> None:
+        self.stepper.publish(self.v, self.dq_err, self.scale)
 
     def start(self, controller) -> None:
         """exitInitializationMode: take ``controller``, publish the initial outputs."""
         self.controller = controller
+        self.stepper = controller.stepper
         out = controller.initialize(*self._values())
         if out.bad_input is None:
-            self._publish(out)
+            self._publish()
         else:
             self.clock.log_error(f"initial input {out.bad_input} is {out.bad_value!r}")
         self.clock.initialized = True
 
     def step(self, t: float, h: float) -> bool:
         """doStep(t, h); False (refused: fmi2Error) with a logged reason."""
+        if self.clock.usual(t, h) and self.stepper.advance(h, *self.values):
+            self._publish()
+            self.clock.time = t + h
+            return True
         reason = self.clock.refuse(t, h)
         if reason is None:
             out = self.controller.step(h, *self._values())
@@ -82,7 +86,7 @@ class ControllerPorts:
         if reason is not None:
             self.clock.log_error(reason)
             return False
-        self._publish(out)
+        self._publish()
         self.clock.time = t + h
         return True
 
@@ -105,10 +109,11 @@ class ControllerPorts:
             self.scale[:] = scale
         self.clock.restore(state["clock"])
         if state["controller"] is None:
-            self.controller = None
+            self.controller = self.stepper = None
         else:
             self.controller = make_controller()
             self.controller.set_state(state["controller"])
+            self.stepper = self.controller.stepper
 
 
 def controller_lifecycle(parameters: tuple[str, ...]):

@@ -54,7 +54,6 @@ class PumaPlant(Fmi2Slave):
         self.mass = [link.mass for link in links]
         self.Ixx, self.Iyy, self.Izz = ([link.inertia[k] for link in links] for k in range(3))
         self.substeps = [1]
-        self.x = [0.0] * 9
         self.clock = StepDiscipline(self)
         self.stale = True      # parameters changed since x and params were derived
 
@@ -94,9 +93,10 @@ class PumaPlant(Fmi2Slave):
         self.derive()
 
     # --- derived data --------------------------------------------------------
-    def derive(self) -> None:
-        """Rebuild the parameter set and, before the first step, the state (ValueError for
-        a parameter against its rules)."""
+    def derive(self, x: list | None = None) -> None:
+        """Rebuild the parameter set and the stepper, with the state ``x`` (9 floats), else
+        the start values before the first step and the stepper's state after it
+        (ValueError for a parameter against its rules)."""
         if self.substeps[0] < 1:
             raise ValueError(f"substeps = {self.substeps[0]} must be at least 1")
         dh = DHParams(self.a2[0], self.a3[0], self.d3[0], self.d4[0])
@@ -107,17 +107,18 @@ class PumaPlant(Fmi2Slave):
         self.params = PlantParams(
             arm=replace(base.arm, dh=dh, links=links),
             motors=MotorParams(**{name: tuple(getattr(self, name)) for name in MOTOR_FIELDS}))
-        plant.constants(self.params)   # the closed-form dynamics are fitted now, not in a step
-        if not self.clock.initialized:
-            self.x[:] = self.q_start + self.dq_start + self.i_start
+        if x is None:
+            x = (self.stepper.state() if self.clock.initialized
+                 else self.q_start + self.dq_start + self.i_start)
+        self.stepper = plant.stepper(x, self.params)   # the closed form is fitted now
+        self.wrist = plant.wrist(self.params)
         self.publish()
         self.stale = False
 
     def publish(self) -> None:
         """Copy the state and the wrist position and velocity to the outputs."""
-        q, dq, i = self.q, self.dq, self.i
-        q[0], q[1], q[2], dq[0], dq[1], dq[2], i[0], i[1], i[2] = self.x
-        self.pos[:], self.vel[:] = plant.outputs(self.x, self.params)
+        self.stepper.publish(self.q, self.dq, self.i)
+        self.wrist.publish(self.q, self.dq, self.pos, self.vel)
 
     def get_real(self, vrs):
         if self.stale:
@@ -138,6 +139,15 @@ class PumaPlant(Fmi2Slave):
         self.clock.terminated = True
 
     def do_step(self, current_time, step_size):
+        if (self.clock.usual(current_time, step_size) and not self.stale
+                and self.stepper.advance(self.v, self.tau_ext, step_size, self.substeps[0])):
+            self.clock.time = current_time + step_size
+            self.publish()
+            return True
+        return self.checked_step(current_time, step_size)
+
+    def checked_step(self, current_time, step_size):
+        """doStep where the stepper declined: every check, each refusal logged by name."""
         reason = self.clock.refuse(current_time, step_size)
         if reason is None and (self.stale or self.substeps[0] < 1):   # a parameter was set
             try:
@@ -152,7 +162,7 @@ class PumaPlant(Fmi2Slave):
             self.clock.log_error(reason)
             return False
         try:
-            x_new = plant.step(current_time, self.x, step_size, u, self.params,
+            x_new = plant.step(current_time, self.stepper.state(), step_size, u, self.params,
                                self.substeps[0])
             bad = None if math.isfinite(sum(x_new)) else plant.check_finite(STATE_NAMES, x_new)
         except plant.NonFiniteError as error:
@@ -163,17 +173,17 @@ class PumaPlant(Fmi2Slave):
                                  "state kept at the step's start; a smaller communication step "
                                  f"or more substeps (now {self.substeps[0]}) keep RK4 stable")
             return False
-        self.x[:] = x_new
+        self.stepper.load(x_new)
         self.clock.time = current_time + step_size
         self.publish()
         return True
 
     # --- complete state for fmi2Get/SetFMUstate ----------------------------------
     def _get_fmu_state(self):
-        return {"lists": save_lists(self, ("x", "v", "tau_ext") + PARAMETER_LISTS),
-                "clock": self.clock.state()}
+        return {"lists": save_lists(self, ("v", "tau_ext") + PARAMETER_LISTS),
+                "x": self.stepper.state(), "clock": self.clock.state()}
 
     def _set_fmu_state(self, state):
         load_lists(self, state["lists"])
         self.clock.restore(state["clock"])
-        self.derive()
+        self.derive(list(state["x"]) if self.clock.initialized else None)

@@ -161,11 +161,16 @@ class StepDiscipline:
     def start(self, start_time: float) -> None:
         self.time = float(start_time)
 
+    def usual(self, t: float, h: float) -> bool:
+        """The step (t, h) is the usual one: at the FMU's own time, h > 0 and finite, the
+        FMU initialized and not terminated (no other check needed)."""
+        return (t == self.time and 0.0 < h < math.inf and self.initialized
+                and not self.terminated and self.refused_start is None)
+
     def refuse(self, t: float, h: float) -> str | None:
         """The reason the step (t, h) must not be taken, or None."""
-        if (t == self.time and 0.0 < h < math.inf and self.initialized and not self.terminated
-                and self.refused_start is None):
-            return None                   # the usual step, decided without a call
+        if self.usual(t, h):
+            return None
         if self.refused_start is not None:
             return f"the start values were refused: {self.refused_start}"
         if not self.initialized:
