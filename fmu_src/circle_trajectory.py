@@ -51,10 +51,9 @@ class CircleTrajectory(Fmi2Slave):
         self.publish(self.clock.time)
 
     def publish(self, t: float) -> None:
-        p = self.params
-        pos, vel = trajectory.reference(t, p)
-        self.pos_ref[:], self.vel_ref[:] = pos, vel
-        self.pos_dist[:] = trajectory.disturbance(t, p)
+        p, pos, vel, dist = self.params, self.pos_ref, self.vel_ref, self.pos_dist
+        (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]) = trajectory.reference(t, p)
+        dist[0], dist[1], dist[2] = trajectory.disturbance(t, p)
 
     def setup_experiment(self, start_time, *args):
         self.clock.start(start_time)
@@ -64,10 +63,11 @@ class CircleTrajectory(Fmi2Slave):
         return self.clock.initialize(lambda: self.publish(self.clock.time))
 
     def do_step(self, current_time, step_size):
-        reason = self.clock.refuse(current_time, step_size)
-        if reason is not None:
-            self.clock.log_error(reason)
-            return False
+        if not self.clock.usual(current_time, step_size):
+            reason = self.clock.refuse(current_time, step_size)
+            if reason is not None:
+                self.clock.log_error(reason)
+                return False
         self.clock.time = current_time + step_size
         self.publish(self.clock.time)
         return True

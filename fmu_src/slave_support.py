@@ -162,10 +162,11 @@ class StepDiscipline:
         self.time = float(start_time)
 
     def usual(self, t: float, h: float) -> bool:
-        """The step (t, h) is the usual one: at the FMU's own time, h > 0 and finite, the
-        FMU initialized and not terminated (no other check needed)."""
-        return (t == self.time and 0.0 < h < math.inf and self.initialized
-                and not self.terminated and self.refused_start is None)
+        """The step (t, h) is the usual one: at the FMU's own time (to the tolerance of
+        fmi_rules.same_time: a master's t_n = n h and the FMU's t_n-1 + h differ in the
+        last bits), h > 0 and finite, the FMU initialized and not terminated."""
+        return ((t == self.time or fmi_rules.same_time(t, self.time)) and 0.0 < h < math.inf
+                and self.initialized and not self.terminated and self.refused_start is None)
 
     def refuse(self, t: float, h: float) -> str | None:
         """The reason the step (t, h) must not be taken, or None."""

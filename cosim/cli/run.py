@@ -307,10 +307,11 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
             "output_interval_steps": interval, "metrics_from": "every communication step",
         }
         summary.update(tracking.result())
-        data = read_results(path) if path.is_file() else None
-        if data is None:
+        data = (read_results(path) if path.is_file() and not (args.no_figures or failure)
+                else None)                    # read back for the figures only
+        if not path.is_file():
             summary["results"] = None
-        elif len(data) > 1 and not args.no_figures and not failure:
+        elif data is not None and len(data) > 1:
             title = ", ".join(str(w) for w in (name, controller) if w) + (
                 f" ({variant})" if variant else "")
             summary["figures"] = [p.name for p in figures.draw(data, out, title,

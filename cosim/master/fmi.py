@@ -30,8 +30,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from puma_cosim.errors import CosimError
-from puma_cosim.files import temporary_folder
-from puma_cosim.master import arrays, fmi_rules, kinds
+from puma_cosim.master import arrays, extractions, fmi_rules, kinds
 from puma_cosim.master.fmi_rules import State
 from puma_cosim.master.fmu_process import fmu_process
 from puma_cosim.master.run_result import SimulationError
@@ -350,11 +349,11 @@ def binaries_folder(version: int) -> str:
     return f"binaries/{fmpy.platform_tuple if version >= 3 else fmpy.platform}/"
 
 
-def extract_for_here(fmu, version: int = 2) -> str:
-    """Extract ``fmu`` (of FMI ``version``) into a new temporary folder
-    (:func:`puma_cosim.files.temporary_folder`), without other platforms' binaries, the
-    documentation (a third less to write for our FMUs) and the Python it carries where
-    this one serves; the folder is removed again if extracting fails."""
+def extract_for_here(fmu, version: int = 2) -> tuple[str, bool]:
+    """The folder of ``fmu`` (of FMI ``version``) extracted for this host, without other
+    platforms' binaries, the documentation (a third less to write for our FMUs) and the
+    Python it carries where this one serves; and whether it is the cache's
+    (:mod:`puma_cosim.master.extractions`), else a temporary folder to remove after use."""
     mine, carried = binaries_folder(version), _served_here(fmu)
 
     def include(name: str) -> bool:
@@ -362,12 +361,9 @@ def extract_for_here(fmu, version: int = 2) -> str:
             return name.startswith(mine) and not (carried and name.startswith(carried + "/"))
         return not name.startswith("documentation/")
 
-    folder = temporary_folder("pumacosim-fmu")
-    try:
-        return extract(str(fmu), unzipdir=str(folder), include=include)
-    except BaseException:
-        shutil.rmtree(folder, ignore_errors=True)
-        raise
+    return extractions.extracted(fmu, include, f"{mine}|{carried}",
+                                 lambda path, folder: extract(path, unzipdir=folder,
+                                                              include=include))
 
 
 class FmuInstance(Instance):
@@ -403,6 +399,7 @@ class FmuFiles:
         self.keep = keep
         self.descriptions: dict[Path, object] = {}
         self.folders: dict[Path, str] = {}
+        self.temporary: list[str] = []     # extracted for this backend only
 
     def model_description(self, fmu: Path):
         """The model description of ``fmu``, read once (FmuFileError if unreadable),
@@ -423,7 +420,9 @@ class FmuFiles:
         key = Path(fmu).resolve()
         version = fmi_version(md)
         if key not in self.folders:
-            self.folders[key] = extract_for_here(key, version)
+            self.folders[key], cached = extract_for_here(key, version)
+            if not cached:
+                self.temporary.append(self.folders[key])
         if version >= 3:
             from puma_cosim.master.fmi3 import Fmu3Instance
 
@@ -431,12 +430,14 @@ class FmuFiles:
         return FmuInstance(name, md, self.folders[key])
 
     def close(self, keep_files: bool = False) -> None:
-        """Remove the extraction folders, unless kept (``keep``, or after fmi2Fatal)."""
+        """Forget the extraction folders (the cache's stay for the next run) and remove
+        the temporary ones, unless kept (``keep``, or after fmi2Fatal)."""
         if not (self.keep or keep_files):
             self.remove()
 
     def remove(self) -> None:
-        """Delete the extraction folders."""
-        for folder in self.folders.values():
+        """Delete the temporary extraction folders, forget all."""
+        for folder in self.temporary:
             shutil.rmtree(folder, ignore_errors=True)
+        self.temporary.clear()
         self.folders.clear()

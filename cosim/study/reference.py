@@ -241,53 +241,53 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
     n_steps = int(round(t_stop / h))
     interval = interval or interval_for(h)
     pp, tp = lp.plant, lp.trajectory
-    ctrl = lp.make_controller()
+    ctrl = lp.make_controller().stepper            # the controller FMUs' stepper
     with_scale = isinstance(lp.controller, controllers.FuzzyControllerParams)
-    x = list(lp.q_start) + [0.0] * 6
+    body = plant.stepper(list(lp.q_start) + [0.0] * 6, pp)   # the plant FMU's stepper
+    wrist = plant.wrist(pp)
+    q, dq, cur, pos, vel = ([0.0] * 3 for _ in range(5))     # the exchanged outputs
+    v, dq_err, scale = [0.0] * 3, [0.0] * 3, [0.0] * 3 if with_scale else None
+    tau = [0.0] * 3
 
-    def traj_out(t):
-        pos_ref, vel_ref = trajectory.reference(t, tp)
-        return pos_ref, vel_ref, trajectory.disturbance(t, tp)
-
-    def plant_out(x):
-        pos, vel = plant.outputs(x, pp)
-        return tuple(x[0:3]), pos, vel
-
-    def inputs(tr, po):
-        return (tr[0], tr[1], po[1], po[2], po[0], tr[2])
+    def plant_out():
+        body.publish(q, dq, cur)
+        wrist.publish(q, dq, pos, vel)
 
     rows: list[list[float]] = []
 
-    def record(t, tr, x, po, out):
-        row = [t, *tr[0], *tr[1], *tr[2], *x, *po[1], *po[2], *out.v, *out.dq_err]
+    def record(t):
+        row = [t, *pos_ref, *vel_ref, *dist, *q, *dq, *cur, *pos, *vel, *v, *dq_err]
         if with_scale:
-            row += list(out.scale)
+            row += scale
         rows.append(row)
 
-    tr, po = traj_out(0.0), plant_out(x)
-    out = ctrl.initialize(*inputs(tr, po))
-    v_held = out.v                      # the controller's published output
-    record(0.0, tr, x, po, out)
+    pos_ref, vel_ref = trajectory.reference(0.0, tp)
+    dist = trajectory.disturbance(0.0, tp)
+    plant_out()
+    ctrl.initialize(pos_ref, vel_ref, pos, vel, q, dist)
+    ctrl.publish(v, dq_err, scale)   # the controller's published output, held by the plant
+    record(0.0)
+    jacobi = algorithm == "jacobi"
     t = 0.0
     for n in range(n_steps):
         t = t if accumulate else n * h
-        if algorithm == "jacobi":
-            new_out = ctrl.step(h, *inputs(tr, po))
-            x = plant.step(t, x, h, [*v_held, 0.0, 0.0, 0.0], pp)
-            tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
-        else:
-            tr = traj_out(t + h)      # the trajectory FMU: its own time t_n + h
-            x = plant.step(t, x, h, [*v_held, 0.0, 0.0, 0.0], pp)
-        if not math.isfinite(sum(x)) and not all(math.isfinite(v) for v in x):
-            break                     # (the sum first: the plant FMU's cheap test)
-        po = plant_out(x)
-        if algorithm != "jacobi":
-            new_out = ctrl.step(h, *inputs(tr, po))
-        out, v_held = new_out, new_out.v
+        if jacobi:                   # the controller from the outputs of t_n
+            ctrl.advance(h, pos_ref, vel_ref, pos, vel, q, dist)
+        if not body.advance(v, tau, h, 1):           # NonFiniteError, or the last
+            x = plant.step(t, body.state(), h, [*v, *tau], pp)   # finite sample
+            if not all(math.isfinite(value) for value in x):
+                break
+            body.load(x)
+        pos_ref, vel_ref = trajectory.reference(t + h, tp)   # the trajectory FMU's
+        dist = trajectory.disturbance(t + h, tp)             # own time t_n + h
+        plant_out()
+        if not jacobi:               # the controller from the outputs of t_n + h
+            ctrl.advance(h, pos_ref, vel_ref, pos, vel, q, dist)
+        ctrl.publish(v, dq_err, scale)
         if accumulate:
             t += h
         if (n + 1) % interval == 0 or n + 1 == n_steps:
-            record(t if accumulate else (n + 1) * h, tr, x, po, out)
+            record(t if accumulate else (n + 1) * h)
     return structured(_columns(with_scale), rows)
 
 

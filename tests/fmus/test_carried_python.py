@@ -121,11 +121,16 @@ def test_this_master_extracts_the_carried_python_only_where_it_needs_it(project_
 
     from puma_cosim.master.fmi import extract_for_here
 
+    folders = set()
     for place, carried in (("auto", False), ("child", True)):
         monkeypatch.setenv("PUMA_COSIM_FMU_PROCESS", place)
-        folder = Path(extract_for_here(project_fmus["PumaPlant"]))
+        folder, cached = extract_for_here(project_fmus["PumaPlant"])
+        folder = Path(folder)
+        folders.add(folder)
         try:
             assert (folder / "binaries/linux64/PumaPlant.so").is_file()
             assert (folder / "binaries/linux64/python/lib").is_dir() == carried, place
         finally:
-            shutil.rmtree(folder)
+            if not cached:
+                shutil.rmtree(folder)
+    assert len(folders) == 2, "the two extractions are two folders of the cache"
