@@ -41,7 +41,7 @@ import math
 from functools import lru_cache
 from typing import NamedTuple, Sequence
 
-from . import plant_kernel
+from . import fitted_arms, plant_kernel
 from .params import ArmParams, Vec3
 
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -330,7 +330,12 @@ def _identify(arm: ArmParams, bodies) -> ArmModel:
 
 @lru_cache(maxsize=64)
 def _model_by_value(arm: ArmParams) -> ArmModel:
-    return _identify(arm, _bodies(arm))
+    fit = fitted_arms.FITS.get(repr(arm))          # the paper's arm: fitted before
+    if fit is None:
+        return _identify(arm, _bodies(arm))
+    d_coef, v_coef = fit
+    return ArmModel(_bodies(arm), arm.gravity, d_coef, v_coef,
+                    plant_kernel.arm_coefficients(d_coef, v_coef))
 
 
 _BY_ID: dict[int, tuple[ArmParams, ArmModel]] = {}

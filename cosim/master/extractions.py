@@ -33,22 +33,21 @@ KEEP = 32
 PREFIX = "fmu-"
 
 
-def digest(archive: zipfile.ZipFile, include: Callable[[str], bool], tag: str) -> str:
-    """A digest of the members of ``archive`` that ``include`` keeps and of ``tag``."""
+def name(archive: zipfile.ZipFile, include: Callable[[str], bool], tag: str) -> str:
+    """The folder name of the members of ``archive`` that ``include`` keeps: a digest of
+    their names, CRC-32s and sizes and of ``tag``."""
     h = hashlib.sha256(tag.encode())
     for info in archive.infolist():
         if include(info.filename):
             h.update(f"\0{info.filename}\0{info.CRC:08x}\0{info.file_size}".encode())
-    return h.hexdigest()[:20]
+    return PREFIX + h.hexdigest()[:20]
 
 
-def extracted(fmu: str | Path, include: Callable[[str], bool], tag: str,
-              extract: Callable[[str, str], str]) -> tuple[str, bool]:
-    """The folder holding the members of ``fmu`` that ``include`` keeps, and whether it
-    is the cache's (else a temporary folder the caller removes). ``extract(fmu, folder)``
-    writes them; ``tag`` names the choice ``include`` makes."""
-    with zipfile.ZipFile(fmu) as archive:
-        name = PREFIX + digest(archive, include, tag)
+def extracted(fmu: str | Path, name: str, extract: Callable[[str, str], str]
+              ) -> tuple[str, bool]:
+    """The folder ``name`` (:func:`name`) of the cache, ``fmu`` extracted into it by
+    ``extract(fmu, folder)`` if it is not there yet, and True; or, where the cache cannot
+    be written, a temporary folder the caller removes, and False."""
     root = cache.root()
     folder = root / name
     if folder.is_dir():

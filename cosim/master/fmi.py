@@ -327,13 +327,12 @@ class Backend(Protocol):
         binaries stay loaded, so their folders stay too)."""
 
 
-def _served_here(fmu) -> str | None:
+def _served_here(archive: zipfile.ZipFile) -> str | None:
     """The folder of the Python an FMU of the project's layer carries, if this process
     runs its slaves in its own Python instead (the same major.minor, no child asked for):
     then it need not be extracted (docs/native-hosts.md)."""
     try:
-        with zipfile.ZipFile(fmu) as archive:
-            facts = json.loads(archive.read("resources/native_shim.json"))
+        facts = json.loads(archive.read("resources/native_shim.json"))
     except (KeyError, OSError, ValueError, zipfile.BadZipFile):
         return None
     here = "%d.%d" % sys.version_info[:2]
@@ -354,16 +353,18 @@ def extract_for_here(fmu, version: int = 2) -> tuple[str, bool]:
     platforms' binaries, the documentation (a third less to write for our FMUs) and the
     Python it carries where this one serves; and whether it is the cache's
     (:mod:`puma_cosim.master.extractions`), else a temporary folder to remove after use."""
-    mine, carried = binaries_folder(version), _served_here(fmu)
+    mine = binaries_folder(version)
+    with zipfile.ZipFile(fmu) as archive:
+        carried = _served_here(archive)
 
-    def include(name: str) -> bool:
-        if name.startswith("binaries/"):
-            return name.startswith(mine) and not (carried and name.startswith(carried + "/"))
-        return not name.startswith("documentation/")
+        def include(name: str) -> bool:
+            if name.startswith("binaries/"):
+                return name.startswith(mine) and not (carried and name.startswith(carried + "/"))
+            return not name.startswith("documentation/")
 
-    return extractions.extracted(fmu, include, f"{mine}|{carried}",
-                                 lambda path, folder: extract(path, unzipdir=folder,
-                                                              include=include))
+        name = extractions.name(archive, include, f"{mine}|{carried}")
+    return extractions.extracted(fmu, name, lambda path, folder: extract(
+        path, unzipdir=folder, include=include))
 
 
 class FmuInstance(Instance):

@@ -23,6 +23,8 @@ writes SSP 2.0 when a system holds an FMI 3.0 FMU, SSP 1.0 otherwise.
 from __future__ import annotations
 
 import math
+import os
+import struct
 import zipfile
 import zlib
 from pathlib import Path
@@ -142,7 +144,7 @@ def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path):
             raise SspError(f"{where}: '{source}' not found in {path}")
         if member not in extracted:
             try:
-                extracted[member] = Path(archive.extract(member, dest))
+                extracted[member] = _extract(archive, member, dest)
             except _BROKEN_ZIP as exc:
                 raise SspError(f"{where}: cannot extract '{source}' from {path} "
                                f"({_reason(exc)})") from None
@@ -151,6 +153,49 @@ def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path):
                                f"({exc.strerror or exc})") from None
         return extracted[member]
     return resolve
+
+
+def _extract(archive: zipfile.ZipFile, member: str, dest: Path) -> Path:
+    """``member`` of ``archive`` written under ``dest``. A stored member (an FMU, a zip
+    itself: :func:`write_ssp` stores them) is copied from its offset in the archive,
+    by the kernel where it can, without computing its CRC-32 (28 MB for paper-a.ssp:
+    30-40 ms); the FMU's own members carry theirs, checked when it is extracted."""
+    info = archive.getinfo(member)
+    if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1 or info.is_dir():
+        return Path(archive.extract(member, dest))
+    target = dest / member
+    if not target.resolve().is_relative_to(dest.resolve()):
+        raise zipfile.BadZipFile(f"member name '{member}' leaves the archive's folder")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(archive.filename, "rb") as source, open(target, "wb") as out:
+        source.seek(info.header_offset)
+        header = source.read(30)            # the local file header (APPNOTE 4.3.7)
+        if len(header) != 30 or header[:4] != b"PK\x03\x04":
+            raise zipfile.BadZipFile(f"bad local header of '{member}'")
+        name_length, extra_length = struct.unpack("<HH", header[26:30])
+        _copy_range(source, out, info.header_offset + 30 + name_length + extra_length,
+                    info.file_size, member)
+    return target
+
+
+def _copy_range(source, out, offset: int, size: int, member: str) -> None:
+    """``size`` bytes of ``source`` from ``offset`` into ``out``."""
+    try:
+        while size:
+            done = os.copy_file_range(source.fileno(), out.fileno(), size, offset)
+            if done == 0:
+                raise zipfile.BadZipFile(f"'{member}' is cut short")
+            size, offset = size - done, offset + done
+        return
+    except (AttributeError, OSError):   # no copy_file_range here, or not for these
+        pass                              # files: the rest is copied through Python
+    source.seek(offset)
+    while size:
+        chunk = source.read(min(size, 1 << 20))
+        if not chunk:
+            raise zipfile.BadZipFile(f"'{member}' is cut short")
+        out.write(chunk)
+        size -= len(chunk)
 
 
 def _parse_xml(data: bytes, where: str) -> etree._Element:

@@ -157,3 +157,18 @@ def test_identification_rejects_a_chain_outside_the_structure(monkeypatch):
     monkeypatch.setattr(dyn, "_PATTERN", ((0,), (1, 2, 3, 4), (3, 4), (0, 5, 6), (0, 5, 6), (0,)))
     with pytest.raises(ArithmeticError):
         dyn._identify(arm, dyn._bodies(arm))
+
+
+def test_the_stored_fit_of_the_papers_arm_is_the_fit_to_the_bit():
+    """components/fitted_arms.py holds what _identify gives for ArmParams(), and model()
+    takes it for that arm (an edited model or arm must rewrite the literal: printed)."""
+    from puma_cosim.components import fitted_arms
+
+    fresh = dyn._identify(ARM, dyn._bodies(ARM))
+    assert fitted_arms.FITS == {repr(ARM): (fresh.d_coef, fresh.v_coef)}, (
+        f"components/fitted_arms.py is stale; the fit now: {fresh.d_coef!r}, {fresh.v_coef!r}")
+    stored = dyn._model_by_value(ARM)
+    assert (stored.d_coef, stored.v_coef, stored.bodies, stored.gravity) == (
+        fresh.d_coef, fresh.v_coef, fresh.bodies, fresh.gravity)
+    other = replace(ARM, gravity=9.8)
+    assert repr(other) not in fitted_arms.FITS and dyn.model(other).v_coef != fresh.v_coef

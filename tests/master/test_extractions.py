@@ -41,6 +41,13 @@ def keep(name: str) -> bool:
     return not name.startswith("documentation/")
 
 
+def extracted(fmu: Path, tag: str, extract) -> tuple[str, bool]:
+    """The cache's folder of ``fmu`` with the members ``keep`` keeps, as the master asks."""
+    with zipfile.ZipFile(fmu) as z:
+        name = extractions.name(z, keep, tag)
+    return extractions.extracted(fmu, name, extract)
+
+
 MEMBERS = {"modelDescription.xml": b"<fmi/>", "resources/a.py": b"x = 1\n",
            "documentation/index.html": b"<p/>"}
 
@@ -48,8 +55,8 @@ MEMBERS = {"modelDescription.xml": b"<fmi/>", "resources/a.py": b"x = 1\n",
 def test_one_folder_per_content_extracted_once(cache, tmp_path):
     fmu = archive(tmp_path / "a.fmu", MEMBERS)
     extract = Extractor()
-    first, cached = extractions.extracted(fmu, keep, "t", extract)
-    again, cached_again = extractions.extracted(fmu, keep, "t", extract)
+    first, cached = extracted(fmu, "t", extract)
+    again, cached_again = extracted(fmu, "t", extract)
     assert cached and cached_again and first == again and extract.calls == 1
     assert Path(first).parent == cache
     assert (Path(first) / "resources/a.py").read_bytes() == b"x = 1\n"
@@ -59,14 +66,14 @@ def test_one_folder_per_content_extracted_once(cache, tmp_path):
 
 def test_a_changed_member_or_choice_is_another_folder(cache, tmp_path):
     extract = Extractor()
-    base, _ = extractions.extracted(archive(tmp_path / "a.fmu", MEMBERS), keep, "t", extract)
+    base, _ = extracted(archive(tmp_path / "a.fmu", MEMBERS), "t", extract)
     changed = archive(tmp_path / "b.fmu", {**MEMBERS, "resources/a.py": b"x = 2\n"})
-    other, _ = extractions.extracted(changed, keep, "t", extract)
-    tagged, _ = extractions.extracted(tmp_path / "a.fmu", keep, "u", extract)
+    other, _ = extracted(changed, "t", extract)
+    tagged, _ = extracted(tmp_path / "a.fmu", "u", extract)
     assert len({base, other, tagged}) == 3 and extract.calls == 3
     assert (Path(other) / "resources/a.py").read_bytes() == b"x = 2\n"
     docs_only = archive(tmp_path / "c.fmu", {**MEMBERS, "documentation/index.html": b"<b/>"})
-    assert extractions.extracted(docs_only, keep, "t", extract)[0] == base, \
+    assert extracted(docs_only, "t", extract)[0] == base, \
         "members left out do not count"
 
 
@@ -77,8 +84,7 @@ def test_an_unwritable_cache_extracts_into_a_temporary_folder(tmp_path, monkeypa
     (tmp_path / "tmp").mkdir()
     import tempfile
     monkeypatch.setattr(tempfile, "tempdir", None)
-    folder, cached = extractions.extracted(archive(tmp_path / "a.fmu", MEMBERS), keep, "t",
-                                           Extractor())
+    folder, cached = extracted(archive(tmp_path / "a.fmu", MEMBERS), "t", Extractor())
     assert not cached and Path(folder).parent == tmp_path / "tmp"
     assert (Path(folder) / "resources/a.py").is_file()
 
@@ -89,7 +95,7 @@ def test_a_failed_extraction_leaves_nothing(cache, tmp_path):
         raise zipfile.BadZipFile("truncated")
 
     with pytest.raises(zipfile.BadZipFile):
-        extractions.extracted(archive(tmp_path / "a.fmu", MEMBERS), keep, "t", broken)
+        extracted(archive(tmp_path / "a.fmu", MEMBERS), "t", broken)
     assert list(cache.iterdir()) == []
 
 
@@ -97,13 +103,13 @@ def test_another_process_extracting_at_once_wins_the_rename(cache, tmp_path):
     """The folder appears while this process extracts: its own copy goes, the other's
     is used."""
     fmu = archive(tmp_path / "a.fmu", MEMBERS)
-    name = extractions.PREFIX + extractions.digest(zipfile.ZipFile(fmu), keep, "t")
+    name = extractions.name(zipfile.ZipFile(fmu), keep, "t")
 
     def racing(path, folder):
         Extractor()(path, str(cache / name))          # the other process, first
         return Extractor()(path, folder)
 
-    folder, cached = extractions.extracted(fmu, keep, "t", racing)
+    folder, cached = extracted(fmu, "t", racing)
     assert cached and Path(folder) == cache / name
     assert sorted(p.name for p in cache.iterdir()) == [name]
 

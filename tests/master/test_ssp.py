@@ -125,3 +125,45 @@ def test_not_a_zip(tmp_path):
 def test_writer_reports_missing_fmu(tmp_path):
     with pytest.raises(SspError, match="FMU file '.*nope.fmu' not found"):
         write_ssp(System({"a": tmp_path / "nope.fmu"}), tmp_path / "out.ssp")
+
+
+def _ssp_with(tmp_path, fmu: bytes, compress: int, name: str = "s.ssp") -> "Path":
+    """An SSP of one component whose FMU bytes are ``fmu``, stored or deflated."""
+    ssd = ('<?xml version="1.0" encoding="UTF-8"?>'
+           f'<ssd:SystemStructureDescription xmlns:ssd="{NS_SSD}" version="1.0" name="s">'
+           '<ssd:System name="s"><ssd:Elements><ssd:Component name="c" '
+           'source="resources/c.fmu"/></ssd:Elements></ssd:System>'
+           '</ssd:SystemStructureDescription>')
+    path = tmp_path / name
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.writestr("resources/c.fmu", fmu, compress_type=compress)
+    return path
+
+
+@pytest.mark.parametrize("compress", [zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED])
+def test_a_member_fmu_is_copied_out_byte_for_byte(tmp_path, compress, monkeypatch):
+    """Stored FMUs are copied from their offset (by the kernel, and through Python where
+    copy_file_range is missing), deflated ones extracted: the same bytes either way."""
+    import os
+    payload = os.urandom(3 << 20)
+    path = _ssp_with(tmp_path, payload, compress)
+    assert read_ssp(path, unpack_dir=tmp_path / "k").components["c"].read_bytes() == payload
+    monkeypatch.delattr(os, "copy_file_range")
+    assert read_ssp(path, unpack_dir=tmp_path / "p").components["c"].read_bytes() == payload
+
+
+def test_a_member_cut_short_is_a_clear_error(tmp_path, monkeypatch):
+    """The directory promises more bytes than the archive holds: SspError, by name."""
+    path = _ssp_with(tmp_path, b"x" * 100_000, zipfile.ZIP_STORED)
+    getinfo = zipfile.ZipFile.getinfo
+
+    def longer(self, name):
+        info = getinfo(self, name)
+        if name == "resources/c.fmu":
+            info.file_size += 10 ** 6
+        return info
+
+    monkeypatch.setattr(zipfile.ZipFile, "getinfo", longer)
+    with pytest.raises(SspError, match="cannot extract 'resources/c.fmu'.*cut short"):
+        read_ssp(path, unpack_dir=tmp_path / "u")
