@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import trajectory_kernel
 from .params import Vec3
 
 EDGE_TOL = 1e-9
@@ -57,12 +58,27 @@ SCENARIO_A = CircleTrajectoryParams()
 SCENARIO_B = CircleTrajectoryParams(dist_amplitude=0.005)
 
 
+_BY_ID: dict[int, tuple[CircleTrajectoryParams, trajectory_kernel.Circle]] = {}
+
+
+def circle(p: CircleTrajectoryParams = SCENARIO_A) -> trajectory_kernel.Circle:
+    """The kernel of ``p`` (:class:`components.trajectory_kernel.Circle`: reference and
+    pulse, and both written into the caller's lists), built once per parameter set."""
+    hit = _BY_ID.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    made = trajectory_kernel.Circle(p.radius, tuple(p.centre), p.rate, p.dist_amplitude,
+                                    p.dist_start, p.dist_duration, EDGE_TOL)
+    if len(_BY_ID) >= 256:
+        _BY_ID.clear()
+    _BY_ID[id(p)] = (p, made)            # holds p, so its id stays unique
+    return made
+
+
 def reference(t: float, p: CircleTrajectoryParams = SCENARIO_A) -> tuple[Vec3, Vec3]:
-    """Reference position [m] and velocity [m/s] of the wrist centre at ``t`` [s]."""
-    s, c = math.sin(p.rate * t), math.cos(p.rate * t)
-    rw = p.radius * p.rate
-    cx, cy, cz = p.centre
-    return ((cx + p.radius * s, cy + p.radius * c, cz), (rw * c, -rw * s, 0.0))
+    """Reference position [m] and velocity [m/s] of the wrist centre at ``t`` [s]:
+    x = c_x + R sin(w t), y = c_y + R cos(w t), z = c_z."""
+    return circle(p).reference(t)
 
 
 def pulse_active(t: float, p: CircleTrajectoryParams) -> bool:
@@ -71,7 +87,6 @@ def pulse_active(t: float, p: CircleTrajectoryParams) -> bool:
 
 
 def disturbance(t: float, p: CircleTrajectoryParams = SCENARIO_A) -> Vec3:
-    """Additive measurement disturbance (dx, dy, dz) [m] at ``t`` [s]."""
-    if p.dist_amplitude != 0.0 and pulse_active(t, p):
-        return (p.dist_amplitude, 0.0, 0.0)
-    return (0.0, 0.0, 0.0)
+    """Additive measurement disturbance (dx, dy, dz) [m] at ``t`` [s]: the amplitude on x
+    while :func:`pulse_active` (none if it is 0)."""
+    return circle(p).disturbance(t)

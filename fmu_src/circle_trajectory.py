@@ -48,12 +48,11 @@ class CircleTrajectory(Fmi2Slave):
             radius=self.radius[0], centre=tuple(self.centre), rate=self.rate[0],
             dist_amplitude=self.dist_amplitude[0], dist_start=self.dist_start[0],
             dist_duration=self.dist_duration[0])
+        self.circle = trajectory.circle(self.params)
         self.publish(self.clock.time)
 
     def publish(self, t: float) -> None:
-        p, pos, vel, dist = self.params, self.pos_ref, self.vel_ref, self.pos_dist
-        (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]) = trajectory.reference(t, p)
-        dist[0], dist[1], dist[2] = trajectory.disturbance(t, p)
+        self.circle.publish(t, self.pos_ref, self.vel_ref, self.pos_dist)
 
     def setup_experiment(self, start_time, *args):
         self.clock.start(start_time)
@@ -68,8 +67,8 @@ class CircleTrajectory(Fmi2Slave):
             if reason is not None:
                 self.clock.log_error(reason)
                 return False
-        self.clock.time = current_time + step_size
-        self.publish(self.clock.time)
+        self.clock.time = t = current_time + step_size
+        self.circle.publish(t, self.pos_ref, self.vel_ref, self.pos_dist)
         return True
 
     def terminate(self):

@@ -21,16 +21,20 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import tempfile
 import zipfile
 from pathlib import Path
 from typing import Callable
 
 from puma_cosim import cache
-from puma_cosim.files import temporary_folder
+from puma_cosim.files import remove_stale, temporary_folder
 
 KEEP = 32
 """Extracted FMUs kept in the cache (the least recently used beyond are removed)."""
 PREFIX = "fmu-"
+TEMPORARY = "pumacosim-fmu"
+"""The prefix of the folders extracted into (``<prefix>-<pid>-<random>``), in the cache
+until renamed, in the system's temporary folder where there is no cache."""
 
 
 def name(archive: zipfile.ZipFile, include: Callable[[str], bool], tag: str) -> str:
@@ -48,6 +52,7 @@ def extracted(fmu: str | Path, name: str, extract: Callable[[str, str], str]
     """The folder ``name`` (:func:`name`) of the cache, ``fmu`` extracted into it by
     ``extract(fmu, folder)`` if it is not there yet, and True; or, where the cache cannot
     be written, a temporary folder the caller removes, and False."""
+    remove_stale(tempfile.gettempdir(), TEMPORARY)   # of dead runs with no cache
     root = cache.root()
     folder = root / name
     if folder.is_dir():
@@ -58,7 +63,7 @@ def extracted(fmu: str | Path, name: str, extract: Callable[[str, str], str]
         return str(folder), True
     try:
         root.mkdir(parents=True, exist_ok=True)
-        fresh = temporary_folder("pumacosim-fmu", root)
+        fresh = temporary_folder(TEMPORARY, root)
     except OSError:
         return _temporary(fmu, extract), False
     try:
@@ -76,7 +81,7 @@ def extracted(fmu: str | Path, name: str, extract: Callable[[str, str], str]
 
 
 def _temporary(fmu, extract) -> str:
-    folder = temporary_folder("pumacosim-fmu")
+    folder = temporary_folder(TEMPORARY)
     try:
         return extract(str(fmu), str(folder))
     except BaseException:

@@ -261,8 +261,9 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
             row += scale
         rows.append(row)
 
-    pos_ref, vel_ref = trajectory.reference(0.0, tp)
-    dist = trajectory.disturbance(0.0, tp)
+    circle = trajectory.circle(tp)                  # the trajectory FMU's kernel
+    pos_ref, vel_ref, dist = [0.0] * 3, [0.0] * 3, [0.0] * 3
+    circle.publish(0.0, pos_ref, vel_ref, dist)
     plant_out()
     ctrl.initialize(pos_ref, vel_ref, pos, vel, q, dist)
     ctrl.publish(v, dq_err, scale)   # the controller's published output, held by the plant
@@ -278,8 +279,8 @@ def simulate(lp: Loop, step: float | None = None, algorithm: str = "jacobi",
             if not all(math.isfinite(value) for value in x):
                 break
             body.load(x)
-        pos_ref, vel_ref = trajectory.reference(t + h, tp)   # the trajectory FMU's
-        dist = trajectory.disturbance(t + h, tp)             # own time t_n + h
+        circle.publish(t + h, pos_ref, vel_ref, dist)   # at the trajectory FMU's own
+        #                                                 time t_n + h
         plant_out()
         if not jacobi:               # the controller from the outputs of t_n + h
             ctrl.advance(h, pos_ref, vel_ref, pos, vel, q, dist)

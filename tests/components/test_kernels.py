@@ -1,13 +1,16 @@
 """The model code's kernels against their references, and compiled against plain Python.
 
-``components.plant_kernel`` and ``components.controller_kernel`` are the hot paths in
-typed locals (docs/performance.md). Here:
+``components.plant_kernel``, ``components.controller_kernel`` and
+``components.trajectory_kernel`` are the hot paths in typed locals (docs/performance.md).
+Here:
 
 * :func:`plant.step` is :func:`integrators.integrate` of :func:`plant.derivatives`, to the
   bit, with and without Coulomb friction and substeps;
 * the kernels' source, run as plain Python (with Cython's own pure-mode module and with
   ``components/cython_shim.py`` alone), gives the same bits as the modules this package
   imports, compiled where the install compiled them;
+* the steppers the FMUs and the in-process loop use (the plant's, the controllers', the
+  trajectory's circle) are the functional API stepped in place, to the bit;
 * the fuzzy law of ``controller_kernel.output`` equals the readable law
   ``controllers.fuzzy_voltage`` on the literal nine-rule equation 9, within rounding.
 """
@@ -24,9 +27,10 @@ from hypothesis import strategies as st
 
 from puma_cosim import components
 from puma_cosim.components import (controller_kernel, controllers, integrators, kinematics,
-                                   plant, plant_kernel, task_space, trajectory)
+                                   plant, plant_kernel, task_space, trajectory,
+                                   trajectory_kernel)
 from puma_cosim.components.params import MotorParams, PlantParams
-from puma_cosim.components.scaling import scale_used
+from puma_cosim.components.scaling import bounds, scale_next, scale_used
 
 FOLDER = Path(components.__file__).parent
 angle = st.floats(-math.pi, math.pi)
@@ -97,6 +101,60 @@ def test_a_non_finite_angle_gives_nan_in_both_paths_and_the_plant_names_it():
         plant.step(0.0, x, 1e-3, [0.0] * 6, PlantParams())
 
 
+@pytest.mark.parametrize("shim_only", [False, True])
+@settings(max_examples=40, deadline=None)
+@given(x=st.tuples(angle, angle, angle, rate, rate, rate, current, current, current),
+       u=st.tuples(volt, volt, volt, st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5)),
+       n=st.sampled_from([1, 2]), coulomb=st.booleans())
+def test_the_plant_stepper_is_rk4_in_place_compiled_and_as_plain_python(shim_only, x, u, n,
+                                                                         coulomb):
+    """Three steps of Stepper.advance are three of plant.step, to the bit; the plain source
+    gives the same; publish writes the state into the caller's lists."""
+    p = COULOMB if coulomb else PlantParams()
+    k = plant.constants(p)
+    src = pure("plant_kernel", shim_only)
+    ks = src.Coefficients(k.model.d_coef, k.model.v_coef, k.jr2, k.br2, k.rkm, k.kbr, k.ra,
+                          k.inv_la, k.rtc, k.inv_width, k.coulomb)
+    steppers = [plant.stepper(x, p), src.Stepper(ks, list(x))]
+    want = list(x)
+    for _ in range(3):
+        want = plant.step(0.0, want, 1e-3, list(u), p, n)
+        for stepper in steppers:
+            assert stepper.advance(list(u[:3]), list(u[3:]), 1e-3, n)
+    assert steppers[0].state() == steppers[1].state() == want
+    q, dq, i = [0.0] * 3, [0.0] * 3, [0.0] * 3
+    steppers[0].publish(q, dq, i)
+    assert q + dq + i == want
+
+
+def test_the_plant_stepper_declines_what_the_checked_step_must_name():
+    """A non-finite input, a state that blows up, substeps < 1 or h <= 0: False, and the
+    state is the step's start (the FMU then takes its checked path, which names it)."""
+    p = PlantParams()
+    x = [0.1, -0.5, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    stepper = plant.stepper(x, p)
+    for v, e, h, n in (([math.nan, 0.0, 0.0], [0.0] * 3, 1e-3, 1),
+                       ([0.0] * 3, [0.0, math.inf, 0.0], 1e-3, 1),
+                       ([1e300, 0.0, 0.0], [0.0] * 3, 1e-3, 1),
+                       ([1.0, 0.0, 0.0], [0.0] * 3, 1e-3, 0),
+                       ([1.0, 0.0, 0.0], [0.0] * 3, 0.0, 1)):
+        assert not stepper.advance(v, e, h, n)
+        assert stepper.state() == x
+
+
+@pytest.mark.parametrize("shim_only", [False, True])
+@settings(max_examples=40, deadline=None)
+@given(q=st.tuples(angle, angle, angle), w=st.tuples(rate, rate, rate))
+def test_the_wrist_writes_what_outputs_returns(shim_only, q, w):
+    p = PlantParams()
+    dh = p.arm.dh
+    src = pure("controller_kernel", shim_only)
+    for wrist in (plant.wrist(p), src.Wrist(dh.a2, dh.a3, dh.d3, dh.d4)):
+        pos, vel = [0.0] * 3, [0.0] * 3
+        wrist.publish(list(q), list(w), pos, vel)
+        assert (tuple(pos), tuple(vel)) == plant.outputs(list(q) + list(w) + [0.0] * 3, p)
+
+
 q_near = st.tuples(angle, st.floats(-2.0, 2.0), st.floats(-3.0, 0.5))
 small = st.floats(-0.02, 0.02)
 
@@ -123,6 +181,40 @@ def test_the_controller_kernel_gives_the_same_bits_compiled_and_as_plain_python(
         0.43, 0.02, 0.15, 0.43, *q, 0.1, -0.2, 0.3)
 
 
+@pytest.mark.parametrize("shim_only", [False, True])
+@settings(max_examples=40, deadline=None)
+@given(q=q_near, dx=st.tuples(small, small, small), law=st.sampled_from(["calm", "extended",
+                                                                          "pd", "fixed"]))
+def test_the_controller_stepper_is_the_output_then_the_state_advanced(shim_only, q, dx, law):
+    """Stepper.advance publishes output() of the state held and then holds scale_next and
+    integral_next of it (components.scaling, components.controllers), step after step;
+    the plain source's stepper gives the same bits."""
+    src = pure("controller_kernel", shim_only)
+    ctrl = _controller(law, 1e-3)
+    plain = src.Stepper(_law_in(src, ctrl))
+    pos_ref = tuple(a + b for a, b in zip((0.0, 0.2, 0.4), dx))
+    args = (pos_ref, (0.6, -0.1, 0.0), (0.0, 0.2, 0.4), (0.01, 0.02, -0.03), q,
+            (0.001, 0.0, 0.0))
+    state, h = ctrl.stepper.state(), 2e-3
+    for _ in range(4):
+        want = controller_kernel.output(ctrl.law, state, *args)
+        assert ctrl.stepper.advance(h, *args) and plain.advance(h, *args)
+        assert ctrl.stepper.last() == plain.last() == want
+        out = controllers.ControllerOutput(*want)
+        if law != "pd":
+            scale = scale_next(state[:3], out.dq_err, h, ctrl.scaling)
+            held = (controllers.integral_next(state[3:], out, h, ctrl.params)
+                    if ctrl.params.integral else state[3:])
+            state = scale + held
+        assert ctrl.stepper.state() == plain.state() == state
+    v, e, a = [0.0] * 3, [0.0] * 3, [0.0] * 3
+    ctrl.stepper.publish(v, e, a)
+    assert (tuple(v), tuple(a) if law != "pd" else None, tuple(e)) == want[:3]
+    bad = (args[0], args[1], (math.nan, 0.2, 0.4), *args[3:])
+    assert not ctrl.stepper.advance(h, *bad)
+    assert ctrl.stepper.last() == want and ctrl.stepper.state() == state
+
+
 def _controller(law: str, onset: float):
     sing = task_space.SingularityParams(sigma_onset=onset)
     if law == "pd":
@@ -130,7 +222,8 @@ def _controller(law: str, onset: float):
     extended = law == "extended"
     return controllers.FuzzyController(controllers.FuzzyControllerParams(
         singularity=sing, feedforward=extended, integral=extended, A2_ratio=0.033,
-        threshold=(0.02, 0.02, 0.02)))
+        threshold=(0.02, 0.02, 0.02), adaptive=law != "fixed", rate=40.0,
+        scale_max=(12.0, 30.0, 11.0), Ki=(300.0, 0.0, 900.0) if extended else (0.0,) * 3))
 
 
 def _law_in(src, ctrl):
@@ -142,8 +235,10 @@ def _law_in(src, ctrl):
         return src.Law(dh, sing, v_max=p.v_max, kp=p.Kp, kd=p.Kd)
     f = ctrl.fuzzy
     surface = src.Surface(f._inv_w1, f._inv_w2, f._a1, f._a2, f._a0)
+    sp = ctrl.scaling
     return src.Law(dh, sing, surface, p.Ku, p.A2_ratio, p.v_max, p.A0, p.threshold,
-                   p.adaptive, ctrl._ff_gain, p.integral)
+                   p.adaptive, ctrl._ff_gain, p.integral, ki=p.Ki, growth=sp.rate * sp.A0,
+                   top=bounds(sp))
 
 
 @settings(max_examples=60, deadline=None)
@@ -164,7 +259,6 @@ def test_the_fuzzy_output_is_the_readable_law_on_the_nine_rule_equation(q, dx, d
 
 
 def test_the_trajectory_is_the_circle_to_the_bit_of_math():
-    """(The trajectory stays plain Python: compiled, it read its dataclass slower.)"""
     p = trajectory.SCENARIO_A
     for t in (0.0, 0.3, 1.2, 1.9999):
         (x, y, z), (vx, vy, _) = trajectory.reference(t, p)
@@ -174,10 +268,31 @@ def test_the_trajectory_is_the_circle_to_the_bit_of_math():
                             -p.radius * p.rate * math.sin(p.rate * t))
 
 
+@pytest.mark.parametrize("shim_only", [False, True])
+@settings(max_examples=40, deadline=None)
+@given(t=st.floats(0.0, 3.0), radius=st.floats(0.05, 0.3), rate=st.floats(0.5, 6.0),
+       centre=st.tuples(*[st.floats(-0.3, 0.5)] * 3), amplitude=st.sampled_from([0.0, 0.005]))
+def test_the_trajectory_kernel_gives_the_same_bits_compiled_and_as_plain_python(
+        shim_only, t, radius, rate, centre, amplitude):
+    """Reference, pulse (on its edges too) and the lists publish writes."""
+    src = pure("trajectory_kernel", shim_only)
+    p = trajectory.CircleTrajectoryParams(radius, centre, rate, amplitude, 1.2, 0.1)
+    plain = src.Circle(radius, centre, rate, amplitude, 1.2, 0.1, trajectory.EDGE_TOL)
+    for time in (t, 1.2, 1.2 - 2e-9, 1.3 - 2e-9, 1.3):
+        assert plain.reference(time) == trajectory.reference(time, p)
+        assert plain.disturbance(time) == trajectory.disturbance(time, p)
+        want = (amplitude if amplitude and trajectory.pulse_active(time, p) else 0.0, 0.0, 0.0)
+        assert trajectory.disturbance(time, p) == want
+        lists = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        trajectory.circle(p).publish(time, *lists)
+        pos, vel = trajectory.reference(time, p)
+        assert tuple(map(tuple, lists)) == (pos, vel, want)
+
+
 def test_the_installed_package_runs_its_compiled_kernels_where_it_was_compiled():
     """The editable install of the test environment compiled them (setup.py); a stale
     or missing extension would fall back to the source without failing anything else."""
     if not list(FOLDER.glob("plant_kernel.cpython-*.so")):
         pytest.skip("this install of the package is plain Python (no Cython or compiler)")
-    for module in (plant_kernel, controller_kernel):
+    for module in (plant_kernel, controller_kernel, trajectory_kernel):
         assert module.__file__.endswith(".so"), module.__file__
