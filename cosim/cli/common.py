@@ -276,6 +276,22 @@ class Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
+class Commands:
+    """The parser's sub-commands, built in full for the command being run only
+    (``wanted``; None: every one): the others get their name and help, which is all the
+    top-level help lists, and neither their arguments nor what those import are made."""
+
+    def __init__(self, sub, wanted: str | None = None):
+        self.sub, self.wanted = sub, wanted
+
+    def add(self, name: str, help: str, **kwargs) -> argparse.ArgumentParser | None:
+        """The parser of the command ``name`` to fill in, or None if it is not wanted."""
+        if self.wanted in (None, name):
+            return self.sub.add_parser(name, help=help, **kwargs)
+        self.sub.add_parser(name, help=help)
+        return None
+
+
 def number(text: str) -> float:
     """An argument type: a finite number."""
     try:

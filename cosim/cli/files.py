@@ -7,22 +7,27 @@ from puma_cosim.cli.common import EXIT_OK, EXIT_USAGE, UsageError, writable_fold
 
 
 def add_parsers(sub) -> None:
-    """The ``build`` and ``validate`` sub-commands."""
-    build = sub.add_parser("build", help="build the FMUs and the scenario SSP files")
-    build.add_argument("--out", type=Path, default=Path("fmus"), help="folder (default: fmus)")
-    build.add_argument("--python", choices=("stdlib", "traced"), default="stdlib",
-                       help="the Python each FMU carries: the whole stdlib (default), or only the "
-                            "modules its slave imported in a trace (3.5 MB instead of 8.5 MB per FMU)")
-    build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
-                       help="the FMUs as FMI 2.0 (default) or FMI 3.0 Co-Simulation FMUs; the SSP "
-                            "files use them either way")
-    build.add_argument("--model-code", choices=("compiled", "python"), default="compiled",
-                       help="the model's hot paths compiled ahead of time with Cython (default; "
-                            "the same samples, about 5x faster per step) or plain Python only")
-    build.set_defaults(command=build_main)
-    validate = sub.add_parser("validate", help="check an SSP file and report every problem")
-    validate.add_argument("file", type=Path, metavar="FILE.ssp")
-    validate.set_defaults(command=validate_main)
+    """The ``build`` and ``validate`` sub-commands (``sub``: :class:`common.Commands`)."""
+    build = sub.add("build", help="build the FMUs and the scenario SSP files")
+    if build is not None:
+        build.add_argument("--out", type=Path, default=Path("fmus"),
+                           help="folder (default: fmus)")
+        build.add_argument("--python", choices=("stdlib", "traced"), default="stdlib",
+                           help="the Python each FMU carries: the whole stdlib (default), or "
+                                "only the modules its slave imported in a trace (3.5 MB instead "
+                                "of 8.5 MB per FMU)")
+        build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                           help="the FMUs as FMI 2.0 (default) or FMI 3.0 Co-Simulation FMUs; "
+                                "the SSP files use them either way")
+        build.add_argument("--model-code", choices=("compiled", "python"), default="compiled",
+                           help="the model's hot paths compiled ahead of time with Cython "
+                                "(default; the same samples, about 5x faster per step) or plain "
+                                "Python only")
+        build.set_defaults(command=build_main)
+    validate = sub.add("validate", help="check an SSP file and report every problem")
+    if validate is not None:
+        validate.add_argument("file", type=Path, metavar="FILE.ssp")
+        validate.set_defaults(command=validate_main)
 
 
 def build_main(args) -> int:

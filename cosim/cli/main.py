@@ -19,8 +19,8 @@ import sys
 
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.cli import files, run, study
-from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser,
-                                   console_log, interrupt_on, signal_name)
+from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Commands,
+                                   Parser, console_log, interrupt_on, signal_name)
 
 EPILOG = """\
 examples:
@@ -57,8 +57,9 @@ class Version(argparse.Action):
         parser.exit()
 
 
-def make_parser() -> argparse.ArgumentParser:
-    """The argument parser of every command."""
+def make_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every command, built in full for ``command`` only if given
+    (the others have their name and help: :class:`puma_cosim.cli.common.Commands`)."""
     parser = Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.",
@@ -66,9 +67,10 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action=Version, help="show the version and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="name", required=True, metavar="COMMAND")
-    files.add_parsers(sub)
-    run.add_parser(sub)
-    study.add_parsers(sub)
+    commands = Commands(sub, command)
+    files.add_parsers(commands)
+    run.add_parser(commands)
+    study.add_parsers(commands)
     for command in sub.choices.values():     # --debug before or after the command
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                              help="show tracebacks of errors")
@@ -77,7 +79,8 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv``); the exit code."""
-    args = make_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else argv
+    args = make_parser(next((w for w in words if not w.startswith("-")), None)).parse_args(argv)
     try:
         with console_log(), interrupt_on(signal.SIGTERM):   # messages one line each;
             return args.command(args)                       # SIGTERM as Ctrl-C

@@ -29,14 +29,16 @@ FIGURE_NAMES = ("path_3d.png", "task_error.png", "scaling_joint1.png", "scaling_
 
 
 def add_parser(sub) -> None:
-    """The ``run`` sub-command."""
+    """The ``run`` sub-command (``sub``: :class:`puma_cosim.cli.common.Commands`)."""
+    run = sub.add("run", help="run a scenario or an SSP file")
+    if run is None:
+        return
     from puma_cosim.study.scenarios import CONTROLLERS, SCENARIOS, VARIANTS
 
-    run = sub.add_parser(
-        "run", help="run a scenario or an SSP file",
-        description="Run a built-in scenario (" + ", ".join(SCENARIOS) + ") or any FMI 2.0 "
-        "co-simulation system in an SSP 1.0 file, with a fixed communication step. "
-        "Writes OUT/results.csv, OUT/summary.json and the figures.")
+    run.description = ("Run a built-in scenario (" + ", ".join(SCENARIOS) + ") or any FMI "
+                       "2.0 co-simulation system in an SSP 1.0 file, with a fixed "
+                       "communication step. Writes OUT/results.csv, OUT/summary.json and the "
+                       "figures.")
     run.add_argument("system", metavar="SCENARIO|FILE.ssp",
                      help="built-in scenario name or .ssp file")
     run.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi",

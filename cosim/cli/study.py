@@ -17,40 +17,68 @@ from puma_cosim.files import write_atomic
 
 
 def add_parsers(sub) -> None:
-    """The study's sub-commands."""
+    """The study's sub-commands (``sub``: :class:`puma_cosim.cli.common.Commands`)."""
+    design = sub.add("design-pd", help="per-joint PD design: gains, margins, largest stable "
+                     "gain against h, Bode and step figures")
+    if design is not None:
+        design.add_argument("--zeta", type=positive, default=0.7,
+                            help="damping of the dominant closed-loop pair (default 0.7)")
+        design.add_argument("--step", type=positive, default=1e-4,
+                            help="communication step of the sampled-loop margins [s]")
+        design.add_argument("--out", type=Path, default=Path("results/pd-design"),
+                            help="output folder (default: results/pd-design)")
+        design.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+        design.set_defaults(command=design_pd)
+
+    fuzzy = sub.add("design-fuzzy", help="derive the calm and extended fuzzy sets from the "
+                    "sampled joint loops' margins")
+    if fuzzy is not None:
+        fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"),
+                           help="output folder (default: results/fuzzy-design)")
+        fuzzy.add_argument("--step", type=positive, metavar="H",
+                           help="derive the calm and extended sets for this communication "
+                           "step [s] (one bound per joint; with --algorithm) instead of the "
+                           "1 ms worst case")
+        fuzzy.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi",
+                           help="with --step: the exchange algorithm (default: jacobi)")
+        fuzzy.add_argument("--table", action="store_true",
+                           help="derive every step of the shipped table of step-aware sets "
+                           "and write it to --out/fuzzy_sets.json (about 10 min; copy it "
+                           "over cosim/study/data/fuzzy_sets.json to ship it)")
+        fuzzy.set_defaults(command=design_fuzzy)
+
+    compare = sub.add("compare", help="reproduce scenarios A and B: tables, figures, "
+                      "convergence against the monolithic reference, study")
+    if compare is not None:
+        _compare_arguments(compare)
+
+    front = sub.add("frontier", help="the calm frontier: steady-state error against the "
+                    "phase margin kept (30, 20, 10, 5 deg) at 0.1 ms and 1 ms")
+    if front is not None:
+        front.add_argument("--out", type=Path, default=Path("results/frontier"),
+                           help="output folder (default: results/frontier)")
+        front.add_argument("--docs", action="store_true",
+                           help="also rewrite docs/reproduction.md's frontier table and figure")
+        front.set_defaults(command=frontier_main)
+
+    figures = sub.add("fuzzy-figures",
+                      help="membership functions and rule surface (paper Figs. 4, 5)")
+    if figures is not None:
+        figures.add_argument("--out", type=Path, default=Path("results/fuzzy"),
+                             help="output folder (default: results/fuzzy)")
+        figures.set_defaults(command=fuzzy_figures)
+
+    sweep = sub.add("sweep", help="grid or Monte Carlo sweep of a scenario on Dask",
+                    description="Run a scenario many times with parameters varied "
+                    "(docs/user-guide.md, 'Sweeps'); one CSV row per run, a figure of the "
+                    "error distribution.")
+    if sweep is not None:
+        _sweep_arguments(sweep)
+
+
+def _compare_arguments(compare) -> None:
     from puma_cosim.study.compared import QUICK_STOP, QUICK_VARIANTS, VARIANTS as COMPARED
-    from puma_cosim.study.scenarios import CONTROLLERS, VARIANTS
-    from puma_cosim.study.sweep_spec import BUILTIN as BUILTIN_SPECS
 
-    design = sub.add_parser("design-pd", help="per-joint PD design: gains, margins, "
-                            "largest stable gain against h, Bode and step figures")
-    design.add_argument("--zeta", type=positive, default=0.7,
-                        help="damping of the dominant closed-loop pair (default 0.7)")
-    design.add_argument("--step", type=positive, default=1e-4,
-                        help="communication step of the sampled-loop margins [s]")
-    design.add_argument("--out", type=Path, default=Path("results/pd-design"),
-                        help="output folder (default: results/pd-design)")
-    design.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    design.set_defaults(command=design_pd)
-
-    fuzzy = sub.add_parser("design-fuzzy", help="derive the calm and extended fuzzy sets "
-                           "from the sampled joint loops' margins")
-    fuzzy.add_argument("--out", type=Path, default=Path("results/fuzzy-design"),
-                       help="output folder (default: results/fuzzy-design)")
-    fuzzy.add_argument("--step", type=positive, metavar="H",
-                       help="derive the calm and extended sets for this communication step "
-                       "[s] (one bound per joint; with --algorithm) instead of the 1 ms "
-                       "worst case")
-    fuzzy.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi",
-                       help="with --step: the exchange algorithm (default: jacobi)")
-    fuzzy.add_argument("--table", action="store_true",
-                       help="derive every step of the shipped table of step-aware sets and "
-                       "write it to --out/fuzzy_sets.json (about 10 min; copy it over "
-                       "cosim/study/data/fuzzy_sets.json to ship it)")
-    fuzzy.set_defaults(command=design_fuzzy)
-
-    compare = sub.add_parser("compare", help="reproduce scenarios A and B: tables, figures, "
-                             "convergence against the monolithic reference, study")
     compare.add_argument("--out", type=Path, default=Path("results/compare"),
                          help="output folder (default: results/compare)")
     compare.add_argument("--quick", action="store_true",
@@ -67,24 +95,11 @@ def add_parsers(sub) -> None:
                          help="also rewrite docs/reproduction.md's tables and its figures")
     compare.set_defaults(command=compare_main)
 
-    front = sub.add_parser("frontier", help="the calm frontier: steady-state error against "
-                           "the phase margin kept (30, 20, 10, 5 deg) at 0.1 ms and 1 ms")
-    front.add_argument("--out", type=Path, default=Path("results/frontier"),
-                       help="output folder (default: results/frontier)")
-    front.add_argument("--docs", action="store_true",
-                       help="also rewrite docs/reproduction.md's frontier table and figure")
-    front.set_defaults(command=frontier_main)
 
-    figures = sub.add_parser("fuzzy-figures",
-                             help="membership functions and rule surface (paper Figs. 4, 5)")
-    figures.add_argument("--out", type=Path, default=Path("results/fuzzy"),
-                         help="output folder (default: results/fuzzy)")
-    figures.set_defaults(command=fuzzy_figures)
+def _sweep_arguments(sweep) -> None:
+    from puma_cosim.study.scenarios import CONTROLLERS, VARIANTS
+    from puma_cosim.study.sweep_spec import BUILTIN as BUILTIN_SPECS
 
-    sweep = sub.add_parser(
-        "sweep", help="grid or Monte Carlo sweep of a scenario on Dask",
-        description="Run a scenario many times with parameters varied (docs/user-guide.md, "
-        "'Sweeps'); one CSV row per run, a figure of the error distribution.")
     sweep.add_argument("system", metavar="SCENARIO|FILE.ssp", nargs="?",
                        help="built-in scenario name or .ssp file (not with --spec)")
     sweep.add_argument("--spec", metavar="NAME|FILE.toml",

@@ -1,5 +1,6 @@
 """A command imports only what it uses: matplotlib only to draw figures, dask only in
-``sweep``, python-control only in the designs (docs/performance.md, start-up)."""
+``sweep``, python-control only in the designs, the other commands' arguments not at all
+(docs/performance.md, start-up)."""
 import json
 import subprocess
 import sys
@@ -7,7 +8,9 @@ import sys
 import pytest
 
 HEAVY = ("matplotlib", "PIL", "dask", "distributed", "control", "scipy",
-         "importlib.metadata", "puma_cosim.study.plots", "puma_cosim.study.compare")
+         "importlib.metadata", "puma_cosim.study.plots", "puma_cosim.study.compare",
+         "puma_cosim.study.compared", "puma_cosim.study.sweep_spec")
+"""Also the modules only other commands' arguments need (cli.common.Commands)."""
 
 PROBE = """\
 import json, sys
