@@ -1,8 +1,9 @@
 """Where puma-cosim keeps what it builds: ``$PUMA_COSIM_CACHE``, default ``~/.cache/puma-cosim``.
 
-Built FMUs (``fmus-<digest>/``, :func:`puma_cosim.building.builder.cached_fmus`) and the compiled stepping
-loop (``exchange-<digest>.so``, :mod:`puma_cosim.master.stepping`) live there; it can be deleted at
-any time and is rebuilt on use.
+Built FMUs (``fmus-<digest>/``, :func:`puma_cosim.building.builder.cached_fmus`), the FMUs a run
+loaded, extracted (``fmu-<digest>/``, :mod:`puma_cosim.master.extractions`) and the compiled
+stepping loop (``exchange-<digest>.so``, :mod:`puma_cosim.master.stepping`) live there; it can be
+deleted at any time and is rebuilt on use.
 """
 from __future__ import annotations
 
