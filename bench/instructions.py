@@ -20,6 +20,7 @@ this one (docs/performance.md).
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -49,12 +50,17 @@ def prepare(folder: Path) -> dict[str, Path]:
     return systems
 
 
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+"""The processes' environment: with Python's bytecode cache, as an installed package has
+it (without, a checkout compiles its modules anew in every process)."""
+
+
 def instructions(argv: list[str]) -> int:
     """The instructions cachegrind counts for the process ``argv`` (run once before)."""
-    subprocess.run(argv, check=True, capture_output=True)
+    subprocess.run(argv, check=True, capture_output=True, env=ENV)
     proc = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
                            "--cachegrind-out-file=/dev/null", *argv],
-                          capture_output=True, text=True, check=True)
+                          capture_output=True, text=True, check=True, env=ENV)
     return int(re.search(r"I\s+refs:\s+([\d,]+)", proc.stderr).group(1).replace(",", ""))
 
 
