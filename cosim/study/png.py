@@ -22,12 +22,12 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 def encode(rgb: np.ndarray, text: dict[str, str] | None = None, level: int = 1) -> bytes:
     """The PNG file of ``rgb`` (height x width x 3, uint8: 8-bit truecolour), with
     ``text`` as tEXt chunks (Latin-1 keywords and values)."""
-    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    rgb = np.asarray(rgb)
     height, width, channels = rgb.shape
     if channels != 3:
         raise ValueError(f"expected RGB pixels (height x width x 3), got {rgb.shape}")
     rows = np.zeros((height, 1 + 3 * width), dtype=np.uint8)   # filter byte 0: none
-    rows[:, 1:] = rgb.reshape(height, 3 * width)
+    rows[:, 1:].reshape(height, width, 3)[...] = rgb           # one copy, of any strides
     header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
     chunks = [_chunk(b"IHDR", header)]
     for key, value in (text or {}).items():
