@@ -177,7 +177,7 @@ def _serve(job_fd: int, answer_fd: int, mask, span) -> None:
             for fd in (job_fd, answer_fd, forward_w, back_r):
                 os.close(fd)
             blanks = plots.Blanks(span, second)
-            gc.freeze()      # out of the collections: fewer pages written after the fork
+            _settle()
             job = _receive(forward_r)
             _reply(back_w, _draw_all([j for j in plots.figure_jobs(**job, blanks=blanks)
                                       if j.kind in second]))
@@ -196,7 +196,7 @@ def _answer_job(job_fd: int, answer_fd: int, plots, blanks, second) -> None:
     """Draw the job read from ``job_fd`` on ``blanks`` and answer it on ``answer_fd``;
     ``second``: (the kinds drawn here, the second process's job pipe, its answer
     pipe, its pid), or None to draw everything here."""
-    gc.freeze()
+    _settle()
     job = _receive(job_fd)
     jobs = plots.figure_jobs(**job, blanks=blanks)
     if second is None:
@@ -226,6 +226,13 @@ def _answer_job(job_fd: int, answer_fd: int, plots, blanks, second) -> None:
                   for i, paths in zip(indices, lists)}
         _reply(answer_fd, ("ok", [by_job[i] for i in range(len(jobs))]))
     os._exit(0)
+
+
+def _settle() -> None:
+    """A drawing process's objects so far out of the collections (fewer pages written
+    after a fork), and no collections while it draws: it ends when it has drawn."""
+    gc.freeze()
+    gc.disable()
 
 
 def _skip_setter_docs() -> bool:

@@ -25,11 +25,10 @@ from typing import Callable, NamedTuple
 
 import matplotlib as mpl
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from puma_cosim.files import write_atomic
-from puma_cosim.study import figure_layout as layout, png
+from puma_cosim.study import agg_text, figure_layout as layout, png
 from puma_cosim.study.decimate import decimate_lines
 from puma_cosim.study.metrics import AXES, task_space_error
 
@@ -38,7 +37,7 @@ DPI = 120
 
 def _figure(size: tuple[float, float]) -> Figure:
     fig = Figure(figsize=size, dpi=DPI)
-    FigureCanvasAgg(fig)
+    agg_text.Canvas(fig)
     return fig
 
 
@@ -121,38 +120,67 @@ def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> Non
     height.set_title("height z", y=1.0)
 
 
-COSTS = {"path": 0.19, "error": 0.21, "scaling": 0.36, "voltages": 0.12}
-"""s: each kind of figure's drawing time for paper-a (the scaling kind: its three), each
-the first in a new process, as measured (docs/performance.md): how
+COSTS = {"path": 0.40, "error": 0.31, "scaling1": 0.29, "scaling2": 0.32, "scaling3": 0.25,
+         "voltages": 0.37}
+"""Each kind of figure's cost of drawing paper-a's on its blank, first in its process:
+10^9 instructions (cachegrind; docs/performance.md), how
 :mod:`puma_cosim.study.figure_process` shares them out."""
 
 
 class Blanks:
     """The run's figures of ``kinds`` (of :data:`COSTS`) before their data: each figure
     with its axes and their ticks, for the run's time ``span`` [s] where the axis is
-    time, so that drawing them after the run makes neither. Nothing is drawn (a process
-    forked later opens its own fonts). :mod:`puma_cosim.study.figure_process` makes them
-    while the run steps; :func:`figure_jobs` takes each once."""
+    time, so that drawing them after the run makes neither; the texts known so far (axis
+    labels, the time axes' tick labels) measured and laid out (:func:`agg_text.prepare`)
+    by the process that will draw them. Nothing is drawn.
+    :mod:`puma_cosim.study.figure_process` makes them while the run steps (each process
+    its own, after it is forked: its fonts its own); :func:`figure_jobs` takes each once."""
 
     def __init__(self, span: tuple[float, float] | None = None, kinds=tuple(COSTS)):
         self.made = {kind: _BLANKS[kind]() for kind in kinds}
         lo, hi = span if span and span[1] > span[0] else (0.0, 1.0)
         for kind, made in self.made.items():
-            axes = (made.ax, made.right) if kind == "scaling" else made[1]
+            axes = (made.ax, made.right) if kind.startswith("scaling") else made[1]
             if kind == "error":
                 axes[1].set_yscale("log")
             for ax in axes:
                 if not (kind == "path" and ax is axes[0]):     # the xy plane: not time
                     ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
                 for axis in (ax.xaxis, ax.yaxis):
-                    axis.get_major_ticks(len(axis.get_majorticklocs()))
-                    axis.get_minor_ticks(len(axis.get_minorticklocs()))
+                    _make_ticks(axis)
                 ax.set_autoscalex_on(True)
+            agg_text.prepare(axes[0].figure, _known_texts(axes))
 
     def take(self, kind: str):
         """The blank of ``kind`` (``path``, ``error``, ``voltages``: (figure, axes);
-        ``scaling``: a :class:`ScalingFigure`), or None if taken or not made."""
+        ``scaling1..3``: a :class:`ScalingFigure`), or None if taken or not made."""
         return self.made.pop(kind, None)
+
+
+SPARE_TICKS = {"linear": (16, 0), "log": (16, 48)}
+"""Major and minor ticks made on a blank axis of each scale (at least those of its
+limits so far): as many as the data's limits are likely to need (ticks beyond those
+drawn are not drawn)."""
+
+
+def _make_ticks(axis) -> None:
+    """The ticks ``axis`` will likely draw (:data:`SPARE_TICKS`), made beforehand."""
+    major, minor = SPARE_TICKS.get(axis.get_scale(), (0, 0))
+    axis.get_major_ticks(max(major, len(axis.get_majorticklocs())))
+    axis.get_minor_ticks(max(minor, len(axis.get_minorticklocs())))
+
+
+def _known_texts(axes):
+    """The texts of ``axes`` before their data: titles, axis labels and the tick labels
+    of their limits so far (set on the ticks; each draw sets its own)."""
+    for ax in axes:
+        yield from (ax.title, ax.xaxis.label, ax.yaxis.label)
+        for axis in (ax.xaxis, ax.yaxis):
+            locs = axis.get_majorticklocs()
+            for tick, label in zip(axis.get_major_ticks(len(locs)),
+                                   axis.get_major_formatter().format_ticks(locs)):
+                tick.label1.set_text(label)
+                yield tick.label1
 
 
 class FigureJob(NamedTuple):
@@ -180,9 +208,9 @@ def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str 
                 trajectory: str = "trajectory", controller: str = "controller",
                 envelope_table=None, blanks: Blanks | None = None) -> list:
     """The figures of :func:`write_figures` (``envelope_table``: the envelope's
-    ``table()``), in its order, as :class:`FigureJob` (the three scaling figures one job:
-    they share a figure), on ``blanks`` where given. They are independent: separate
-    processes may draw them (:mod:`puma_cosim.study.figure_process`)."""
+    ``table()``), in its order, as :class:`FigureJob` (one a figure), on ``blanks``
+    where given. They are independent: separate processes may draw them
+    (:mod:`puma_cosim.study.figure_process`)."""
     out_dir = Path(out_dir)
     take = blanks.take if blanks is not None else (lambda kind: None)
     t = results["time"]
@@ -199,14 +227,12 @@ def figure_jobs(results: np.ndarray, out_dir: Path, title: str = "", plant: str 
             take("error")), out_dir / "task_error.png")]))
     scale_name, err_name = controller + ".scale[{}]", controller + ".dq_err[{}]"
     if _has(results, scale_name) and _has(results, err_name):
-        def scaling() -> list[Path]:
-            figure, written = take("scaling") or ScalingFigure(), []
-            for k in AXES:
-                figure.show(k, t, results[err_name.format(k)], results[scale_name.format(k)],
-                            title)
-                written.append(_save(figure.fig, out_dir / f"scaling_joint{k}.png"))
-            return written
-        jobs.append(FigureJob("scaling", scaling))
+        def scaling(k: int) -> list[Path]:
+            figure = take(f"scaling{k}") or ScalingFigure()   # each its own, as forked
+            figure.show(k, t, results[err_name.format(k)], results[scale_name.format(k)],
+                        title)
+            return [_save(figure.fig, out_dir / f"scaling_joint{k}.png")]
+        jobs += [FigureJob(f"scaling{k}", lambda k=k: scaling(k)) for k in AXES]
     v_name = controller + ".v[{}]"
     if _has(results, v_name):
         voltages = {k: results[v_name.format(k)] for k in AXES}
@@ -222,17 +248,26 @@ def _blank(size, axes):
     return fig, tuple(axes(fig))
 
 
+def _labelled(made, labels):
+    """``made`` (a figure and its axes), each axes given its ``labels`` (``set``'s)."""
+    for ax, each in zip(made[1], labels):
+        ax.set(**each)
+    return made
+
+
 _BLANKS = {"path": lambda: _blank((10, 4.6), lambda f: f.subplots(1, 2)),
-           "error": lambda: _blank((7, 5.5), lambda f: f.subplots(2, 1, sharex=True)),
-           "voltages": lambda: _blank((7, 3.6), lambda f: [f.add_subplot()]),
-           "scaling": lambda: ScalingFigure()}
+           "error": lambda: _labelled(
+               _blank((7, 5.5), lambda f: f.subplots(2, 1, sharex=True)),
+               [{"ylabel": "error [mm]"}, {"xlabel": "time [s]", "ylabel": "|error| [mm]"}]),
+           "voltages": lambda: _labelled(_blank((7, 3.6), lambda f: [f.add_subplot()]),
+                                         [{"xlabel": "time [s]", "ylabel": "voltage [V]"}]),
+           **{f"scaling{k}": lambda: ScalingFigure() for k in AXES}}
 
 
 def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str,
                     blank=None) -> Figure:
     fig, (ax,) = blank or _BLANKS["voltages"]()
     voltage_axes(ax, t, voltages, envelope_table, name)
-    ax.set(xlabel="time [s]", ylabel="voltage [V]")
     ax.set_title(_title(title, "motor voltages"), y=1.0)
     layout.single(fig, ax)
     return fig
@@ -251,13 +286,11 @@ def _error_figure(t, pos, ref, error, dist, title: str, blank=None) -> Figure:
     fig, (top, bottom) = blank or _BLANKS["error"]()
     for k, axis in zip(range(3), "xyz"):
         top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
-    top.set_ylabel("error [mm]")
     top.set_title(_title(title, "task-space error"), y=1.0)
     top.legend(fontsize=8)
     if error_semilogy(bottom, t, error, color="k", lw=1):
         floor_note(bottom)
     bottom.axhline(0.2, color="C3", ls=":", lw=1, label="0.2 mm (paper)")
-    bottom.set(xlabel="time [s]", ylabel="|error| [mm]")
     if dist is not None and np.any(dist != 0.0):
         on = t[dist != 0.0]
         for ax in (top, bottom):
@@ -269,8 +302,9 @@ def _error_figure(t, pos, ref, error, dist, title: str, blank=None) -> Figure:
 
 
 class ScalingFigure:
-    """The figure of a joint's scaling factor against its error, made once and drawn for
-    each joint in turn (its axes and ticks are made once)."""
+    """The figure of a joint's scaling factor against its error. It can show one joint
+    after another (its axes and ticks made once), but the layout then may round
+    differently than on a new one: :func:`figure_jobs` makes one per joint."""
 
     def __init__(self):
         self.fig = _figure((7, 4))

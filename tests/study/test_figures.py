@@ -182,8 +182,35 @@ def test_a_process_not_asked_for_figures_ends_at_once_and_survives_interrupts():
     assert time.perf_counter() - started < 1.0 and process.pid is None
 
 
+def test_each_figure_drawn_on_its_blank_is_the_figure_drawn_afresh(tmp_path):
+    """The blanks (axes, spare ticks, texts measured beforehand) change no pixel; the
+    data's limits differ from the blanks' and need more ticks than they had."""
+    data = results(n=4001, scale=1e3, offset=-17.0)
+    blank, fresh = tmp_path / "blank", tmp_path / "fresh"
+    blank.mkdir(), fresh.mkdir()
+    on_blanks = plots.figure_jobs(data, blank, "run", blanks=plots.Blanks((0.0, 2.0)))
+    afresh = plots.figure_jobs(data, fresh, "run")
+    assert [j.kind for j in on_blanks] == [j.kind for j in afresh] == list(plots.COSTS)
+    for a, b in zip(on_blanks, afresh):
+        for p, q in zip(a.draw(), b.draw()):
+            assert p.read_bytes() == q.read_bytes(), p.name
+
+
+def test_a_blank_is_made_with_its_known_texts_and_spare_ticks():
+    made = plots.Blanks((0.0, 2.0), ["voltages", "error"])
+    fig, (ax,) = made.take("voltages")
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("time [s]", "voltage [V]")
+    assert len(ax.xaxis.majorTicks) >= plots.SPARE_TICKS["linear"][0]
+    labels = [t.label1.get_text() for t in ax.xaxis.majorTicks]
+    assert "0.00" in labels and "2.00" in labels       # the run's span, measured already
+    _, (top, bottom) = made.take("error")
+    assert len(bottom.yaxis.minorTicks) >= plots.SPARE_TICKS["log"][1]
+    assert made.take("error") is None and made.take("path") is None
+
+
 def test_the_jobs_are_shared_out_by_cost():
-    assert figure_process.groups(plots.COSTS) == ({"scaling", "voltages"}, {"path", "error"})
+    assert figure_process.groups(plots.COSTS) == ({"path", "error", "scaling3"},
+                                                  {"scaling1", "scaling2", "voltages"})
     assert figure_process.split([0.19, 0.21, 0.36, 0.12]) == ([2, 3], [0, 1])
     assert figure_process.split([0.33, 0.25, 0.6, 0.17]) == ([2], [0, 1, 3])
     assert figure_process.split([1.0]) == ([0], [])
