@@ -39,8 +39,9 @@ to its exit, as a user waits for it; :data:`PROCESSES`):
 and the figures alone (paper-a's six, from a recorded run): ``figures-here`` draws them
 in one process after importing matplotlib (``loop``: the import), ``figures-forked``
 through :class:`puma_cosim.study.figure_process.FigureProcess`, whose child has
-imported matplotlib meanwhile, as it does while a run steps. ``--processes`` runs only
-these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s runs beside (another
+imported matplotlib meanwhile, as it does while a run steps (also printed: the CPU time
+of the busier of its two drawing processes, less dependent on the machine's load).
+``--processes`` runs only these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s runs beside (another
 checkout's, say main's), each ratio of the same repetition.
 """
 from __future__ import annotations
@@ -149,14 +150,18 @@ def figures_child(case: str, fmu_dir: str, out: str) -> dict:
 
     with open(Path(fmu_dir) / FIGURE_DATA, "rb") as f:
         data, table = pickle.load(f)
-    loading = 0.0
+    loading, cpu = 0.0, []
     if case == "figures-forked":
-        from puma_cosim.study.figure_process import FigureProcess
+        from puma_cosim.study import figure_process
 
-        drawer = FigureProcess(span=(0.0, 2.0))
+        times = Path(out) / "cpu.txt"
+        times.unlink(missing_ok=True)
+        figure_process._draw_all = _timed(figure_process._draw_all, times)
+        drawer = figure_process.FigureProcess(span=(0.0, 2.0))
         time.sleep(3.0)                   # its child imports matplotlib, as beside a run
         t0 = time.perf_counter()
         written = drawer.draw(data, out, "paper-a.ssp", table)
+        cpu = sorted(float(line) for line in times.read_text().split())
     else:
         t0 = time.perf_counter()
         from puma_cosim.study import plots
@@ -170,7 +175,20 @@ def figures_child(case: str, fmu_dir: str, out: str) -> dict:
     wall = time.perf_counter() - t0
     assert len(written) == 6, written
     return {"wall": wall, "loop": loading, "rss_mb": peak_rss_mb(),
-            "process": time.perf_counter() - t0}
+            "process": time.perf_counter() - t0, "cpu": cpu}
+
+
+def _timed(draw_all, times: Path):
+    """``draw_all`` (figure_process._draw_all, run in each drawing process), appending
+    the CPU time [s] it took to ``times``."""
+    def timed(jobs):
+        start = time.process_time()
+        try:
+            return draw_all(jobs)
+        finally:
+            with open(times, "a") as f:
+                f.write(f"{time.process_time() - start:.4f}\n")
+    return timed
 
 
 FIGURE_DATA = "figure-data.pkl"
@@ -330,6 +348,7 @@ def main() -> None:
                 results[c].append(measure(*c, fmu_dir))
             print(f"repetition {rep + 1}/{reps} done", file=sys.stderr)
     med = {c: {k: median(r, k) for k in ("wall", "loop", "rss_mb")} for c, r in results.items()}
+    med[FIGURES[1]]["cpu"] = statistics.median(max(r["cpu"]) for r in results[FIGURES[1]])
 
     print(f"machine: {os.cpu_count()} cores, {os.uname().machine}, Python "
           f"{sys.version.split()[0]}; medians of {reps} repetitions (child processes)")
@@ -369,7 +388,8 @@ def process_rows(med, ratio) -> list:
             ("one step: run / libcosim", ratio(PROCESSES[3], PROCESSES[4]), "<= 1.1"),
             ("six figures, one process [s]", med[FIGURES[0]]["wall"], "-"),
             ("  importing matplotlib first [s]", med[FIGURES[0]]["loop"], "-"),
-            ("six figures, forked as in a run [s]", med[FIGURES[1]]["wall"], "<= 0.4")]
+            ("six figures, forked as in a run [s]", med[FIGURES[1]]["wall"], "<= 0.4"),
+            ("  CPU of the busier drawing process [s]", med[FIGURES[1]]["cpu"], "-")]
     for case, h, stop in PROCESSES:
         if case.endswith("@against"):
             mine = (case.removesuffix("@against"), h, stop)
