@@ -41,8 +41,8 @@ in one process after importing matplotlib (``loop``: the import), ``figures-fork
 through :class:`puma_cosim.study.figure_process.FigureProcess`, whose child has
 imported matplotlib meanwhile, as it does while a run steps (also printed: the CPU time
 of the busier of its two drawing processes, less dependent on the machine's load).
-``--processes`` runs only these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s runs beside (another
-checkout's, say main's), each ratio of the same repetition.
+``--processes`` runs only these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s
+runs beside (another checkout's, say main's), each ratio of the same repetition.
 """
 from __future__ import annotations
 

@@ -13,9 +13,11 @@ atomically (to a temporary name, then renamed), so a crash never leaves a
 half-written PNG.
 
 Drawn for speed (docs/performance.md): a bare ``Figure`` on an Agg canvas (no pyplot),
-the layout computed once from the texts (:mod:`puma_cosim.study.figure_layout`), lines
-over time reduced to their axes' pixel columns (:mod:`puma_cosim.study.decimate`), and
-the pixels written as an RGB PNG (:mod:`puma_cosim.study.png`).
+the layout computed once from the texts (:mod:`puma_cosim.study.figure_layout`), each
+string measured, laid out and each glyph rendered once per process
+(:mod:`puma_cosim.study.agg_text`), lines over time reduced to their axes' pixel
+columns (:mod:`puma_cosim.study.decimate`), and the pixels written as an RGB PNG
+(:mod:`puma_cosim.study.png`).
 """
 
 from __future__ import annotations
