@@ -163,6 +163,7 @@ class Canvas(FigureCanvasAgg):
     """An Agg canvas drawing with :class:`Renderer`."""
 
     def get_renderer(self):
+        """The canvas's :class:`Renderer`, made anew when its size or resolution changed."""
         w, h = self.get_width_height(physical=True)
         key = w, h, self.figure.dpi
         if self._lastKey != key:
