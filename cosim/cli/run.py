@@ -134,20 +134,28 @@ def main(args: argparse.Namespace) -> int:
     recording = recording_options(args, sim)
     config = configuration(args, origin, controller, sim, overrides, recording)
     out = args.out or default_out(name, controller, args, sim, config)
-    with figure_process(args, sim, recording) as figures, lock_out(out):
+    with figure_process(args, sim, recording, figure_title(name, controller, config)) \
+            as figures, lock_out(out):
         refuse_other_configuration(out, config, args.force)
         return run_locked(args, sim, out, name, controller, console, recording, config,
                           figures)
 
 
-def figure_process(args, sim, recording):
+def figure_process(args, sim, recording, title: str):
     """The process that will draw the figures (:mod:`puma_cosim.study.figure_process`):
     forked now, before the run's FMUs are loaded and ``--out`` is locked, when the run
     records at least two rows and figures are asked for; else one drawing here."""
     from puma_cosim.study.figure_process import FigureProcess
 
     return FigureProcess(fork=not args.no_figures and sim.n_steps >= recording["interval"],
-                         span=(sim.start, sim.stop))
+                         span=(sim.start, sim.stop), title=title)
+
+
+def figure_title(name: str, controller, config: dict) -> str:
+    """The figures' title: the system's name, the controller and the parameter set."""
+    variant = config["variant"]
+    return ", ".join(str(w) for w in (name, controller) if w) + (
+        f" ({variant})" if variant else "")
 
 
 def recording_options(args, sim) -> dict:
@@ -314,10 +322,8 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
         if not path.is_file():
             summary["results"] = None
         elif data is not None and len(data) > 1:
-            title = ", ".join(str(w) for w in (name, controller) if w) + (
-                f" ({variant})" if variant else "")
-            summary["figures"] = [p.name for p in figures.draw(data, out, title,
-                                                               envelope.table())]
+            summary["figures"] = [p.name for p in figures.draw(
+                data, out, figure_title(name, controller, config), envelope.table())]
         try:
             write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         except OSError as error:

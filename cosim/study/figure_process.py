@@ -28,9 +28,12 @@ from pathlib import Path
 class FigureProcess:
     """The process that will draw a run's figures (module docstring); a context manager
     that ends it if no figures were asked for. ``fork=False``: none, ``draw`` draws here;
-    ``span``: the run's start and stop time [s], for the figures' time axes."""
+    ``span``: the run's start and stop time [s], for the figures' time axes; ``title``:
+    the run's, as :meth:`draw` will be given it (its figures' titles are laid out before
+    the data comes)."""
 
-    def __init__(self, fork: bool = True, span: tuple[float, float] | None = None):
+    def __init__(self, fork: bool = True, span: tuple[float, float] | None = None,
+                 title: str | None = None):
         self.pid: int | None = None
         self._job = self._answer = None
         if not (fork and hasattr(os, "fork")) or threading.active_count() > 1:
@@ -44,7 +47,7 @@ class FigureProcess:
         try:                                                       # ignores them
             pid = os.fork()
             if pid == 0:
-                _serve(job_r, answer_w, blocked, span)             # does not return
+                _serve(job_r, answer_w, blocked, span, title)      # does not return
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         os.close(job_r)
@@ -156,9 +159,10 @@ def _reply(fd: int, answer) -> None:
         pass
 
 
-def _serve(job_fd: int, answer_fd: int, mask, span) -> None:
+def _serve(job_fd: int, answer_fd: int, mask, span, title) -> None:
     """The child: import the figures' module, fork the second drawing process, make its
-    share of the figures' blanks for the time ``span``, draw the job asked for, exit."""
+    share of the figures' blanks for the time ``span`` and the run ``title``, draw the
+    job asked for, exit."""
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -168,7 +172,7 @@ def _serve(job_fd: int, answer_fd: int, mask, span) -> None:
         from puma_cosim.study import plots
 
         if not fresh:                        # its fonts may be open: one process
-            _answer_job(job_fd, answer_fd, plots, plots.Blanks(span), None)
+            _answer_job(job_fd, answer_fd, plots, plots.Blanks(span, title=title), None)
         first, second = groups(plots.COSTS)
         forward_r, forward_w = os.pipe()
         back_r, back_w = os.pipe()
@@ -176,7 +180,7 @@ def _serve(job_fd: int, answer_fd: int, mask, span) -> None:
         if pid == 0:                         # the second: its share, answered to the first
             for fd in (job_fd, answer_fd, forward_w, back_r):
                 os.close(fd)
-            blanks = plots.Blanks(span, second)
+            blanks = plots.Blanks(span, second, title)
             _settle()
             job = _receive(forward_r)
             _reply(back_w, _draw_all([j for j in plots.figure_jobs(**job, blanks=blanks)
@@ -184,7 +188,7 @@ def _serve(job_fd: int, answer_fd: int, mask, span) -> None:
             os._exit(0)
         os.close(forward_r)
         os.close(back_w)
-        _answer_job(job_fd, answer_fd, plots, plots.Blanks(span, first),
+        _answer_job(job_fd, answer_fd, plots, plots.Blanks(span, first, title),
                     (first, forward_w, back_r, pid))
     except BaseException:                    # no job (EOF: the run wants no figures)
         pass

@@ -68,6 +68,12 @@ def _title(run: str, what: str) -> str:
     return f"{run}: {what}" if run else what
 
 
+WHAT = {"path": "path in task space", "error": "task-space error",
+        "voltages": "motor voltages",
+        **{f"scaling{k}": f"scaling factor and error, joint {k}" for k in AXES}}
+"""What each kind of figure (of :data:`COSTS`) shows: its title after the run's."""
+
+
 ERROR_FLOOR = 1e-9     # m: log-scale error figures draw smaller errors (and 0) here
 
 
@@ -133,12 +139,14 @@ class Blanks:
     """The run's figures of ``kinds`` (of :data:`COSTS`) before their data: each figure
     with its axes and their ticks, for the run's time ``span`` [s] where the axis is
     time, so that drawing them after the run makes neither; the texts known so far (axis
-    labels, the time axes' tick labels) measured and laid out (:func:`agg_text.prepare`)
-    by the process that will draw them. Nothing is drawn.
+    labels, the time axes' tick labels, the figures' titles of the run ``title`` if it is
+    given) measured and laid out (:func:`agg_text.prepare`) by the process that will draw
+    them. Nothing is drawn.
     :mod:`puma_cosim.study.figure_process` makes them while the run steps (each process
     its own, after it is forked: its fonts its own); :func:`figure_jobs` takes each once."""
 
-    def __init__(self, span: tuple[float, float] | None = None, kinds=tuple(COSTS)):
+    def __init__(self, span: tuple[float, float] | None = None, kinds=tuple(COSTS),
+                 title: str | None = None):
         self.made = {kind: _BLANKS[kind]() for kind in kinds}
         lo, hi = span if span and span[1] > span[0] else (0.0, 1.0)
         for kind, made in self.made.items():
@@ -151,7 +159,11 @@ class Blanks:
                 for axis in (ax.xaxis, ax.yaxis):
                     _make_ticks(axis)
                 ax.set_autoscalex_on(True)
-            agg_text.prepare(axes[0].figure, _known_texts(axes))
+            texts = list(_known_texts(axes))
+            if title is not None:                # the figure's title, where it goes
+                texts.append(axes[0].figure.suptitle("") if kind == "path" else axes[0].title)
+                texts[-1].set_text(_title(title, WHAT[kind]))
+            agg_text.prepare(axes[0].figure, texts)
 
     def take(self, kind: str):
         """The blank of ``kind`` (``path``, ``error``, ``voltages``: (figure, axes);
@@ -270,7 +282,7 @@ def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str,
                     blank=None) -> Figure:
     fig, (ax,) = blank or _BLANKS["voltages"]()
     voltage_axes(ax, t, voltages, envelope_table, name)
-    ax.set_title(_title(title, "motor voltages"), y=1.0)
+    ax.set_title(_title(title, WHAT["voltages"]), y=1.0)
     layout.single(fig, ax)
     return fig
 
@@ -278,7 +290,7 @@ def _voltage_figure(t, voltages: dict, envelope_table, name: str, title: str,
 def _path_figure(t, pos, ref, title: str, blank=None) -> Figure:
     fig, (plane, height) = blank or _BLANKS["path"]()
     path_axes(plane, height, t, ref, {"wrist centre": pos})
-    layout.row(fig, (plane, height), (1, 1.15), fig.suptitle(_title(title, "path in task space")))
+    layout.row(fig, (plane, height), (1, 1.15), fig.suptitle(_title(title, WHAT["path"])))
     return fig
 
 
@@ -288,7 +300,7 @@ def _error_figure(t, pos, ref, error, dist, title: str, blank=None) -> Figure:
     fig, (top, bottom) = blank or _BLANKS["error"]()
     for k, axis in zip(range(3), "xyz"):
         top.plot(t, (ref[:, k] - pos[:, k]) * 1e3, lw=1, label=f"e_{axis}")
-    top.set_title(_title(title, "task-space error"), y=1.0)
+    top.set_title(_title(title, WHAT["error"]), y=1.0)
     top.legend(fontsize=8)
     if error_semilogy(bottom, t, error, color="k", lw=1):
         floor_note(bottom)
@@ -330,7 +342,7 @@ class ScalingFigure:
             each.relim()
             each.autoscale_view()
         clipped = _clip_start(ax, t, error)
-        ax.set_title(_title(title, f"scaling factor and error, joint {k}"), y=1.0)
+        ax.set_title(_title(title, WHAT[f"scaling{k}"]), y=1.0)
         ax.set_ylabel(f"joint {k} error J⁻¹e [rad]", color="C0")
         if self.legend is not None:
             self.legend.remove()

@@ -182,13 +182,16 @@ def test_a_process_not_asked_for_figures_ends_at_once_and_survives_interrupts():
     assert time.perf_counter() - started < 1.0 and process.pid is None
 
 
-def test_each_figure_drawn_on_its_blank_is_the_figure_drawn_afresh(tmp_path):
-    """The blanks (axes, spare ticks, texts measured beforehand) change no pixel; the
-    data's limits differ from the blanks' and need more ticks than they had."""
+@pytest.mark.parametrize("title", [None, "run", "another run"])
+def test_each_figure_drawn_on_its_blank_is_the_figure_drawn_afresh(tmp_path, title):
+    """The blanks (axes, spare ticks, texts measured beforehand, the titles of the run
+    named at the fork or of another) change no pixel; the data's limits differ from the
+    blanks' and need more ticks than they had."""
     data = results(n=4001, scale=1e3, offset=-17.0)
     blank, fresh = tmp_path / "blank", tmp_path / "fresh"
     blank.mkdir(), fresh.mkdir()
-    on_blanks = plots.figure_jobs(data, blank, "run", blanks=plots.Blanks((0.0, 2.0)))
+    on_blanks = plots.figure_jobs(data, blank, "run",
+                                  blanks=plots.Blanks((0.0, 2.0), title=title))
     afresh = plots.figure_jobs(data, fresh, "run")
     assert [j.kind for j in on_blanks] == [j.kind for j in afresh] == list(plots.COSTS)
     for a, b in zip(on_blanks, afresh):
@@ -197,8 +200,10 @@ def test_each_figure_drawn_on_its_blank_is_the_figure_drawn_afresh(tmp_path):
 
 
 def test_a_blank_is_made_with_its_known_texts_and_spare_ticks():
-    made = plots.Blanks((0.0, 2.0), ["voltages", "error"])
+    made = plots.Blanks((0.0, 2.0), ["voltages", "error", "path"], title="paper-a, fuzzy")
+    assert made.take("path")[0]._suptitle.get_text() == "paper-a, fuzzy: path in task space"
     fig, (ax,) = made.take("voltages")
+    assert ax.get_title() == "paper-a, fuzzy: motor voltages"
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("time [s]", "voltage [V]")
     assert len(ax.xaxis.majorTicks) >= plots.SPARE_TICKS["linear"][0]
     labels = [t.label1.get_text() for t in ax.xaxis.majorTicks]
