@@ -171,14 +171,18 @@ class Blanks:
         return self.made.pop(kind, None)
 
 
-SPARE_TICKS = {"linear": (16, 0), "log": (16, 48)}
+SPARE_TICKS = {"linear": (12, 0), "log": (6, 30)}
 """Major and minor ticks made on a blank axis of each scale (at least those of its
-limits so far): as many as the data's limits are likely to need (ticks beyond those
-drawn are not drawn)."""
+limits so far): as many as the data's limits are likely to need (paper-a's figures draw
+7-11 major ticks on a linear axis, 4 major and 24 minor on the log one; a draw makes
+what it lacks, and every tick made costs the drawing process while the run steps)."""
 
 
 def _make_ticks(axis) -> None:
-    """The ticks ``axis`` will likely draw (:data:`SPARE_TICKS`), made beforehand."""
+    """The ticks ``axis`` will likely draw (:data:`SPARE_TICKS`), made beforehand; none
+    on an axis not drawn (a twin's shared x axis)."""
+    if not axis.get_visible():
+        return
     major, minor = SPARE_TICKS.get(axis.get_scale(), (0, 0))
     axis.get_major_ticks(max(major, len(axis.get_majorticklocs())))
     axis.get_minor_ticks(max(minor, len(axis.get_minorticklocs())))
