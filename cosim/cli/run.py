@@ -98,13 +98,21 @@ def load_system(args: argparse.Namespace):
 
 def main(args: argparse.Namespace) -> int:
     """``puma-cosim run``: check, lock ``--out``, run, write results, summary and figures."""
-    from puma_cosim.errors import CosimError
-    from puma_cosim.master import Simulation
-    from puma_cosim.study import workspace
+    from puma_cosim.study.figure_process import FigureProcess
 
     overrides = parse_set(args.set)
     if args.out:                      # usable (and not in use) before the FMUs are built
         lock_out(args.out).release()
+    with FigureProcess(fork=not args.no_figures) as figures:   # imports matplotlib meanwhile
+        return run_system(args, overrides, figures)
+
+
+def run_system(args, overrides: dict, figures) -> int:
+    """:func:`main` after the arguments: the system, its checks, the run."""
+    from puma_cosim.errors import CosimError
+    from puma_cosim.master import Simulation
+    from puma_cosim.study import workspace
+
     system, name, controller, origin = load_system(args)
     if args.order and args.algorithm != "gauss-seidel":
         warn("--order applies to --algorithm gauss-seidel; it is ignored under jacobi")
@@ -134,21 +142,21 @@ def main(args: argparse.Namespace) -> int:
     recording = recording_options(args, sim)
     config = configuration(args, origin, controller, sim, overrides, recording)
     out = args.out or default_out(name, controller, args, sim, config)
-    with figure_process(args, sim, recording, figure_title(name, controller, config)) \
-            as figures, lock_out(out):
+    prepare_figures(figures, args, sim, recording, figure_title(name, controller, config))
+    with lock_out(out):
         refuse_other_configuration(out, config, args.force)
         return run_locked(args, sim, out, name, controller, console, recording, config,
                           figures)
 
 
-def figure_process(args, sim, recording, title: str):
-    """The process that will draw the figures (:mod:`puma_cosim.study.figure_process`):
-    forked now, before the run's FMUs are loaded and ``--out`` is locked, when the run
-    records at least two rows and figures are asked for; else one drawing here."""
-    from puma_cosim.study.figure_process import FigureProcess
-
-    return FigureProcess(fork=not args.no_figures and sim.n_steps >= recording["interval"],
-                         span=(sim.start, sim.stop), title=title)
+def prepare_figures(figures, args, sim, recording, title: str) -> None:
+    """Tell the figure process (:mod:`puma_cosim.study.figure_process`, forked when the
+    command began) the run's span and title, or end it if the run draws no figures (it
+    records fewer than two rows, or none are asked for)."""
+    if not args.no_figures and sim.n_steps >= recording["interval"]:
+        figures.prepare((sim.start, sim.stop), title)
+    else:
+        figures.close()
 
 
 def figure_title(name: str, controller, config: dict) -> str:

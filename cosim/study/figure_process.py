@@ -6,7 +6,8 @@ figures), imports :mod:`puma_cosim.study.plots` (matplotlib; without the setters
 docstrings, :func:`_skip_setter_docs`) and forks once more, before either opens a font
 (matplotlib's fonts read through a file offset that forked processes would share).
 Each of the two makes its share of the figures before their data (:data:`GROUPS`,
-:class:`puma_cosim.study.plots.Blanks`) and waits. :meth:`FigureProcess.draw` sends the
+:class:`puma_cosim.study.plots.Blanks`), at a lower priority than the run (:data:`NICE`)
+and no longer than until the data comes, and waits. :meth:`FigureProcess.draw` sends the
 results to the child, which hands them on; each draws its share and ``draw`` returns
 when every figure is written, raising what drawing raised. The command's wall time
 includes all of it. Where there is no fork (no ``os.fork``, or another Python thread
@@ -18,6 +19,7 @@ from __future__ import annotations
 import gc
 import os
 import pickle
+import select
 import signal
 import sys
 import threading
@@ -35,9 +37,10 @@ class FigureProcess:
     def __init__(self, fork: bool = True, span: tuple[float, float] | None = None,
                  title: str | None = None):
         self.pid: int | None = None
-        self._job = self._answer = None
+        self._setup = self._job = self._answer = None
         if not (fork and hasattr(os, "fork")) or threading.active_count() > 1:
             return
+        setup_r, setup_w = os.pipe()
         job_r, job_w = os.pipe()
         answer_r, answer_w = os.pipe()
         for stream in (sys.stdout, sys.stderr):
@@ -47,12 +50,25 @@ class FigureProcess:
         try:                                                       # ignores them
             pid = os.fork()
             if pid == 0:
-                _serve(job_r, answer_w, blocked, span, title)      # does not return
+                os.close(setup_w)
+                _serve(setup_r, job_r, answer_w, blocked)          # does not return
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-        os.close(job_r)
-        os.close(answer_w)
-        self.pid, self._job, self._answer = pid, job_w, answer_r
+        for fd in (setup_r, job_r, answer_w):
+            os.close(fd)
+        self.pid, self._setup, self._job, self._answer = pid, setup_w, job_w, answer_r
+        if span is not None or title is not None:
+            self.prepare(span, title)
+
+    def prepare(self, span: tuple[float, float] | None, title: str | None) -> None:
+        """The run's ``span`` and ``title`` (as in the constructor), for the blanks; once,
+        before :meth:`draw` (which asks it with neither if not)."""
+        if self._setup is not None:
+            try:
+                _send(self._setup, (span, title))
+            except OSError:                      # the child is gone: draw will draw here
+                pass
+            self._setup = None
 
     def draw(self, results, out_dir, title: str = "", envelope_table=None,
              **names) -> list[Path]:
@@ -60,6 +76,7 @@ class FigureProcess:
         its arguments) written into ``out_dir``; their paths."""
         job = {"results": results, "out_dir": str(out_dir), "title": title,
                "envelope_table": envelope_table, **names}
+        self.prepare(None, None)
         answer = self._ask(job)
         if answer is None:                   # no child, or it is gone: draw here
             from puma_cosim.study.plots import figure_jobs
@@ -82,10 +99,10 @@ class FigureProcess:
 
     def close(self) -> None:
         """End the child (at once, if it is still waiting for a job) and the pipes."""
-        for fd in (self._job, self._answer):
+        for fd in (self._setup, self._job, self._answer):
             if fd is not None:
                 os.close(fd)
-        self._job = self._answer = None
+        self._setup = self._job = self._answer = None
         if self.pid is not None:
             try:
                 os.kill(self.pid, signal.SIGKILL)
@@ -159,20 +176,24 @@ def _reply(fd: int, answer) -> None:
         pass
 
 
-def _serve(job_fd: int, answer_fd: int, mask, span, title) -> None:
-    """The child: import the figures' module, fork the second drawing process, make its
-    share of the figures' blanks for the time ``span`` and the run ``title``, draw the
-    job asked for, exit."""
+def _serve(setup_fd: int, job_fd: int, answer_fd: int, mask) -> None:
+    """The child: import the figures' module, read the run's span and title, fork the
+    second drawing process, make its share of the figures' blanks for them, draw the job
+    asked for, exit."""
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         _detach()
+        _yield_to_the_run()
         fresh = _skip_setter_docs()
         from puma_cosim.study import plots
 
+        span, title = _receive(setup_fd)
+
         if not fresh:                        # its fonts may be open: one process
-            _answer_job(job_fd, answer_fd, plots, plots.Blanks(span, title=title), None)
+            _answer_job(job_fd, answer_fd, plots,
+                        plots.Blanks(span, title=title, stop=_ready(job_fd)), None)
         first, second = groups(plots.COSTS)
         forward_r, forward_w = os.pipe()
         back_r, back_w = os.pipe()
@@ -180,7 +201,7 @@ def _serve(job_fd: int, answer_fd: int, mask, span, title) -> None:
         if pid == 0:                         # the second: its share, answered to the first
             for fd in (job_fd, answer_fd, forward_w, back_r):
                 os.close(fd)
-            blanks = plots.Blanks(span, second, title)
+            blanks = plots.Blanks(span, second, title, stop=_ready(forward_r))
             _settle()
             job = _receive(forward_r)
             _reply(back_w, _draw_all([j for j in plots.figure_jobs(**job, blanks=blanks)
@@ -188,7 +209,8 @@ def _serve(job_fd: int, answer_fd: int, mask, span, title) -> None:
             os._exit(0)
         os.close(forward_r)
         os.close(back_w)
-        _answer_job(job_fd, answer_fd, plots, plots.Blanks(span, first, title),
+        _answer_job(job_fd, answer_fd, plots,
+                    plots.Blanks(span, first, title, stop=_ready(job_fd)),
                     (first, forward_w, back_r, pid))
     except BaseException:                    # no job (EOF: the run wants no figures)
         pass
@@ -230,6 +252,27 @@ def _answer_job(job_fd: int, answer_fd: int, plots, blanks, second) -> None:
                   for i, paths in zip(indices, lists)}
         _reply(answer_fd, ("ok", [by_job[i] for i in range(len(jobs))]))
     os._exit(0)
+
+
+NICE = 10
+"""How much the drawing processes yield to the run they were forked from (``nice``):
+on a machine with fewer free cores than processes their work before the data would
+slow the run's stepping down; waiting for them, the run leaves them the cores."""
+
+
+def _yield_to_the_run() -> None:
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+
+
+def _ready(fd: int):
+    """Whether the job has come on ``fd`` (a test that does not wait): the blanks stop
+    there, and the figures not made yet are drawn afresh."""
+    def ready() -> bool:
+        return bool(select.select([fd], [], [], 0)[0])
+    return ready
 
 
 def _settle() -> None:

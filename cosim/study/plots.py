@@ -141,15 +141,18 @@ class Blanks:
     time, so that drawing them after the run makes neither; the texts known so far (axis
     labels, the time axes' tick labels, the figures' titles of the run ``title`` if it is
     given) measured and laid out (:func:`agg_text.prepare`) by the process that will draw
-    them. Nothing is drawn.
+    them; ``stop()`` is asked before each figure (True: no more blanks). Nothing is drawn.
     :mod:`puma_cosim.study.figure_process` makes them while the run steps (each process
     its own, after it is forked: its fonts its own); :func:`figure_jobs` takes each once."""
 
     def __init__(self, span: tuple[float, float] | None = None, kinds=tuple(COSTS),
-                 title: str | None = None):
-        self.made = {kind: _BLANKS[kind]() for kind in kinds}
+                 title: str | None = None, stop: Callable[[], bool] | None = None):
+        self.made = {}
         lo, hi = span if span and span[1] > span[0] else (0.0, 1.0)
-        for kind, made in self.made.items():
+        for kind in [k for k in COSTS if k in kinds]:      # in the order they are drawn
+            if stop is not None and stop():      # the data is there: draw the rest afresh
+                break
+            self.made[kind] = made = _BLANKS[kind]()
             axes = (made.ax, made.right) if kind.startswith("scaling") else made[1]
             if kind == "error":
                 axes[1].set_yscale("log")

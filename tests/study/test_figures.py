@@ -213,6 +213,40 @@ def test_a_blank_is_made_with_its_known_texts_and_spare_ticks():
     assert made.take("error") is None and made.take("path") is None
 
 
+def test_blanks_stop_when_the_data_has_come_and_the_rest_is_drawn_afresh(tmp_path):
+    asked = []
+
+    def stop():
+        asked.append(len(asked))
+        return len(asked) > 2
+
+    made = plots.Blanks((0.0, 2.0), {"voltages", "error", "path", "scaling1"}, stop=stop)
+    assert list(made.made) == ["path", "error"], "in the order they are drawn"
+    data = results(n=2001)
+    jobs = plots.figure_jobs(data, tmp_path, "run", blanks=made)
+    assert all(path.is_file() for job in jobs for path in job.draw())
+
+
+def test_a_figure_process_is_told_its_run_after_it_is_forked(tmp_path):
+    """Forked first, prepared when the run is known (or not at all: draw prepares it);
+    the figures are those drawn in this process."""
+    data = results(n=2001)
+    here, there, unprepared = (tmp_path / name for name in ("here", "there", "unprepared"))
+    for folder in (here, there, unprepared):
+        folder.mkdir()
+    drawn_here = figure_process.FigureProcess(fork=False).draw(data, here, "run")
+    with figure_process.FigureProcess() as process:
+        assert process.pid is not None
+        process.prepare((0.0, 2.0), "run")
+        drawn_there = process.draw(data, there, "run")
+    with figure_process.FigureProcess() as process:
+        process.draw(data, unprepared, "run")
+    assert [p.name for p in drawn_there] == [p.name for p in drawn_here]
+    for a in drawn_here:
+        assert (a.read_bytes() == (there / a.name).read_bytes()
+                == (unprepared / a.name).read_bytes()), a.name
+
+
 def test_the_jobs_are_shared_out_by_cost():
     assert figure_process.groups(plots.COSTS) == ({"path", "error", "scaling3"},
                                                   {"scaling1", "scaling2", "voltages"})
