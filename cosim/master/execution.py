@@ -134,6 +134,7 @@ class Simulation:
         self._stop_requested = ""
         self._observers: list[hooks.Observer] = []
         self._step_observers: list[tuple[hooks.StepObserver, np.ndarray]] = []
+        self._hooks_taken = False
         self._step_plan: Plan | None = None
         self._propagation: Plan | None = None
         self._settling: Plan | None = None
@@ -162,6 +163,7 @@ class Simulation:
         if self.instances or self._closed:
             raise SimulationError("initialize() was already called")
         self._failed_during = "during initialization"
+        self._take_hooks()                   # a hook that is none: TypeError, no FMU loaded
         try:
             self._load()
         except Exception as exc:  # fmpy raises bare Exception for a missing/unloadable binary
@@ -284,10 +286,10 @@ class Simulation:
             inst.free()
         # after fmi2Fatal the libraries stay loaded, and so their folders
         self.backend.close(keep_files=self.result.status is RunStatus.FATAL)
-        if self.instances:                       # the hooks were sorted by _load
+        if self._hooks_taken:                    # sorted by initialize
             closing = [*self._observers, *(obs for obs, _ in self._step_observers)]
-        else:
-            closing = [hooks.observer(h) for h in self.observers]
+        else:                                    # never initialized, or a hook was none
+            closing = [hooks.observer(h) for h in self.observers if hooks.is_observer(h)]
         for obs in closing:
             obs.close()
 
@@ -314,17 +316,18 @@ class Simulation:
     # ------------------------------------------------------------------ the parts
 
     def _load(self) -> None:
-        """An instance of each component from the backend, and the hooks."""
+        """An instance of each component from the backend."""
         for name, fmu in self.system.components.items():
             self.instances.append(self.backend.instance(name, fmu, self.model_descriptions[name]))
-        self._observers = []
-        for hook in self.observers:
-            hook = hooks.observer(hook)
-            if isinstance(hook, hooks.StepObserver):
-                self._step_observers.append((hook, None))
-            else:
-                self._observers.append(hook)
+
+    def _take_hooks(self) -> None:
+        """The observers and manipulators by role (TypeError for one that is neither)."""
+        sorted_hooks = [hooks.observer(hook) for hook in self.observers]
         self.manipulators = tuple(hooks.manipulator(m) for m in self.manipulators)
+        self._observers = [h for h in sorted_hooks if not isinstance(h, hooks.StepObserver)]
+        self._step_observers = [(h, None) for h in sorted_hooks
+                                if isinstance(h, hooks.StepObserver)]
+        self._hooks_taken = True
 
     def _make_plans(self) -> None:
         """The calls of one step under the algorithm, of one propagation, and of the one

@@ -441,6 +441,17 @@ def test_step_observers_see_every_step_whatever_the_hook_intervals(runner):
     assert np.array_equal(rows[::7], np.array(sparse.rows))   # the sparse hook's rows
 
 
+def test_a_hook_that_is_none_is_refused_before_any_fmu_is_loaded():
+    """Named as what it is, not as an FMU that could not be loaded."""
+    backend = FakeBackend()
+    sim = Simulation(chain(), 0.1, 1.0, observers=[object()], backend=backend,
+                     log=lambda *a: None)
+    with pytest.raises(TypeError, match="not an observer: <object object"):
+        sim.initialize()
+    assert not sim.instances
+    sim.close()
+
+
 def test_a_step_observer_of_a_non_output_is_refused():
     sim = Simulation(chain(), 0.1, 1.0, observers=[EveryStep(["src.nope"])],
                      backend=FakeBackend(), log=lambda *a: None)
