@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import logging
 import os
 import shutil
@@ -76,15 +77,30 @@ def compiler_version() -> str:
     return Cython.__version__
 
 
-def _cythonize(source: Path, module: str, c_file: Path) -> None:
-    from Cython.Compiler import Main
-
-    options = Main.CompilationOptions(
-        Main.default_options, output_file=str(c_file), language_level=3,
-        compiler_directives=DIRECTIVES)
-    result = Main.compile_single(str(source), options, full_module_name=module)
+_CYTHONIZE = """\
+import json, sys
+from Cython.Compiler import Main
+directives, jobs = json.loads(sys.argv[1])
+for source, module, c_file in jobs:
+    options = Main.CompilationOptions(Main.default_options, output_file=c_file,
+                                      language_level=3, compiler_directives=directives)
+    result = Main.compile_single(source, options, full_module_name=module)
     if result.num_errors:
-        raise BuildError(f"Cython could not compile {source} ({result.num_errors} errors)")
+        sys.exit(f"Cython could not compile {source} ({result.num_errors} errors)")
+"""
+
+
+def _cythonize(jobs: list[tuple[Path, str, Path]]) -> None:
+    """Cython on each (source, module name, C file), one after the other, in a child
+    process. Cython's compiler evaluates strings (its templates); a Ctrl-C that lands in
+    one of those makes CPython 3.11 end the process by SIGINT at its exit even after the
+    KeyboardInterrupt was handled, so a build interrupted in this process could not end
+    with the command line's exit code 130."""
+    args = json.dumps([DIRECTIVES, [[str(s), m, str(c)] for s, m, c in jobs]])
+    run = subprocess.run([sys.executable, "-c", _CYTHONIZE, args], capture_output=True,
+                         text=True)
+    if run.returncode != 0:
+        raise BuildError(f"Cython failed:\n{(run.stderr or run.stdout).strip()[-2000:]}")
 
 
 def _compile_c(c_file: Path, out: Path, cc: str) -> None:
@@ -111,8 +127,8 @@ def compile_modules(folder: Path, package: str, modules=COMPILED, cc: str = "cc"
     build = folder / "__cython__"
     build.mkdir(exist_ok=True)
     try:
-        for name in modules:                           # Cython is not thread-safe
-            _cythonize(folder / f"{name}.py", f"{package}.{name}", build / f"{name}.c")
+        _cythonize([(folder / f"{name}.py", f"{package}.{name}", build / f"{name}.c")
+                    for name in modules])
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             outs = list(pool.map(lambda n: _finish(n, build, folder, cc, floor), modules))
     finally:
