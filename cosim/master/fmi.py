@@ -13,7 +13,6 @@ the master's tests give the master in-memory instances instead.
 """
 from __future__ import annotations
 
-import ctypes
 import json
 import logging
 import shutil

@@ -41,8 +41,7 @@ import numpy as np
 
 from puma_cosim.errors import CosimError
 
-from puma_cosim.components import (controllers, integrators, kinematics, plant, scaling,
-                                   trajectory)
+from puma_cosim.components import controllers, kinematics, plant, scaling, trajectory
 from puma_cosim.components.params import DHParams, MotorParams, PlantParams
 from puma_cosim.components.kinematics import jacobian
 from puma_cosim.components.task_space import apply, inverse_map

@@ -127,7 +127,7 @@ def test_writer_reports_missing_fmu(tmp_path):
         write_ssp(System({"a": tmp_path / "nope.fmu"}), tmp_path / "out.ssp")
 
 
-def _ssp_with(tmp_path, fmu: bytes, compress: int, name: str = "s.ssp") -> "Path":
+def _ssp_with(tmp_path, fmu: bytes, compress: int, name: str = "s.ssp"):
     """An SSP of one component whose FMU bytes are ``fmu``, stored or deflated."""
     ssd = ('<?xml version="1.0" encoding="UTF-8"?>'
            f'<ssd:SystemStructureDescription xmlns:ssd="{NS_SSD}" version="1.0" name="s">'
