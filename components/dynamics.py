@@ -42,7 +42,7 @@ from functools import lru_cache
 from typing import NamedTuple, Sequence
 
 from . import fitted_arms, plant_kernel
-from .params import ArmParams, Vec3
+from .params import ArmParams, Vec3, per_parameter_set
 
 Mat3 = tuple[Vec3, Vec3, Vec3]
 
@@ -338,23 +338,11 @@ def _model_by_value(arm: ArmParams) -> ArmModel:
                     plant_kernel.arm_coefficients(d_coef, v_coef))
 
 
-_BY_ID: dict[int, tuple[ArmParams, ArmModel]] = {}
-
-
+@per_parameter_set
 def model(arm: ArmParams) -> ArmModel:
-    """The derived model of ``arm``, built once per parameter set.
-
-    Looked up by identity first (hashing a nested frozen dataclass costs
-    microseconds), then by value.
-    """
-    hit = _BY_ID.get(id(arm))
-    if hit is not None and hit[0] is arm:
-        return hit[1]
-    result = _model_by_value(arm)
-    if len(_BY_ID) >= 256:
-        _BY_ID.clear()
-    _BY_ID[id(arm)] = (arm, result)       # holds arm, so its id stays unique
-    return result
+    """The derived model of ``arm``, built once per parameter set (by identity, then by
+    value)."""
+    return _model_by_value(arm)
 
 
 # --- the explicit model ---------------------------------------------------------------

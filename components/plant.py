@@ -28,7 +28,7 @@ from typing import NamedTuple, Sequence
 
 from . import controller_kernel, dynamics, integrators, plant_kernel
 from .errors import ModelError
-from .params import PlantParams
+from .params import PlantParams, per_parameter_set
 
 STATE_NAMES = ("q[1]", "q[2]", "q[3]", "dq[1]", "dq[2]", "dq[3]", "i[1]", "i[2]", "i[3]")
 INPUT_NAMES = ("v[1]", "v[2]", "v[3]", "tau_ext[1]", "tau_ext[2]", "tau_ext[3]")
@@ -73,14 +73,9 @@ class _Constants(NamedTuple):
     kernel: plant_kernel.Coefficients    # all of the above for the inner loop
 
 
-_BY_ID: dict[int, tuple[PlantParams, _Constants]] = {}
-
-
+@per_parameter_set
 def constants(p: PlantParams) -> _Constants:
     """Joint-side motor constants and the arm model of ``p``, built once per set."""
-    hit = _BY_ID.get(id(p))
-    if hit is not None and hit[0] is p:
-        return hit[1]
     mo = p.motors
     r = mo.gear
     rtc = tuple(ri * tc for ri, tc in zip(r, mo.Tc))
@@ -94,11 +89,7 @@ def constants(p: PlantParams) -> _Constants:
               rtc,
               1.0 / mo.Tc_width if any(rtc) else 0.0,
               any(rtc))
-    consts = _Constants(arm, *motors, plant_kernel.Coefficients(arm.d_coef, arm.v_coef, *motors))
-    if len(_BY_ID) >= 256:
-        _BY_ID.clear()
-    _BY_ID[id(p)] = (p, consts)          # holds p, so its id stays unique
-    return consts
+    return _Constants(arm, *motors, plant_kernel.Coefficients(arm.d_coef, arm.v_coef, *motors))
 
 
 def _diagnose(t, x, u, out):

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 
 from . import trajectory_kernel
-from .params import Vec3
+from .params import Vec3, per_parameter_set
 
 EDGE_TOL = 1e-9
 """Tolerance of the pulse edges [s]."""
@@ -58,21 +58,12 @@ SCENARIO_A = CircleTrajectoryParams()
 SCENARIO_B = CircleTrajectoryParams(dist_amplitude=0.005)
 
 
-_BY_ID: dict[int, tuple[CircleTrajectoryParams, trajectory_kernel.Circle]] = {}
-
-
-def circle(p: CircleTrajectoryParams = SCENARIO_A) -> trajectory_kernel.Circle:
+@per_parameter_set
+def circle(p: CircleTrajectoryParams) -> trajectory_kernel.Circle:
     """The kernel of ``p`` (:class:`components.trajectory_kernel.Circle`: reference and
     pulse, and both written into the caller's lists), built once per parameter set."""
-    hit = _BY_ID.get(id(p))
-    if hit is not None and hit[0] is p:
-        return hit[1]
-    made = trajectory_kernel.Circle(p.radius, tuple(p.centre), p.rate, p.dist_amplitude,
+    return trajectory_kernel.Circle(p.radius, tuple(p.centre), p.rate, p.dist_amplitude,
                                     p.dist_start, p.dist_duration, EDGE_TOL)
-    if len(_BY_ID) >= 256:
-        _BY_ID.clear()
-    _BY_ID[id(p)] = (p, made)            # holds p, so its id stays unique
-    return made
 
 
 def reference(t: float, p: CircleTrajectoryParams = SCENARIO_A) -> tuple[Vec3, Vec3]:
@@ -83,7 +74,7 @@ def reference(t: float, p: CircleTrajectoryParams = SCENARIO_A) -> tuple[Vec3, V
 
 def pulse_active(t: float, p: CircleTrajectoryParams) -> bool:
     """True while the disturbance pulse is on: start <= t < start + duration (to EDGE_TOL)."""
-    return p.dist_start - EDGE_TOL <= t < p.dist_start + p.dist_duration - EDGE_TOL
+    return circle(p).pulse(t)
 
 
 def disturbance(t: float, p: CircleTrajectoryParams = SCENARIO_A) -> Vec3:

@@ -58,9 +58,17 @@ class Circle:
 
     @cython.cfunc
     @cython.inline
+    def _within(self, t: cython.double) -> cython.bint:
+        return self.start - self.tol <= t < self.start + self.duration - self.tol
+
+    @cython.cfunc
+    @cython.inline
     def _on(self, t: cython.double) -> cython.bint:
-        return self.amplitude != 0.0 and (
-            self.start - self.tol <= t < self.start + self.duration - self.tol)
+        return self.amplitude != 0.0 and self._within(t)
+
+    def pulse(self, t: cython.double) -> cython.bint:
+        """Whether ``t`` [s] lies within the pulse: start <= t < start + duration (to tol)."""
+        return self._within(t)
 
     def reference(self, t: cython.double) -> tuple:
         """Position [m] and velocity [m/s] of the reference at ``t`` [s]."""

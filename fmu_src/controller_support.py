@@ -49,14 +49,11 @@ class ControllerPorts:
         for name, holder in self.dh.items():
             declare(slave, name, holder, "parameter", "m",
                     f"DH length {name} the controller's Jacobian uses")
-        self.values = self._values()   # the input lists, in the stepper's order
+        self.values = [self.inputs[name] for name in INPUT_NAMES]   # the stepper's order
         self.controller = self.stepper = None
 
     def kinematics(self) -> DHParams:
         return DHParams(**{name: holder[0] for name, holder in self.dh.items()})
-
-    def _values(self):
-        return [self.inputs[name] for name in INPUT_NAMES]
 
     def _publish(self) -> None:
         self.stepper.publish(self.v, self.dq_err, self.scale)
@@ -65,7 +62,7 @@ class ControllerPorts:
         """exitInitializationMode: take ``controller``, publish the initial outputs."""
         self.controller = controller
         self.stepper = controller.stepper
-        out = controller.initialize(*self._values())
+        out = controller.initialize(*self.values)
         if out.bad_input is None:
             self._publish()
         else:
@@ -80,7 +77,7 @@ class ControllerPorts:
             return True
         reason = self.clock.refuse(t, h)
         if reason is None:
-            out = self.controller.step(h, *self._values())
+            out = self.controller.step(h, *self.values)
             if out.bad_input is not None:
                 reason = f"input {out.bad_input} is {out.bad_value!r} at t = {t!r} s"
         if reason is not None:
