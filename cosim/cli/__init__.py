@@ -9,6 +9,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # before numpy is imported
 
 from puma_cosim.cli.common import EXIT_USAGE  # noqa: E402
-from puma_cosim.cli.main import main, make_parser  # noqa: E402
+from puma_cosim.cli.main import console, main, make_parser  # noqa: E402
 
-__all__ = ["EXIT_USAGE", "main", "make_parser"]
+__all__ = ["EXIT_USAGE", "console", "main", "make_parser"]

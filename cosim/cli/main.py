@@ -14,6 +14,7 @@ share.
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 
@@ -98,5 +99,15 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_TERMINATED if name == "SIGTERM" else EXIT_INTERRUPTED
 
 
+def console() -> None:
+    """The command line as a process (the ``puma-cosim`` script): :func:`main`, then exit
+    with its code. The interpreter's objects are frozen out of the garbage collector
+    first: its final collections would traverse them all (50 ms of every command here);
+    the objects are still released, and atexit handlers still run."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
