@@ -2,8 +2,10 @@
 
 Built FMUs (``fmus-<digest>/``, :func:`puma_cosim.building.builder.cached_fmus`), the FMUs a run
 loaded, extracted (``fmu-<digest>/``, :mod:`puma_cosim.master.extractions`) and the compiled
-stepping loop (``exchange-<digest>.so``, :mod:`puma_cosim.master.stepping`) live there; it can be
-deleted at any time and is rebuilt on use.
+stepping loop (``exchange-<digest>.so``, :mod:`puma_cosim.master.stepping`) and the figures'
+texts as measured, laid out and rendered (``figure-text.pickle``,
+:mod:`puma_cosim.study.agg_text`) live there; it can be deleted at any time and is rebuilt
+on use.
 """
 from __future__ import annotations
 

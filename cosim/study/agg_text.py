@@ -10,18 +10,33 @@ draws the same pixels keeping, per process:
   and :func:`prepare` does it before a figure's data comes;
 * each glyph's bitmap, by font, size, glyph, transform and the fractional part of its
   position (1/64 px): a glyph moved by whole pixels is the same bitmap moved (FreeType's
-  rasterizer is exact in 26.6 fixed point; tested).
+  rasterizer is exact in 26.6 fixed point; tested);
+* each mathtext's layout (a log axis's tick labels are mathtext): its size, glyphs and
+  rules, by string, font, resolution and the mathtext settings.
 
-With another matplotlib (no per-glyph Agg text), only the sizes are kept.
+With another matplotlib (no per-glyph Agg text), only the sizes are kept. The memos'
+keys name fonts by their files (path and face index), so they can outlive the process:
+:func:`use_store` takes a file's memos as found (kept by earlier processes),
+:func:`save_store` adds what this process computed to it (:class:`Store`).
 """
 from __future__ import annotations
 
+import fcntl
+import io
+import itertools
 import math
+import os
+import pickle
+from pathlib import Path
 
+import matplotlib as mpl
 import numpy as np
+from matplotlib import ft2font
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.font_manager import fontManager, get_font
 from matplotlib.ft2font import FT2Font
+
+from puma_cosim.files import write_atomic
 
 try:
     from matplotlib.ft2font import RenderMode
@@ -32,14 +47,27 @@ PER_GLYPH = (RenderMode is not None and hasattr(FT2Font, "_layout")
              and hasattr(RendererAgg, "_draw_text_glyphs_and_boxes"))
 """Whether this matplotlib renders Agg text glyph by glyph (3.11), which is memoized."""
 
+MATHTEXT_SETTINGS = ("mathtext.fontset", "mathtext.default", "mathtext.fallback",
+                     "mathtext.rm", "mathtext.it", "mathtext.bf", "mathtext.bfit",
+                     "mathtext.sf", "mathtext.tt", "mathtext.cal")
+"""The rcParams a mathtext's layout depends on besides its font properties."""
+
 LIMIT = 50_000
 """Entries a memo keeps before it starts afresh (a long-lived process draws many
 figures)."""
 
-_SIZES: dict = {}
-_HEIGHTS: dict = {}
-_LAYOUTS: dict = {}
-_GLYPHS: dict = {}
+_FACES: dict = {}     # FontProperties (copied) -> face: ((path, face index), ...), size [pt]
+_SIZES: dict = {}     # (face, dpi, s, flags) -> (width, height, descent) [px]
+_HEIGHTS: dict = {}   # (face, dpi) -> (ascent, descent, line gap) [px]
+_LAYOUTS: dict = {}   # (face, dpi, s, flags, features, language) -> ((font, index, x, y), ...)
+_GLYPHS: dict = {}    # (font, size, dpi, index, matrix, fx, fy, flags, antialiased)
+#                          -> (coverage, left, top)
+_MATHS: dict = {}     # (face, math family, dpi, s, mathtext settings)
+#                          -> (width, height, depth, glyphs, rectangles)
+_FONTS: dict = {}     # font (path, face index) -> FT2Font, those laid out with
+_NAMED: set = set()   # the fonts named in the memos' keys and values
+_MEMOS = {"sizes": _SIZES, "heights": _HEIGHTS, "layouts": _LAYOUTS, "glyphs": _GLYPHS,
+          "maths": _MATHS}
 
 
 def _remember(memo: dict, key, value):
@@ -49,47 +77,131 @@ def _remember(memo: dict, key, value):
     return value
 
 
-def _keyed(key: tuple) -> tuple:
-    """``key`` (a FontProperties first) as stored: the properties copied (they are
-    mutable, as matplotlib's own metrics cache has it)."""
-    return (key[0].copy(),) + key[1:]
+def _face(prop) -> tuple:
+    """The fonts ``prop`` draws with (path and face index of each, in fallback order) and
+    its size [pt]: what its text's sizes and layouts depend on. Memoized by a copy of
+    ``prop`` (properties are mutable, as matplotlib's own metrics cache has it)."""
+    face = _FACES.get(prop)
+    if face is None:
+        fonts = tuple(_font_name(f) for f in fontManager._find_fonts_by_props(prop))
+        face = _remember(_FACES, prop.copy(), (fonts, float(prop.get_size_in_points())))
+    return face
+
+
+def _font_name(font) -> tuple:
+    """(path, face index) of a font file as the font manager names it (a FontPath, or a
+    path in matplotlib before 3.11) or of an FT2Font; kept in :data:`_NAMED`."""
+    if isinstance(font, FT2Font):
+        name = font.fname, getattr(font, "face_index", 0)
+    else:
+        name = (font.path, font.face_index) if hasattr(font, "face_index") else (str(font), 0)
+    _NAMED.add(name)
+    return name
+
+
+def _font(name: tuple) -> FT2Font:
+    """The FT2Font of the font file ``name`` (path, face index)."""
+    font = _FONTS.get(name)
+    if font is None:
+        from matplotlib.font_manager import FontPath
+
+        font = _FONTS[name] = get_font(FontPath(*name))
+    return font
+
+
+def _hinting() -> int:
+    """The hinting flags texts are drawn with, as a number."""
+    flags = get_hinting_flag()
+    return getattr(flags, "value", flags)
+
+
+def _found(name: str, key):
+    """The memo ``name``'s value of ``key`` (of :data:`_MEMOS`), or the store's (then
+    kept in the memo), or None."""
+    value = _MEMOS[name].get(key)
+    if value is None and _STORE is not None:
+        value = _STORE.take(name, key)
+    return value
+
+
+def _computed() -> None:
+    """Count a value computed here (one the store lacked)."""
+    if _STORE is not None:
+        _STORE.computed += 1
 
 
 class Renderer(RendererAgg):
     """An Agg renderer whose texts are measured, laid out and rendered as
     :class:`RendererAgg` does, each only once per process (module docstring). The memos
-    are keyed by the font's properties: the process's font settings (``font.*``
-    rcParams) are taken to stay as they are while it draws."""
+    are keyed by the font files a text's properties choose, looked up once per
+    properties: the process's font settings (``font.*`` rcParams) are taken to stay as
+    they are while it draws."""
 
     def get_text_width_height_descent(self, s, prop, ismath):
-        if ismath:
+        if ismath == "TeX" or (ismath and not PER_GLYPH):
             return super().get_text_width_height_descent(s, prop, ismath)
-        key = (prop, self.dpi, s, get_hinting_flag())
-        found = _SIZES.get(key)
+        if ismath:
+            return self.mathtext(s, prop)[:3]
+        key = (_face(prop), float(self.dpi), s, _hinting())
+        found = _found("sizes", key)
         if found is None:
-            found = _remember(_SIZES, _keyed(key),
+            found = _remember(_SIZES, key,
                               super().get_text_width_height_descent(s, prop, ismath))
+            _computed()
         return found
 
     def _get_font_height_metrics(self, prop):
         """(ascent, descent, line gap) [px] of ``prop``'s font, as ``Text._get_layout``
         computes them without this renderer's help."""
-        key = (prop, self.dpi)
-        found = _HEIGHTS.get(key)
+        key = (_face(prop), float(self.dpi))
+        found = _found("heights", key)
         if found is None:
-            found = _remember(_HEIGHTS, _keyed(key), _font_heights(prop, self.dpi))
+            found = _remember(_HEIGHTS, key, _font_heights(prop, self.dpi))
+            _computed()
         return found
 
     def layout(self, s: str, prop, features=None, language=None) -> tuple:
-        """The glyphs of ``s`` as Agg draws it: (font, glyph index, x, y [px]) each."""
-        key = (prop, self.dpi, s, get_hinting_flag(), features, language)
-        found = _LAYOUTS.get(key)
+        """The glyphs of ``s`` as Agg draws it: (font (path, face index), glyph index,
+        x, y [px]) each."""
+        key = (_face(prop), float(self.dpi), s, _hinting(), features,
+               tuple(language) if isinstance(language, list) else language)
+        found = _found("layouts", key)
         if found is None:
             items = self._prepare_font(prop)._layout(s, flags=get_hinting_flag(),
                                                      features=features, language=language)
-            found = _remember(_LAYOUTS, _keyed(key), tuple(
-                (item.ft_object, item.glyph_index, item.x, item.y) for item in items))
+            for item in items:
+                _FONTS.setdefault(_font_name(item.ft_object), item.ft_object)
+            found = _remember(_LAYOUTS, key, tuple(
+                (_font_name(item.ft_object), item.glyph_index, item.x, item.y)
+                for item in items))
+            _computed()
         return found
+
+    def mathtext(self, s: str, prop) -> tuple:
+        """Mathtext ``s`` laid out as Agg draws it: (width, height, depth [px], glyphs
+        (font (path, face index), size [pt], glyph index, x, y [px]) each, rectangles
+        (x, y, width, height [px]) each); matplotlib's own parser builds its grammar once
+        per process (0.1 s here), the first time it is asked."""
+        key = (_face(prop), prop.get_math_fontfamily(), float(self.dpi), s,
+               tuple(mpl.rcParams[name] for name in MATHTEXT_SETTINGS))
+        found = _found("maths", key)
+        if found is None:
+            parse = self.mathtext_parser.parse(s, self.dpi, prop)
+            found = _remember(_MATHS, key, (
+                float(parse.width), float(parse.height), float(parse.depth),
+                tuple((_font_name(font), float(size), index, float(dx), float(dy))
+                      for font, size, _, index, dx, dy in parse.glyphs),
+                tuple(tuple(map(float, rect)) for rect in parse.rects)))
+            _computed()
+        return found
+
+    def draw_mathtext(self, gc, x, y, s, prop, angle):
+        if not PER_GLYPH:
+            return super().draw_mathtext(gc, x, y, s, prop, angle)
+        _, _, _, glyphs, rects = self.mathtext(s, prop)
+        self._draw_text_glyphs_and_boxes(
+            gc, x, y, angle, ((font, size, index, 0, 1, dx, dy)
+                              for font, size, index, dx, dy in glyphs), rects)
 
     def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
         if ismath or not PER_GLYPH:
@@ -105,7 +217,8 @@ class Renderer(RendererAgg):
 
     def _draw_text_glyphs_and_boxes(self, gc, x, y, angle, glyphs, boxes):
         """As :class:`RendererAgg`'s (``y`` downwards, each glyph's ``dy`` upwards), the
-        glyphs' bitmaps memoized."""
+        glyphs' bitmaps memoized; each glyph's font an FT2Font (as matplotlib's mathtext
+        gives it) or its file's name (path, face index; as :meth:`layout` gives it)."""
         cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
         flags, antialiased = get_hinting_flag(), gc.get_antialiased()
         height = int(self.height)
@@ -118,12 +231,15 @@ class Renderer(RendererAgg):
                     @ [[extend, extend * slant], [0, 1]]).round().astype(int)
             px = round(0x40 * (x + dx * cos - dy * sin))
             py = round(0x40 * (self.height - y + dx * sin + dy * cos))   # upwards
-            key = (font, size, self.dpi, index, matrix.tobytes(), px & 63, py & 63, flags,
-                   antialiased)
-            bitmap = _GLYPHS.get(key)
+            name = font if isinstance(font, tuple) else _font_name(font)
+            key = (name, float(size), float(self.dpi), index, matrix.tobytes(), px & 63,
+                   py & 63, getattr(flags, "value", flags), bool(antialiased))
+            bitmap = _found("glyphs", key)
             if bitmap is None:
-                bitmap = _remember(_GLYPHS, key, _render(font, size, self.dpi, index, matrix,
-                                                         px & 63, py & 63, flags, antialiased))
+                bitmap = _remember(_GLYPHS, key, _render(
+                    _font(name) if font is name else font, size, self.dpi, index, matrix,
+                    px & 63, py & 63, flags, antialiased))
+                _computed()
             buffer, left, top = bitmap
             self._renderer.draw_text_image(buffer, left + (px >> 6),
                                            height - top - (py >> 6) + buffer.shape[0], 0, gc)
@@ -184,3 +300,128 @@ def prepare(fig, texts) -> None:
         renderer.get_text_width_height_descent(s, prop, ismath)
         if PER_GLYPH and not ismath:
             renderer.layout(s, prop)
+
+
+STORE_LIMIT = 10_000
+"""Entries of each memo a store keeps: those its last writer used first, then the older."""
+
+_STORE: "Store | None" = None
+
+
+def use_store(path: str | Path) -> None:
+    """Take the memos kept in the file ``path`` as found (:class:`Store`), once per process
+    and file: each computed value is then one no earlier process of this machine
+    computed; :func:`save_store` writes to the file."""
+    global _STORE
+    if _STORE is None or _STORE.path != Path(path):
+        _STORE = Store(path)
+
+
+def save_store() -> None:
+    """Add to the store in use what this process computed, if anything (a store that cannot
+    be written stays as it was)."""
+    if _STORE is not None and _STORE.computed:
+        _STORE.save()
+
+
+class Store:
+    """The memos kept in a file, for every process that draws (:func:`use_store`).
+
+    The file holds plain data (tuples, numbers, strings, bytes; it is read without
+    loading any class) and names what it is valid for: this matplotlib and FreeType,
+    the text settings that choose a font's FT2Font, and each font file named in it as it
+    was (size, modification time). A file that does not match, or cannot be read, is
+    taken as empty. Writers lock the file's ``.lock`` and merge what another process
+    wrote meanwhile; the file is replaced whole (:func:`puma_cosim.files.write_atomic`).
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.computed = 0
+        self.tables = self._read()[0]
+
+    def take(self, name: str, key):
+        """The stored value of ``key`` in memo ``name``, moved into the memo; or None."""
+        value = self.tables[name].pop(key, None)
+        if value is not None:
+            if name == "glyphs":
+                coverage, shape, left, top = value
+                value = np.frombuffer(coverage, np.uint8).reshape(shape).copy(), left, top
+            _remember(_MEMOS[name], key, value)
+        return value
+
+    def save(self) -> None:
+        """Write this process's memos (first) and what the file holds besides."""
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.path.with_name(self.path.name + ".lock"), "a") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                on_disk, fonts = self._read()
+                tables = {}
+                for name, memo in _MEMOS.items():
+                    table = tables[name] = {key: _plain(name, value) for key, value
+                                            in itertools.islice(memo.items(), STORE_LIMIT)}
+                    for key, value in on_disk[name].items():
+                        if len(table) >= STORE_LIMIT:
+                            break
+                        table.setdefault(key, value)
+                fonts = {**fonts, **{name: _stat(name) for name in _NAMED}}
+                write_atomic(self.path, _dumps({"valid_for": _settings(), "fonts": fonts,
+                                                "tables": tables}))
+        except (OSError, pickle.PicklingError):
+            return
+        self.computed = 0
+
+    def _read(self) -> tuple[dict, dict]:
+        """The file's tables and fonts if it is valid here (class docstring), else empty."""
+        empty = {name: {} for name in _MEMOS}, {}
+        try:
+            with open(self.path, "rb") as file:
+                kept = _PlainUnpickler(file).load()
+            fonts, tables = kept["fonts"], kept["tables"]
+            if (kept["valid_for"] != _settings() or set(tables) != set(_MEMOS)
+                    or any(_stat(name) != stat for name, stat in fonts.items())):
+                return empty
+        except Exception:                # any file that is not a store of this one's
+            return empty
+        return tables, fonts
+
+
+def _plain(name: str, value):
+    """A memo's value as stored: a glyph's coverage as bytes and its shape."""
+    if name == "glyphs":
+        coverage, left, top = value
+        return coverage.tobytes(), coverage.shape, left, top
+    return value
+
+
+def _settings() -> tuple:
+    """What a store is valid for besides its fonts (:class:`Store`)."""
+    return (1, mpl.__version__, ft2font.__freetype_version__,
+            mpl.rcParams["text.kerning_factor"], mpl.rcParams.get("font.enable_last_resort"))
+
+
+def _stat(name: tuple) -> tuple | None:
+    """(size, modification time [ns]) of the font file ``name`` (path, face index)."""
+    try:
+        stat = os.stat(name[0])
+    except OSError:
+        return None
+    return stat.st_size, stat.st_mtime_ns
+
+
+class _PlainPickler(pickle.Pickler):
+    def reducer_override(self, obj):
+        raise pickle.PicklingError(f"not plain data: {type(obj).__name__}")
+
+
+class _PlainUnpickler(pickle.Unpickler):
+    def find_class(self, module, name):
+        raise pickle.UnpicklingError(f"not plain data: {module}.{name}")
+
+
+def _dumps(data) -> bytes:
+    """``data`` pickled if it is plain data (:class:`Store`), else PicklingError."""
+    buffer = io.BytesIO()
+    _PlainPickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(data)
+    return buffer.getvalue()
