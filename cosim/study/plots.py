@@ -128,11 +128,12 @@ def path_axes(plane, height, t: np.ndarray, ref: np.ndarray, paths: dict) -> Non
     height.set_title("height z", y=1.0)
 
 
-COSTS = {"path": 0.40, "error": 0.31, "scaling1": 0.29, "scaling2": 0.32, "scaling3": 0.25,
-         "voltages": 0.37}
-"""Each kind of figure's cost of drawing paper-a's on its blank, first in its process:
-10^9 instructions (cachegrind; docs/performance.md), how
-:mod:`puma_cosim.study.figure_process` shares them out."""
+COSTS = {"path": 0.16, "error": 0.235, "scaling1": 0.165, "scaling2": 0.15, "scaling3": 0.15,
+         "voltages": 0.125}
+"""Each kind of figure's cost of drawing paper-a's from scratch, first in its process,
+its texts kept by an earlier run: CPU [s] (medians of 3; docs/performance.md), how
+:mod:`puma_cosim.study.figure_process` shares them out. (Mathtext, the log axis's tick
+labels, is no longer the error figure's largest part; its 63 ticks are.)"""
 
 
 class Blanks:

@@ -134,6 +134,25 @@ def test_the_forked_drawing_writes_the_same_figures_as_drawing_here(tmp_path):
         assert (here / name).read_bytes() == (there / name).read_bytes(), name
 
 
+def test_the_next_runs_drawing_takes_its_texts_from_the_store(tmp_path, monkeypatch):
+    from puma_cosim.study import agg_text
+
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path / "cache"))
+    for memo in agg_text._MEMOS.values():      # as in a new run: nothing drawn before
+        memo.clear()
+    data = results()
+    store = tmp_path / "cache" / figure_process.STORE
+    drawn = {}
+    for run in ("first", "next"):
+        (tmp_path / run).mkdir()
+        with figure_process.FigureProcess() as process:
+            drawn[run] = [p.read_bytes() for p in process.draw(data, tmp_path / run, "run")]
+        if run == "first":
+            written = store.read_bytes()
+    assert store.read_bytes() == written            # the next computed nothing to keep
+    assert drawn["next"] == drawn["first"]
+
+
 SEQUENCE = """\
 import sys
 sys.path.insert(0, {tests!r})
@@ -248,10 +267,32 @@ def test_a_figure_process_is_told_its_run_after_it_is_forked(tmp_path):
 
 
 def test_the_jobs_are_shared_out_by_cost():
-    assert figure_process.groups(plots.COSTS) == ({"path", "error", "scaling3"},
-                                                  {"scaling1", "scaling2", "voltages"})
+    assert figure_process.groups(plots.COSTS) == ({"error", "scaling2", "voltages"},
+                                                  {"path", "scaling1", "scaling3"})
     assert figure_process.split([0.19, 0.21, 0.36, 0.12]) == ([2, 3], [0, 1])
     assert figure_process.split([0.33, 0.25, 0.6, 0.17]) == ([2], [0, 1, 3])
     assert figure_process.split([1.0]) == ([0], [])
     mine, theirs = figure_process.split([0.2] * 5)
     assert sorted(mine + theirs) == list(range(5)) and abs(len(mine) - len(theirs)) == 1
+
+
+SKIPPED_DOCS = """\
+from puma_cosim.study import figure_process
+assert figure_process._skip_setter_docs()
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+line = Figure().add_subplot().plot([0, 1])[0]
+line.set(lw=3, color="red", label="x")              # aliases too
+assert (line.get_linewidth(), line.get_color(), line.get_label()) == (3, "red", "x")
+assert not Line2D.set.__doc__                       # not written
+assert not figure_process._skip_setter_docs()       # once matplotlib is imported: no more
+"""
+
+
+def test_without_the_setters_docs_every_artists_set_still_sets():
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", SKIPPED_DOCS], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
