@@ -35,12 +35,15 @@ to its exit, as a user waits for it; :data:`PROCESSES`):
 * ``libcosim``     libcosimpy's whole process on the same SSP (import, load, run);
 * ``cli-1step`` and ``libcosim-1step``: both for one step (``--stop`` = h, no figures:
                    one recorded row), what starting up costs;
+* ``cli-cold``     ``cli`` with the figures' texts that earlier runs kept in the cache
+                   removed first (what a machine's first run pays);
 
 and the figures alone (paper-a's six, from a recorded run): ``figures-here`` draws them
 in one process after importing matplotlib (``loop``: the import), ``figures-forked``
 through :class:`puma_cosim.study.figure_process.FigureProcess`, whose child has
 imported matplotlib meanwhile, as it does while a run steps (also printed: the CPU time
-of the busier of its two drawing processes, less dependent on the machine's load).
+of the busier of its two drawing processes, less dependent on the machine's load), and
+``figures-cold`` the same with no texts kept from earlier runs.
 ``--processes`` runs only these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s
 runs beside (another checkout's, say main's), each ratio of the same repetition.
 """
@@ -124,7 +127,7 @@ def child(case: str, step: float, stop: float, fmu_dir: str, out: str) -> dict:
         reference.simulate(lp, step=step, stop=stop, interval=round(stop / step))
         t2 = time.perf_counter()
         wall, loop = loading + t2 - t0, t2 - t1
-    elif case in ("figures-here", "figures-forked"):
+    elif case.startswith("figures-"):
         return figures_child(case, fmu_dir, out)
     elif case == "libcosim":
         from libcosimpy.CosimExecution import CosimExecution
@@ -151,8 +154,11 @@ def figures_child(case: str, fmu_dir: str, out: str) -> dict:
     with open(Path(fmu_dir) / FIGURE_DATA, "rb") as f:
         data, table = pickle.load(f)
     loading, cpu = 0.0, []
-    if case == "figures-forked":
+    if case in ("figures-forked", "figures-cold"):
         from puma_cosim.study import figure_process
+
+        if case == "figures-cold":
+            forget_texts()
 
         times = Path(out) / "cpu.txt"
         times.unlink(missing_ok=True)
@@ -247,10 +253,21 @@ def process_argv(case: str, step: float, stop: float, fmu_dir: Path, out: str) -
 
 PROCESSES = [("cli", 1e-4, 2.0), ("cli-nofig", 1e-4, 2.0), ("libcosim", 1e-4, 2.0),
              ("cli-1step", 1e-4, 1e-4), ("libcosim-1step", 1e-4, 1e-4),
-             ("cli-py-nofig", 1e-4, 2.0)]
+             ("cli-py-nofig", 1e-4, 2.0), ("cli-cold", 1e-4, 2.0)]
 """The whole-process cases, (case, h, stop); ``cli-py-nofig``: ``cli-nofig`` with the FMUs
-built with ``--model-code python`` (the model's sources only, in ``python-model-code/``)."""
-FIGURES = [("figures-here", 1e-4, 2.0), ("figures-forked", 1e-4, 2.0)]
+built with ``--model-code python`` (the model's sources only, in ``python-model-code/``);
+``cli-cold``: ``cli`` without the figures' texts kept by earlier runs (:func:`forget_texts`)."""
+FIGURES = [("figures-here", 1e-4, 2.0), ("figures-forked", 1e-4, 2.0),
+           ("figures-cold", 1e-4, 2.0)]
+
+
+def forget_texts() -> None:
+    """Remove the figures' texts that earlier runs kept in the cache
+    (puma_cosim.study.figure_process.STORE): the next draws them as a first run does."""
+    from puma_cosim import cache
+    from puma_cosim.study.figure_process import STORE
+
+    (cache.root() / STORE).unlink(missing_ok=True)
 
 
 PROCESS_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
@@ -262,6 +279,8 @@ in every process: 60-80 ms of each start here)."""
 def measure_process(case, step, stop, fmu_dir) -> dict:
     """One whole-process case: its wall time, from starting it to its exit (``rss_mb``:
     NaN; ru_maxrss of a child counts the parent's pages it started with)."""
+    if case.startswith("cli-cold"):
+        forget_texts()
     with tempfile.TemporaryDirectory(prefix="bench_") as out, \
             tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
@@ -348,7 +367,8 @@ def main() -> None:
                 results[c].append(measure(*c, fmu_dir))
             print(f"repetition {rep + 1}/{reps} done", file=sys.stderr)
     med = {c: {k: median(r, k) for k in ("wall", "loop", "rss_mb")} for c, r in results.items()}
-    med[FIGURES[1]]["cpu"] = statistics.median(max(r["cpu"]) for r in results[FIGURES[1]])
+    for forked in FIGURES[1:]:
+        med[forked]["cpu"] = statistics.median(max(r["cpu"]) for r in results[forked])
 
     print(f"machine: {os.cpu_count()} cores, {os.uname().machine}, Python "
           f"{sys.version.split()[0]}; medians of {reps} repetitions (child processes)")
@@ -389,7 +409,12 @@ def process_rows(med, ratio) -> list:
             ("six figures, one process [s]", med[FIGURES[0]]["wall"], "-"),
             ("  importing matplotlib first [s]", med[FIGURES[0]]["loop"], "-"),
             ("six figures, forked as in a run [s]", med[FIGURES[1]]["wall"], "<= 0.4"),
-            ("  CPU of the busier drawing process [s]", med[FIGURES[1]]["cpu"], "-")]
+            ("  CPU of the busier drawing process [s]", med[FIGURES[1]]["cpu"], "-"),
+            ("  the same, no texts kept from earlier runs [s]", med[FIGURES[2]]["wall"],
+             "-"),
+            ("  its busier drawing process's CPU [s]", med[FIGURES[2]]["cpu"], "-"),
+            ("run with figures, no texts kept [s]", med[PROCESSES[6]]["wall"], "-"),
+            ("  the same / libcosim, whole process", ratio(PROCESSES[6], PROCESSES[2]), "-")]
     for case, h, stop in PROCESSES:
         if case.endswith("@against"):
             mine = (case.removesuffix("@against"), h, stop)
