@@ -319,7 +319,7 @@ def use_store(path: str | Path) -> None:
 
 def save_store() -> None:
     """Add to the store in use what this process computed, if anything (a store that cannot
-    be written stays as it was)."""
+    be written, or whatever else fails there, stays as it was)."""
     if _STORE is not None and _STORE.computed:
         _STORE.save()
 
@@ -368,7 +368,7 @@ class Store:
                 fonts = {**fonts, **{name: _stat(name) for name in _NAMED}}
                 write_atomic(self.path, _dumps({"valid_for": _settings(), "fonts": fonts,
                                                 "tables": tables}))
-        except (OSError, pickle.PicklingError):
+        except Exception:                # a cache: whatever fails, the drawing does not
             return
         self.computed = 0
 

@@ -235,3 +235,16 @@ def test_a_store_that_cannot_be_written_leaves_the_drawing_as_it_is(fresh, tmp_p
     assert np.array_equal(small_figure("not kept 4"), plain_small("not kept 4"))
     agg_text.save_store()
     assert agg_text._STORE.computed > 0               # still to be kept
+
+
+def test_whatever_fails_in_keeping_the_store_the_drawing_does_not(fresh, tmp_path,
+                                                                 monkeypatch):
+    store = tmp_path / "text.pickle"
+    agg_text.use_store(store)
+    assert np.array_equal(small_figure("not kept 5"), plain_small("not kept 5"))
+
+    def broken(data):
+        raise RuntimeError("a bug in writing the store")
+    monkeypatch.setattr(agg_text, "_dumps", broken)
+    agg_text.save_store()
+    assert not store.exists() and agg_text._STORE.computed > 0
