@@ -109,9 +109,9 @@ def _font(name: tuple) -> FT2Font:
     return font
 
 
-def _hinting() -> int:
-    """The hinting flags texts are drawn with, as a number."""
-    flags = get_hinting_flag()
+def _hinting(flags=None) -> int:
+    """The hinting ``flags`` (default: those texts are drawn with) as a number."""
+    flags = get_hinting_flag() if flags is None else flags
     return getattr(flags, "value", flags)
 
 
@@ -233,7 +233,7 @@ class Renderer(RendererAgg):
             py = round(0x40 * (self.height - y + dx * sin + dy * cos))   # upwards
             name = font if isinstance(font, tuple) else _font_name(font)
             key = (name, float(size), float(self.dpi), index, matrix.tobytes(), px & 63,
-                   py & 63, getattr(flags, "value", flags), bool(antialiased))
+                   py & 63, _hinting(flags), bool(antialiased))
             bitmap = _found("glyphs", key)
             if bitmap is None:
                 bitmap = _remember(_GLYPHS, key, _render(
@@ -344,10 +344,7 @@ class Store:
         """The stored value of ``key`` in memo ``name``, moved into the memo; or None."""
         value = self.tables[name].pop(key, None)
         if value is not None:
-            if name == "glyphs":
-                coverage, shape, left, top = value
-                value = np.frombuffer(coverage, np.uint8).reshape(shape).copy(), left, top
-            _remember(_MEMOS[name], key, value)
+            value = _remember(_MEMOS[name], key, _unplain(name, value))
         return value
 
     def save(self) -> None:
@@ -392,6 +389,14 @@ def _plain(name: str, value):
     if name == "glyphs":
         coverage, left, top = value
         return coverage.tobytes(), coverage.shape, left, top
+    return value
+
+
+def _unplain(name: str, value):
+    """A stored value as the memo ``name`` keeps it (the inverse of :func:`_plain`)."""
+    if name == "glyphs":
+        coverage, shape, left, top = value
+        return np.frombuffer(coverage, np.uint8).reshape(shape).copy(), left, top
     return value
 
 
