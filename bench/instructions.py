@@ -20,7 +20,6 @@ this one (docs/performance.md).
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import subprocess
 import sys
@@ -29,6 +28,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from paper_a import PROCESS_ENV, cli_command, paper_a_ssp  # noqa: E402
 
 CASES = [("run --no-figures", "compiled", []),
          ("run --no-figures, python FMUs", "python", []),
@@ -37,30 +39,15 @@ CASES = [("run --no-figures", "compiled", []),
 
 def prepare(folder: Path) -> dict[str, Path]:
     """paper-a.ssp with compiled and with plain Python model code, in ``folder``."""
-    from puma_cosim.building import builder
-    from puma_cosim.master import ssp
-    from puma_cosim.study import scenarios
-
-    systems = {}
-    for kind in ("compiled", "python"):
-        fmus = folder / kind
-        builder.build_all(fmus, model_code=kind)
-        systems[kind] = ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), fmus),
-                                      fmus / "paper-a.ssp")
-    return systems
-
-
-ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-"""The processes' environment: with Python's bytecode cache, as an installed package has
-it (without, a checkout compiles its modules anew in every process)."""
+    return {kind: paper_a_ssp(folder / kind, model_code=kind) for kind in ("compiled", "python")}
 
 
 def instructions(argv: list[str]) -> int:
     """The instructions cachegrind counts for the process ``argv`` (run once before)."""
-    subprocess.run(argv, check=True, capture_output=True, env=ENV)
+    subprocess.run(argv, check=True, capture_output=True, env=PROCESS_ENV)
     proc = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
                            "--cachegrind-out-file=/dev/null", *argv],
-                          capture_output=True, text=True, check=True, env=ENV)
+                          capture_output=True, text=True, check=True, env=PROCESS_ENV)
     return int(re.search(r"I\s+refs:\s+([\d,]+)", proc.stderr).group(1).replace(",", ""))
 
 
@@ -69,8 +56,7 @@ def main() -> None:
     parser.add_argument("--against", metavar="PUMA_COSIM",
                         help="another puma-cosim executable, counted beside")
     args = parser.parse_args()
-    mine = str(Path(sys.executable).with_name("puma-cosim"))
-    tools = [("", mine)] + ([(" @against", args.against)] if args.against else [])
+    tools = [("", cli_command())] + ([(" @against", [args.against])] if args.against else [])
     with tempfile.TemporaryDirectory(prefix="bench_") as tmp:
         systems = prepare(Path(tmp))
         counts = {}
@@ -78,7 +64,7 @@ def main() -> None:
             for case, kind, extra in CASES:
                 out = Path(tmp) / "out" / f"{case}{suffix}".replace(" ", "_")
                 counts[case + suffix] = instructions(
-                    [tool, "run", str(systems[kind]), "--no-figures", "--force",
+                    [*tool, "run", str(systems[kind]), "--no-figures", "--force",
                      "--out", str(out), *extra])
     print(f"{'case':<44}{'instructions [G]':>18}")
     for case, count in counts.items():

@@ -302,22 +302,29 @@ def prepare(folder: Path, full: bool = True) -> Path:
     from pythonfmu.builder import FmuBuilder
 
     from puma_cosim.building import builder as build
-    from puma_cosim.master import ssp
-    from puma_cosim.study import scenarios
 
-    build.build_all(folder)
-    build.build_all(folder / "python-model-code", model_code="python")
-    ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder / "python-model-code"),
-                  folder / "python-model-code" / "paper-a.ssp")
+    paper_a_ssp(folder)
+    paper_a_ssp(folder / "python-model-code", model_code="python")
     if full:
         build.build_all(folder / "pythonfmu", native=False)
-    ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder), folder / "paper-a.ssp")
     FmuBuilder.build_FMU(ROOT / "tests" / "tiny_fmus" / "affine.py", dest=folder)
     subprocess.run([sys.executable, __file__, "--record", str(folder)], check=True,
                    capture_output=True)
     for case, step, stop in PROCESSES:       # the bytecode cache, and a first run of each
         measure_process(case, step, stop, folder)
     return folder
+
+
+def paper_a_ssp(folder: Path, model_code: str = "compiled") -> Path:
+    """paper-a's FMUs built into ``folder`` with ``model_code`` (puma-cosim build
+    --model-code), and paper-a.ssp of them there."""
+    from puma_cosim.building import builder
+    from puma_cosim.master import ssp
+    from puma_cosim.study import scenarios
+
+    builder.build_all(folder, model_code=model_code)
+    return ssp.write_ssp(scenarios.system(scenarios.scenario("paper-a"), folder),
+                         folder / "paper-a.ssp")
 
 
 def measure(case, step, stop, fmu_dir) -> dict:

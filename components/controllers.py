@@ -230,10 +230,10 @@ class _Controller:
         r = controller_kernel.output(self.law, self.stepper.state(), pos_ref, vel_ref, pos,
                                      vel, q, pos_dist)
         if r is None:                   # an input, or a result, is not finite
-            return self._refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
+            return self.refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
         return ControllerOutput(*r)
 
-    def _refused(self, *inputs) -> ControllerOutput:
+    def refused(self, *inputs) -> ControllerOutput:
         """The previous outputs, naming the first non-finite input (else an overflow)."""
         bad = find_bad_input(*inputs)
         if bad is not None:
@@ -245,7 +245,7 @@ class _Controller:
         """Initial outputs from the initial inputs; the state is not advanced."""
         if self.stepper.initialize(pos_ref, vel_ref, pos, vel, q, pos_dist):
             return self.last_output
-        return self._refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
+        return self.refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
 
     def step(self, h: float, pos_ref: Vec3, vel_ref: Vec3, pos: Vec3, vel: Vec3, q: Vec3,
              pos_dist: Vec3 = ZERO3) -> ControllerOutput:
@@ -258,7 +258,7 @@ class _Controller:
             raise ValueError(f"step size must be finite and >= 0, got {h}")
         if self.stepper.advance(h, pos_ref, vel_ref, pos, vel, q, pos_dist):
             return self.last_output
-        return self._refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
+        return self.refused(pos_ref, vel_ref, pos, vel, q, pos_dist)
 
     def reset(self) -> None:
         """Back to the initial state."""

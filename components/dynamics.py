@@ -305,7 +305,7 @@ def _identify(arm: ArmParams, bodies) -> ArmModel:
              for q2, q3 in fit]
     v_coef = tuple(_solve_normal(vrows, [_potential_direct((0.0, q2, q3), bodies, g0)
                                          for q2, q3 in fit]))
-    result = ArmModel(bodies, g0, d_coef, v_coef, plant_kernel.arm_coefficients(d_coef, v_coef))
+    result = _assembled(bodies, g0, d_coef, v_coef)
     # Check the closed form against the primitive at poses not used in the fit.
     scale_d = max(abs(x) for s in samples for x in s) or 1.0
     scale_g = g0 * sum(b.mass for b in bodies) * (arm.dh.a2 + arm.dh.d4 + arm.dh.a3) or 1.0
@@ -333,9 +333,12 @@ def _model_by_value(arm: ArmParams) -> ArmModel:
     fit = fitted_arms.FITS.get(repr(arm))          # the paper's arm: fitted before
     if fit is None:
         return _identify(arm, _bodies(arm))
-    d_coef, v_coef = fit
-    return ArmModel(_bodies(arm), arm.gravity, d_coef, v_coef,
-                    plant_kernel.arm_coefficients(d_coef, v_coef))
+    return _assembled(_bodies(arm), arm.gravity, *fit)
+
+
+def _assembled(bodies, g0: float, d_coef, v_coef) -> ArmModel:
+    """The model of ``bodies`` under gravity ``g0`` [m/s^2] from its fitted coefficients."""
+    return ArmModel(bodies, g0, d_coef, v_coef, plant_kernel.arm_coefficients(d_coef, v_coef))
 
 
 @per_parameter_set

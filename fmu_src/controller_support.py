@@ -76,16 +76,11 @@ class ControllerPorts:
             self.clock.time = t + h
             return True
         reason = self.clock.refuse(t, h)
-        if reason is None:
-            out = self.controller.step(h, *self.values)
-            if out.bad_input is not None:
-                reason = f"input {out.bad_input} is {out.bad_value!r} at t = {t!r} s"
-        if reason is not None:
-            self.clock.log_error(reason)
-            return False
-        self._publish()
-        self.clock.time = t + h
-        return True
+        if reason is None:                   # the stepper declined: a bad input
+            out = self.controller.refused(*self.values)
+            reason = f"input {out.bad_input} is {out.bad_value!r} at t = {t!r} s"
+        self.clock.log_error(reason)
+        return False
 
     def state(self) -> dict:
         return {"inputs": {k: list(v) for k, v in self.inputs.items()},

@@ -169,7 +169,7 @@ class StepDiscipline:
                 and self.initialized and not self.terminated and self.refused_start is None)
 
     def refuse(self, t: float, h: float) -> str | None:
-        """The reason the step (t, h) must not be taken, or None."""
+        """The reason the step (t, h) must not be taken, or None (:meth:`usual`)."""
         if self.usual(t, h):
             return None
         if self.refused_start is not None:
@@ -180,10 +180,8 @@ class StepDiscipline:
             return "fmi2DoStep called after fmi2Terminate"
         if not (math.isfinite(h) and h > 0.0):
             return f"step size h = {h!r} must be positive and finite"
-        if not math.isfinite(t) or not fmi_rules.same_time(t, self.time):
-            return (f"communication point t = {t!r} differs from the FMU's own time "
-                    f"{self.time!r}")
-        return None
+        return (f"communication point t = {t!r} differs from the FMU's own time "
+                f"{self.time!r}")
 
     def log_error(self, message: str) -> None:
         self.slave.log(message, Fmi2Status.error)

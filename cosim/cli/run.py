@@ -142,11 +142,12 @@ def run_system(args, overrides: dict, figures) -> int:
     recording = recording_options(args, sim)
     config = configuration(args, origin, controller, sim, overrides, recording)
     out = args.out or default_out(name, controller, args, sim, config)
-    prepare_figures(figures, args, sim, recording, figure_title(name, controller, config))
+    title = figure_title(name, controller, config)
+    prepare_figures(figures, args, sim, recording, title)
     with lock_out(out):
         refuse_other_configuration(out, config, args.force)
         return run_locked(args, sim, out, name, controller, console, recording, config,
-                          figures)
+                          figures, title)
 
 
 def prepare_figures(figures, args, sim, recording, title: str) -> None:
@@ -264,7 +265,7 @@ def clear_previous_results(out: Path) -> None:
 
 
 def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
-               recording: dict, config: dict, figures) -> int:
+               recording: dict, config: dict, figures, title: str) -> int:
     """Run ``sim`` into ``out`` (locked): initialize (a refusal of the start values is bad
     input, and nothing in ``out`` is touched), then results, summary, figures, the
     closing line; ``figures``: a :class:`puma_cosim.study.figure_process.FigureProcess`."""
@@ -331,7 +332,7 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
             summary["results"] = None
         elif data is not None and len(data) > 1:
             summary["figures"] = [p.name for p in figures.draw(
-                data, out, figure_title(name, controller, config), envelope.table())]
+                data, out, title, envelope.table())]
         try:
             write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         except OSError as error:

@@ -30,12 +30,10 @@ from pathlib import Path
 class FigureProcess:
     """The process that will draw a run's figures (module docstring); a context manager
     that ends it if no figures were asked for. ``fork=False``: none, ``draw`` draws here;
-    ``span``: the run's start and stop time [s], for the figures' time axes; ``title``:
-    the run's, as :meth:`draw` will be given it (its figures' titles are laid out before
-    the data comes)."""
+    ``span``: the run's start and stop time [s], for the figures' time axes (or later,
+    with the run's title: :meth:`prepare`)."""
 
-    def __init__(self, fork: bool = True, span: tuple[float, float] | None = None,
-                 title: str | None = None):
+    def __init__(self, fork: bool = True, span: tuple[float, float] | None = None):
         self.pid: int | None = None
         self._setup = self._job = self._answer = None
         if not (fork and hasattr(os, "fork")) or threading.active_count() > 1:
@@ -57,12 +55,13 @@ class FigureProcess:
         for fd in (setup_r, job_r, answer_w):
             os.close(fd)
         self.pid, self._setup, self._job, self._answer = pid, setup_w, job_w, answer_r
-        if span is not None or title is not None:
-            self.prepare(span, title)
+        if span is not None:
+            self.prepare(span, None)
 
     def prepare(self, span: tuple[float, float] | None, title: str | None) -> None:
-        """The run's ``span`` and ``title`` (as in the constructor), for the blanks; once,
-        before :meth:`draw` (which asks it with neither if not)."""
+        """The run's ``span`` (as in the constructor) and ``title`` (as :meth:`draw` will
+        be given it: its figures' titles are laid out before the data comes), for the
+        blanks; once, before :meth:`draw` (which asks it with neither if not)."""
         if self._setup is not None:
             try:
                 _send(self._setup, (span, title))
