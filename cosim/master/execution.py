@@ -134,7 +134,6 @@ class Simulation:
         self._stop_requested = ""
         self._observers: list[hooks.Observer] = []
         self._step_observers: list[tuple[hooks.StepObserver, np.ndarray]] = []
-        self._hooks_taken = False
         self._step_plan: Plan | None = None
         self._propagation: Plan | None = None
         self._settling: Plan | None = None
@@ -286,12 +285,9 @@ class Simulation:
             inst.free()
         # after fmi2Fatal the libraries stay loaded, and so their folders
         self.backend.close(keep_files=self.result.status is RunStatus.FATAL)
-        if self._hooks_taken:                    # sorted by initialize
-            closing = [*self._observers, *(obs for obs, _ in self._step_observers)]
-        else:                                    # never initialized, or a hook was none
-            closing = [hooks.observer(h) for h in self.observers if hooks.is_observer(h)]
-        for obs in closing:
-            obs.close()
+        roles = [h for h in self.observers if isinstance(h, (hooks.Observer, hooks.StepObserver))]
+        for obs in sorted(roles, key=lambda h: isinstance(h, hooks.StepObserver)):
+            obs.close()                          # (a plain function has nothing to close)
 
     def reader(self, names: Sequence[str]) -> Callable[[], np.ndarray]:
         """A function returning the current values of ``names`` (``instance.variable``) as floats.
@@ -327,7 +323,6 @@ class Simulation:
         self._observers = [h for h in sorted_hooks if not isinstance(h, hooks.StepObserver)]
         self._step_observers = [(h, None) for h in sorted_hooks
                                 if isinstance(h, hooks.StepObserver)]
-        self._hooks_taken = True
 
     def _make_plans(self) -> None:
         """The calls of one step under the algorithm, of one propagation, and of the one

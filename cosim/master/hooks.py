@@ -77,11 +77,6 @@ class _FunctionManipulator(Manipulator):
         self.function(sim, n, t)
 
 
-def is_observer(hook) -> bool:
-    """Whether :func:`observer` takes ``hook``."""
-    return isinstance(hook, (Observer, StepObserver)) or callable(hook)
-
-
 def observer(hook) -> Observer | StepObserver:
     """``hook`` as an observer (a plain function is wrapped)."""
     if isinstance(hook, (Observer, StepObserver)):
