@@ -41,7 +41,8 @@ def test_the_wheel_installs_one_namespace_with_its_data(installed):
                  "puma_cosim/study/data/fuzzy_sets.json",
                  "puma_cosim/building/native/fmi2_api.c",
                  "puma_cosim/building/native/fmi2/fmi2Functions.h",
-                 "puma_cosim/master/native/exchange.c", "puma_cosim/fmu_src/puma_plant.py"):
+                 "puma_cosim/master/native/exchange.c", "puma_cosim/master/native/rows.c",
+                 "puma_cosim/master/native/ryu/d2s.c", "puma_cosim/fmu_src/puma_plant.py"):
         assert data in names, data
     compiled = [n for n in names if n.startswith("puma_cosim/components/") and n.endswith(".so")]
     if compiled:                    # the model code, where this machine could compile it

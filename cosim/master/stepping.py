@@ -11,7 +11,8 @@ samples bit for bit (tests/master/test_stepping.py). Both append every completed
 tapped outputs to the plan's :class:`TapBuffer`, which the master drains for its
 every-step observers.
 
-The library is compiled on first use with the machine's ``cc`` into the cache folder
+The library (``native/exchange.c``, and ``native/rows.c``, which the recorder writes its
+rows with) is compiled on first use with the machine's ``cc`` into the cache folder
 (:func:`puma_cosim.cache.root`), one file per source digest; a failure to compile or load it
 is remembered for the rest of the process.
 """
@@ -40,7 +41,9 @@ logger = logging.getLogger(__name__)
 
 SET, STEP, GET = 0, 1, 2
 DONE, FAILED, NONFINITE = 0, 1, 2
-SOURCE = Path(__file__).parent / "native" / "exchange.c"
+NATIVE = Path(__file__).parent / "native"
+SOURCES = (NATIVE / "exchange.c", NATIVE / "rows.c")
+"""The library's sources; rows.c includes the vendored Ryu (``native/ryu``)."""
 CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fvisibility=hidden")
 
 
@@ -292,7 +295,7 @@ def run_native(plan: Plan, t0: float, h: float, n_from: int, n_to: int) -> Outco
     """
     ops, nops, check, ncheck, check32, ncheck32, tap, ntap, done, failed, status = \
         plan.native_args()
-    rc = _library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, check32,
+    rc = library().exchange_run(ops, nops, t0, h, n_from, n_to, check, ncheck, check32,
                                  ncheck32, tap, ntap, plan.taps.next_row_address(),
                                  byref(done), byref(failed), byref(status))
     plan.taps.written(done.value)
@@ -305,7 +308,7 @@ def runner():
     """:func:`run_native` if the library compiles and loads here (once per machine), else
     :func:`run_python` (with a warning on the logger ``puma_cosim.master.stepping``)."""
     try:
-        _library()
+        library()
         return run_native
     except RuntimeError as exc:
         logger.warning("%s; the master steps in Python instead (slower, same results)", exc)
@@ -315,7 +318,9 @@ def runner():
 _LIB = None   # the loaded library, or the RuntimeError that prevented it
 
 
-def _library():
+def library():
+    """The compiled library (ctypes), compiled and loaded on first use; RuntimeError if it
+    cannot be, here (no compiler, say)."""
     global _LIB
     if _LIB is None:
         try:
@@ -330,6 +335,10 @@ def _library():
                                          c_int64, c_void_p, c_size_t, c_void_p, c_size_t,
                                          c_void_p, c_size_t, c_void_p, POINTER(c_int64),
                                          POINTER(c_int64), POINTER(c_int32)]
+            lib.rows_csv.restype = c_size_t
+            lib.rows_csv.argtypes = [c_void_p, c_size_t, c_size_t, c_void_p]
+            lib.rows_value_max.restype = c_size_t
+            lib.rows_value_max.argtypes = []
             _LIB = lib
     if isinstance(_LIB, RuntimeError):
         raise _LIB
@@ -338,8 +347,10 @@ def _library():
 
 def _compiled() -> Path:
     """``exchange-<digest>.so`` in the cache, compiled if missing (atomically)."""
-    source = SOURCE.read_bytes()
-    digest = hashlib.sha256(source + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(" ".join(CFLAGS).encode())
+    for source in (*SOURCES, *sorted((NATIVE / "ryu").iterdir())):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    digest = digest.hexdigest()[:16]
     root = cache.root()
     path = root / f"exchange-{digest}.so"
     if path.is_file():
@@ -351,9 +362,11 @@ def _compiled() -> Path:
     fd, tmp = tempfile.mkstemp(prefix="exchange-", suffix=".so", dir=root)
     os.close(fd)
     try:
-        proc = subprocess.run([cc, *CFLAGS, "-o", tmp, str(SOURCE)], capture_output=True, text=True)
+        proc = subprocess.run([cc, *CFLAGS, "-I", str(NATIVE), "-o", tmp, *map(str, SOURCES)],
+                              capture_output=True, text=True)
         if proc.returncode != 0:
-            raise RuntimeError(f"compiling {SOURCE.name} failed: {proc.stderr.strip()}")
+            raise RuntimeError(f"compiling {' and '.join(s.name for s in SOURCES)} failed: "
+                               f"{proc.stderr.strip()}")
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
