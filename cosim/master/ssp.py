@@ -33,6 +33,7 @@ from lxml import etree
 
 from puma_cosim.errors import CosimError, one_line
 from puma_cosim.files import temporary_folder
+from puma_cosim.master import extractions
 from puma_cosim.master.arrays import array_type, element_name
 from puma_cosim.master.kinds import INTEGER_RANGES, start_value
 from puma_cosim.master.system import (Connection, Connector, DefaultExperiment, System,
@@ -73,8 +74,10 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
     ----------
     path : the ``.ssp`` zip (FMUs under ``resources/``) or an ``.ssd`` whose component
         sources are relative to its folder
-    unpack_dir : where the archive's FMUs are extracted; if None, a new temporary folder
-        that lives as long as the returned system (:class:`puma_cosim.master.system.Unpacked`)
+    unpack_dir : where the archive's FMUs are extracted, as the SSD refers to them; if None,
+        the cache's folder of this archive content, filled once with every member but the
+        SSD (:func:`_unpacked`), else a new temporary folder that lives as long as the
+        returned system (:class:`puma_cosim.master.system.Unpacked`)
 
     Raises
     ------
@@ -89,14 +92,16 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
         return _parse_ssd(path.read_bytes(), str(path), _folder_reader(path.parent))
     if not zipfile.is_zipfile(path):
         raise SspError(f"{path}: not an SSP archive (not a zip file)")
-    unpacked = None if unpack_dir else Unpacked(temporary_folder("pumacosim-ssp"))
+    unpacked = None
     try:
         with zipfile.ZipFile(path) as archive:
             if SSD_NAME not in archive.namelist():
                 raise SspError(f"{path}: archive has no {SSD_NAME}")
-            dest = Path(unpack_dir) if unpack_dir else unpacked.path
+            dest, whole = Path(unpack_dir or "."), False
+            if not unpack_dir:
+                dest, unpacked, whole = _unpacked(archive, path)
             system = _parse_ssd(_read_member(archive, SSD_NAME, path), f"{path}:{SSD_NAME}",
-                                _archive_reader(archive, path, dest))
+                                _archive_reader(archive, path, dest, whole))
             return system.replace(unpacked=unpacked)
     except BaseException as exc:
         if unpacked is not None:
@@ -134,7 +139,36 @@ def _folder_reader(folder: Path):
     return resolve
 
 
-def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path):
+def _unpacked(archive: zipfile.ZipFile, path: Path) -> tuple[Path, Unpacked | None, bool]:
+    """Where the archive's members are read from: the cache's folder of this archive
+    content (:mod:`puma_cosim.master.extractions`: named by the members' names, CRC-32s and
+    sizes), extracted whole at its first read, so that later runs copy nothing (28 MB for
+    paper-a.ssp); else, where the cache cannot be written, a temporary folder holding them
+    all (its :class:`Unpacked`); or, where a member cannot be extracted, an empty temporary
+    folder for the members the SSD refers to, each extracted as it is (its errors named
+    there). The flag: the folder holds every member."""
+    def include(name: str) -> bool:
+        return name != SSD_NAME and not name.endswith("/")
+
+    def fill(_: str, folder: str) -> str:
+        for info in archive.infolist():
+            name = info.filename
+            if include(name) and _extract(archive, name, Path(folder)) != Path(folder, name):
+                raise zipfile.BadZipFile(f"member name '{name}' is not a plain path")
+        return folder
+
+    try:
+        folder, cached = extractions.extracted(path, extractions.name(archive, include, "ssp"),
+                                               fill)
+    except (*_BROKEN_ZIP, OSError):
+        unpacked = Unpacked(temporary_folder("pumacosim-ssp"))
+        return unpacked.path, unpacked, False
+    return Path(folder), None if cached else Unpacked(folder), True
+
+
+def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path, whole: bool = False):
+    """Each member the SSD refers to, as a file under ``dest``: extracted on first use, or
+    already there if ``whole``."""
     names = set(archive.namelist())
     extracted: dict[str, Path] = {}
 
@@ -142,6 +176,8 @@ def _archive_reader(archive: zipfile.ZipFile, path: Path, dest: Path):
         member = source.removeprefix("./")
         if member not in names:
             raise SspError(f"{where}: '{source}' not found in {path}")
+        if whole:
+            return dest / member
         if member not in extracted:
             try:
                 extracted[member] = _extract(archive, member, dest)

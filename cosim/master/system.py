@@ -92,8 +92,8 @@ class System:
     parameters : start values per instance, ``{instance: {variable: value}}``
     default_experiment : start/stop time and optional step
     name : system name written to the SSD
-    unpacked : the folder the FMUs were extracted to from an SSP archive, if so: it lives
-        as long as the system
+    unpacked : the temporary folder the FMUs were extracted to from an SSP archive, if so
+        (not the cache's): it lives as long as the system
     connectors : the connectors an SSP file declares, ``{instance: {name: Connector}}``
         (checked against the FMUs by validation; written from the FMUs, not from here)
     """

@@ -167,3 +167,49 @@ def test_a_member_cut_short_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(zipfile.ZipFile, "getinfo", longer)
     with pytest.raises(SspError, match="cannot extract 'resources/c.fmu'.*cut short"):
         read_ssp(path, unpack_dir=tmp_path / "u")
+
+
+def test_an_archive_is_unpacked_once_per_content_into_the_cache(system, tmp_path, monkeypatch):
+    from puma_cosim.master import ssp
+
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path / "cache"))
+    path = write_ssp(system, tmp_path / "chain.ssp")
+    first = read_ssp(path)
+    folder = first.components["a1"].parent.parent
+    assert folder.parent == tmp_path / "cache" and first.unpacked is None
+    assert sorted(p.name for p in (folder / "resources").iterdir()) == ["Affine.fmu", "Counter.fmu"]
+    assert first.components["a1"].read_bytes() == system.components["a1"].read_bytes()
+    monkeypatch.setattr(ssp, "_extract", None)           # a second read copies nothing
+    assert read_ssp(path).components == first.components
+    monkeypatch.undo()
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path / "cache"))
+    other_ssd = write_ssp(system.replace(parameters={"a1": {"k": 0.5}}), tmp_path / "ssd.ssp")
+    assert read_ssp(other_ssd).components == first.components       # the same FMUs: shared
+    alone = System({"a1": system.components["a1"]}, (), {})
+    assert read_ssp(write_ssp(alone, tmp_path / "alone.ssp")).components["a1"].parent.parent \
+        not in (folder, None)                                          # other members
+
+
+def test_without_a_writable_cache_the_members_live_as_long_as_the_system(system, tmp_path,
+                                                                         monkeypatch):
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(blocked / "cache"))     # under a file
+    back = read_ssp(write_ssp(system, tmp_path / "chain.ssp"))
+    folder = back.unpacked.path
+    assert back.components["a1"] == folder / "resources/Affine.fmu" and folder.is_dir()
+    del back
+    import gc
+    gc.collect()
+    assert not folder.exists()
+
+
+def test_a_member_that_cannot_be_unpacked_whole_is_named_only_where_it_is_used(system, tmp_path,
+                                                                               monkeypatch):
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path / "cache"))
+    path = write_ssp(system, tmp_path / "chain.ssp")
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr("../outside.txt", "x")                 # not referenced: no error
+    back = read_ssp(path)
+    assert back.unpacked is not None and back.components["src"].is_file()
+    assert not (tmp_path / "outside.txt").exists() and not list((tmp_path / "cache").glob("*/"))
