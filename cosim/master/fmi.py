@@ -404,12 +404,12 @@ class FmuFiles:
     def model_description(self, fmu: Path):
         """The model description of ``fmu``, read once (FmuFileError if unreadable),
         FMI 3.0 arrays as their elements (:func:`puma_cosim.master.arrays.expand`)."""
-        from fmpy import read_model_description
+        from puma_cosim.master import descriptions
 
         key = Path(fmu).resolve()
         if key not in self.descriptions:
             try:
-                self.descriptions[key] = arrays.expand(read_model_description(str(fmu)))
+                self.descriptions[key] = arrays.expand(descriptions.read(fmu))
             except Exception as exc:  # fmpy raises bare Exception, zipfile, lxml errors
                 reason = " ".join(str(exc).split()) or type(exc).__name__
                 raise FmuFileError(f"{fmu} is not a readable FMU ({reason})") from None
