@@ -10,6 +10,7 @@ default folder; a folder holding another configuration's results is refused unle
 from __future__ import annotations
 
 import argparse
+import gc
 import hashlib
 import json
 import signal
@@ -294,12 +295,14 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
                 raise UsageError(first.message)
             console.stop_holding()
             clear_previous_results(out)
+            gc.freeze()               # what the start-up made: the loop's collections skip it
             result = sim.step_to(sim.stop)
         except KeyboardInterrupt:     # Ctrl-C where StopOnSignal could not take the signals
             result = None
         except RecordingError as error:
             failure = error
         finally:
+            gc.unfreeze()             # collectable again (an in-process caller's objects)
             console.stop_holding(show=result is not None or failure is not None)
             try:
                 sim.close()

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import os
 import struct
+import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -32,7 +33,7 @@ from pathlib import Path
 from lxml import etree
 
 from puma_cosim.errors import CosimError, one_line
-from puma_cosim.files import temporary_folder
+from puma_cosim.files import remove_stale, temporary_folder
 from puma_cosim.master import extractions
 from puma_cosim.master.arrays import array_type, element_name
 from puma_cosim.master.kinds import INTEGER_RANGES, start_value
@@ -45,6 +46,8 @@ NS_SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_ANNOTATION = "com.opensimulationplatform"
 SSD_NAME = "SystemStructure.ssd"
+TEMPORARY = "pumacosim-ssp"
+"""The prefix of the temporary folders an archive's members are extracted to one by one."""
 FMU_MIME = "application/x-fmu-sharedlibrary"
 
 _SSD, _SSC, _SSV, _OSP = (f"{{{ns}}}" for ns in (NS_SSD, NS_SSC, NS_SSV, NS_OSP))
@@ -157,11 +160,12 @@ def _unpacked(archive: zipfile.ZipFile, path: Path) -> tuple[Path, Unpacked | No
                 raise zipfile.BadZipFile(f"member name '{name}' is not a plain path")
         return folder
 
+    remove_stale(tempfile.gettempdir(), TEMPORARY)      # of dead runs, as below
     try:
         folder, cached = extractions.extracted(path, extractions.name(archive, include, "ssp"),
                                                fill)
     except (*_BROKEN_ZIP, OSError):
-        unpacked = Unpacked(temporary_folder("pumacosim-ssp"))
+        unpacked = Unpacked(temporary_folder(TEMPORARY))
         return unpacked.path, unpacked, False
     return Path(folder), None if cached else Unpacked(folder), True
 

@@ -358,7 +358,7 @@ def _plt():
 
 def comparison_figures(runs: dict, out: Path, dpi: int = DPI) -> list[Path]:
     """Task error of every variant, scaling factors of the adaptive runs, paths, pulse."""
-    from puma_cosim.study.plots import error_semilogy, floor_note, path_axes
+    from puma_cosim.study.plots import error_semilogy, floor_note, path_axes, plain_log_labels
 
     plt = _plt()
     written = []
@@ -399,6 +399,7 @@ def comparison_figures(runs: dict, out: Path, dpi: int = DPI) -> list[Path]:
             for j, ax in zip((1, 2, 3), axes):
                 ax.plot(d["time"], np.abs(d[f"controller.dq_err[{j}]"]), "C0", lw=0.8)
                 ax.set_yscale("log")
+                plain_log_labels(ax.yaxis)
                 ax.set_ylabel(f"|dq{j}| [rad]", color="C0")
                 ax.tick_params(axis="y", which="both", colors="C0")
                 right = ax.twinx()
@@ -458,6 +459,8 @@ def voltage_figures(envelopes: dict, runs: dict, out: Path, step: float,
 
 def convergence_figure(conv: dict, out: Path, dpi: int = DPI) -> Path:
     """Error against the monolithic reference over h, log-log."""
+    from puma_cosim.study.plots import plain_log_labels
+
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.4), layout="constrained")
     for i, (ctrl, entry) in enumerate(conv.items()):
@@ -469,6 +472,8 @@ def convergence_figure(conv: dict, out: Path, dpi: int = DPI) -> Path:
                       label=f"{ctrl} {alg} (order {e['order']:.2f})")
     hs = np.array(CONVERGENCE_STEPS)
     ax.loglog(hs, hs / hs[0] * 10, "k:", lw=0.8, label="slope 1")
+    plain_log_labels(ax.xaxis)
+    plain_log_labels(ax.yaxis)
     ax.set(xlabel="communication step h [s]", ylabel="max |pos - reference| [mm]",
            title="co-simulation against the monolithic reference (scenario A)")
     ax.legend(fontsize=8)

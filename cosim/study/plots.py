@@ -27,6 +27,7 @@ from typing import Callable, NamedTuple
 
 import matplotlib as mpl
 import numpy as np
+from matplotlib import ticker
 from matplotlib.figure import Figure
 
 from puma_cosim.files import write_atomic
@@ -77,10 +78,37 @@ WHAT = {"path": "path in task space", "error": "task-space error",
 ERROR_FLOOR = 1e-9     # m: log-scale error figures draw smaller errors (and 0) here
 
 
+class PowerLabels(ticker.LogFormatterSciNotation):
+    """A log axis's tick labels as matplotlib's ``LogFormatterSciNotation`` chooses them,
+    written in plain text with superscript digits ("10⁻³", "2×10⁻⁴") instead of mathtext
+    ("$\\mathdefault{10^{-3}}$"): the same labels, without matplotlib's mathtext parser,
+    whose grammar a drawing process builds on first use (0.1 s of a machine's first
+    figures)."""
+
+    SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+    def __call__(self, x, pos=None) -> str:
+        label = super().__call__(x, pos)
+        start, end = "$\\mathdefault{", "}$"
+        if not (label.startswith(start) and label.endswith(end)):
+            return label
+        body = label[len(start):-len(end)].replace("\\times", "×")
+        head, hat, power = body.partition("^{")
+        return head + power.rstrip("}").translate(self.SUPERSCRIPT) if hat else body
+
+
+def plain_log_labels(axis) -> None:
+    """:class:`PowerLabels` for the major and minor ticks of the log ``axis``, as
+    matplotlib's log scale sets its own (minor ticks labelled where few decades show)."""
+    axis.set_major_formatter(PowerLabels())
+    axis.set_minor_formatter(PowerLabels())
+
+
 def error_semilogy(ax, t: np.ndarray, error: np.ndarray, **style) -> bool:
-    """The error [m] over ``t`` in mm on a log axis, floored at :data:`ERROR_FLOOR`;
-    whether some value lay below the floor (the caller says so)."""
+    """The error [m] over ``t`` in mm on a log axis (:func:`plain_log_labels`), floored
+    at :data:`ERROR_FLOOR`; whether some value lay below the floor (the caller says so)."""
     ax.semilogy(t, np.maximum(error, ERROR_FLOOR) * 1e3, **style)
+    plain_log_labels(ax.yaxis)
     return bool(np.any(error < ERROR_FLOOR))
 
 
@@ -132,8 +160,8 @@ COSTS = {"path": 0.16, "error": 0.235, "scaling1": 0.165, "scaling2": 0.15, "sca
          "voltages": 0.125}
 """Each kind of figure's cost of drawing paper-a's from scratch, first in its process,
 its texts kept by an earlier run: CPU [s] (medians of 3; docs/performance.md), how
-:mod:`puma_cosim.study.figure_process` shares them out. (Mathtext, the log axis's tick
-labels, is no longer the error figure's largest part; its 63 ticks are.)"""
+:mod:`puma_cosim.study.figure_process` shares them out. (The error figure's largest part
+is its 63 ticks.)"""
 
 
 class Blanks:
@@ -157,6 +185,7 @@ class Blanks:
             axes = (made.ax, made.right) if kind.startswith("scaling") else made[1]
             if kind == "error":
                 axes[1].set_yscale("log")
+                plain_log_labels(axes[1].yaxis)
             for ax in axes:
                 if not (kind == "path" and ax is axes[0]):     # the xy plane: not time
                     ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))

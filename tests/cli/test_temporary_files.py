@@ -67,7 +67,11 @@ def test_a_failed_fmu_load_leaves_nothing(tiny_fmus, tmpdir_env, tmp_path):
 
 
 def test_sigterm_mid_run_leaves_nothing(chain_ssp, tmpdir_env, tmp_path):
+    """With no cache to write (a file where it would be), the SSP's and the FMUs' folders
+    are temporary ones: there while the run runs, gone after its SIGTERM."""
     tmp, env = tmpdir_env
+    (tmp_path / "file").write_text("")
+    env = {**env, "PUMA_COSIM_CACHE": str(tmp_path / "file" / "cache")}
     out = tmp_path / "o"
     proc = subprocess.Popen(CLI + ["run", str(chain_ssp), "--step", "1e-3", "--stop", "1e5",
                                    "--no-figures", "--out", str(out)],

@@ -119,6 +119,30 @@ def test_the_layout_keeps_wide_tick_labels_and_offset_texts_on_the_figure(scale,
     texts_inside(plots._error_figure(t, pos, pos + 1e-3, np.full_like(t, 1e-3), None, "x"))
 
 
+@pytest.mark.parametrize("x, label", [(1e-3, "10⁻³"), (1.0, "10⁰"), (100.0, "10²"),
+                                      (1e-12, "10⁻¹²"), (2e-4, "2×10⁻⁴"), (3e5, "3×10⁵")])
+def test_log_tick_labels_are_matplotlibs_in_plain_text_with_superscripts(x, label):
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    assert plots.PowerLabels()(x) == label
+    mathtext = LogFormatterSciNotation()(x)                      # the same label
+    assert mathtext.startswith("$") and mathtext.count("10") == label.count("10")
+
+
+def test_the_error_figures_log_axis_draws_no_mathtext(tmp_path):
+    data = results()
+    t = data["time"]
+    pos = np.column_stack([data[f"plant.pos[{k}]"] for k in (1, 2, 3)])
+    fig = plots._error_figure(t, pos, pos + 1e-3, np.full_like(t, 1e-3), None, "x")
+    fig.canvas.draw()
+    log = fig.axes[1].yaxis
+    assert isinstance(log.get_major_formatter(), plots.PowerLabels)
+    labels = [tick.label1.get_text() for tick in log.get_major_ticks() if tick.label1.get_text()]
+    assert labels and not any("$" in text for text in labels)
+    _, (_, blank) = plots.Blanks((0.0, 2.0), ["error"]).take("error")
+    assert isinstance(blank.yaxis.get_minor_formatter(), plots.PowerLabels)
+
+
 def test_the_forked_drawing_writes_the_same_figures_as_drawing_here(tmp_path):
     data = results()
     here, there = tmp_path / "here", tmp_path / "there"
