@@ -12,6 +12,8 @@ of a one-step run's instructions).
 import gc
 import os
 
+from puma_cosim.cli import ending  # noqa: F401  (first: its exit handler runs last)
+
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # before numpy is imported
 
 _collecting = gc.isenabled()

@@ -395,25 +395,24 @@ class Progress(Observer):
             self.stream.write("\n")
 
 
-class StopOnSignal(Observer):
+class StopOnSignal:
     """SIGINT/SIGTERM stop the run at the next recorded communication point, not mid-call.
 
-    The handler only notes the signal; as an observer (after the recorder, with its
-    interval) this object then asks the simulation to stop
-    (``Simulation.request_stop``), so the FMUs are terminated and freed normally and the
-    last row is the last step. A second signal asks the simulation to stop at once: at
-    the end of the current block of steps, where the master is back from the compiled
-    loop, never inside an FMU's call (an exception raised in the handler could land in
-    the Python of an FMU's slave, which runs in this interpreter, and become fmi2Fatal);
-    the signals then get their default action back, so a third ends the process at once
-    (an FMU that hangs).
+    The handler asks the simulation to stop at the next multiple of the recorder's
+    ``interval`` (``Simulation.request_stop``): the master stops there, between its
+    calls of the compiled loop, so the FMUs are terminated and freed normally and the
+    last row is the last step. A second signal asks it to stop at once: at the end of
+    the current block of steps, never inside an FMU's call (an exception raised in the
+    handler could land in the Python of an FMU's slave, which runs in this interpreter,
+    and become fmi2Fatal); the signals then get their default action back, so a third
+    ends the process at once (an FMU that hangs).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self, sim, interval: int = 1):
         self.sim = sim
-        self.interval = interval   # called (and so stopping) with the recorder's rows
+        self.interval = interval   # the recorder's rows: where the first signal stops
         self.signum: int | None = None
         self._previous: dict = {}
 
@@ -433,6 +432,7 @@ class StopOnSignal(Observer):
             self.signum = signum
             say_at_once(f"{self.name}: stopping at the next recorded row and writing the "
                         "results so far (again: stop at once)")
+            self.sim.request_stop(f"interrupted by {self.name}", every=self.interval)
             return
         say_at_once(f"{signal.Signals(signum).name} again: stopping at once (a third ends "
                     "the process)")
@@ -443,7 +443,3 @@ class StopOnSignal(Observer):
     @property
     def name(self) -> str:
         return signal.Signals(self.signum).name if self.signum else "SIGINT"
-
-    def observe(self, sim, n: int, t: float) -> None:
-        if self.signum is not None:
-            sim.request_stop(f"interrupted by {self.name}")

@@ -19,7 +19,7 @@ import signal
 import sys
 
 from puma_cosim.errors import CosimError, one_line
-from puma_cosim.cli import files, run, study
+from puma_cosim.cli import ending, files, run, study
 from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Commands,
                                    Parser, console_log, interrupt_on, signal_name)
 
@@ -101,12 +101,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def console() -> None:
     """The command line as a process (the ``puma-cosim`` script): :func:`main`, then exit
-    with its code. The interpreter's objects are frozen out of the garbage collector
-    first: its final collections would traverse them all (50 ms of every command here);
-    the objects are still released, and atexit handlers still run."""
+    with its code (:mod:`puma_cosim.cli.ending`: once Python's exit handlers have run,
+    without the C ones of the FMU libraries still loaded). The interpreter's objects are
+    frozen out of the garbage collector first: its collections in the exit handlers
+    would traverse them all."""
     code = main()
     gc.freeze()
-    sys.exit(code)
+    ending.end(code)
 
 
 if __name__ == "__main__":

@@ -282,7 +282,7 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     envelope = StepEnvelope([f"controller.v[{k}]" for k in (1, 2, 3)], interval)
     path = out / recording["file"]
     sim.observers += (Recorder(path, recording["variables"], interval=interval), tracking,
-                      envelope, Progress(sim.n_steps, name, sim.stop), stop_on_signal)
+                      envelope, Progress(sim.n_steps, name, sim.stop))
     variant = config["variant"]
     started = time.perf_counter()
     failure = None                    # a RecordingError: the disk is full, say

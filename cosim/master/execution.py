@@ -132,6 +132,7 @@ class Simulation:
         self._closed = False
         self._failed_during = ""
         self._stop_requested = ""
+        self._stop_every = 1
         self._observers: list[hooks.Observer] = []
         self._step_observers: list[tuple[hooks.StepObserver, np.ndarray]] = []
         self._step_plan: Plan | None = None
@@ -204,7 +205,8 @@ class Simulation:
 
         Returns the result of a run that has already ended (failed, stopped, or ended by
         an FMU); stops early, with status ``stopped``, at the first hook call or the end
-        of the first block of steps (at most 256) after :meth:`request_stop`, and with
+        of the first block of steps (at most 256) after :meth:`request_stop` (or at the
+        next multiple of the steps it names), and with
         status ``ended`` where an FMU asks to end the simulation
         (:mod:`puma_cosim.master.requested_end`).
         """
@@ -223,15 +225,18 @@ class Simulation:
         taps = plan.taps
         try:
             while n < target:
-                if self._stop_requested:
+                if self._stop_requested and n % self._stop_every == 0:
                     return self._end(RunStatus.STOPPED, self._stop_requested)
                 for m, k in manipulators:
                     if n % k == 0:
                         m.manipulate(self, n, t0 + n * h)
                 if not taps.free:
                     self._deliver_steps()
-                upto = min([target, n + _STEPS_PER_CALL, n + taps.free]
-                           + [n - n % k + k for k in every])
+                bounds = [target, n + _STEPS_PER_CALL, n + taps.free] + [n - n % k + k
+                                                                         for k in every]
+                if self._stop_requested:                 # on to the next multiple, then stop
+                    bounds.append(n - n % self._stop_every + self._stop_every)
+                upto = min(bounds)
                 done = self.runner(plan, t0, h, n, upto)
                 n = self.n = n + done.steps
                 if not done.ok:
@@ -244,8 +249,10 @@ class Simulation:
                 if done.nonfinite:
                     return self._end(RunStatus.NONFINITE, failure_policy.nonfinite(
                         t0 + (n + 1) * h, self.wiring.nonfinite()))
-                for obs, k in observers:
-                    if n % k == 0:
+                due = [obs for obs, k in observers if n % k == 0]
+                if due:
+                    self._deliver_steps()            # the step observers are at n too
+                    for obs in due:
                         obs.observe(self, n, t0 + n * h)
         except FmiCallError as exc:
             return self._fail(exc)
@@ -255,10 +262,13 @@ class Simulation:
             return self._end(RunStatus.STOPPED, self._stop_requested)
         return RunResult(RunStatus.OK, self.time, self.n)
 
-    def request_stop(self, reason: str = "stop requested") -> None:
+    def request_stop(self, reason: str = "stop requested", every: int = 1) -> None:
         """Stop at the next hook call or the end of the current block of steps, after the
-        results of the steps made are handed to the observers (safe to call from a signal
-        handler, even one that runs inside an FMU's call, or from an observer)."""
+        results of the steps made are handed to the observers; with ``every`` > 1, at the
+        next communication point n that is a multiple of ``every`` steps (a recorder's
+        next row, say). Safe to call from a signal handler, even one that runs inside an
+        FMU's call, or from an observer; a later request replaces ``every``."""
+        self._stop_every = max(1, int(every))
         self._stop_requested = reason or "stop requested"
 
     def run(self) -> RunResult:
@@ -288,6 +298,12 @@ class Simulation:
         roles = [h for h in self.observers if isinstance(h, (hooks.Observer, hooks.StepObserver))]
         for obs in sorted(roles, key=lambda h: isinstance(h, hooks.StepObserver)):
             obs.close()                          # (a plain function has nothing to close)
+
+    def every_step(self, names: Sequence[str]) -> bool:
+        """Whether step observers can be given ``names`` (``instance.variable``): exchanged
+        Real outputs (Float64 in FMI 3.0), which the compiled loop keeps every step."""
+        position = {} if self.wiring is None else self.wiring.position
+        return all(position.get(name, (None,))[0] == "Float64" for name in names)
 
     def reader(self, names: Sequence[str]) -> Callable[[], np.ndarray]:
         """A function returning the current values of ``names`` (``instance.variable``) as floats.
@@ -320,7 +336,7 @@ class Simulation:
         """The observers and manipulators by role (TypeError for one that is neither)."""
         sorted_hooks = [hooks.observer(hook) for hook in self.observers]
         self.manipulators = tuple(hooks.manipulator(m) for m in self.manipulators)
-        self._observers = [h for h in sorted_hooks if not isinstance(h, hooks.StepObserver)]
+        self._observers = [h for h in sorted_hooks if isinstance(h, hooks.Observer)]
         self._step_observers = [(h, None) for h in sorted_hooks
                                 if isinstance(h, hooks.StepObserver)]
 

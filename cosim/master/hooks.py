@@ -12,9 +12,11 @@ Per communication step, :class:`puma_cosim.master.Simulation` calls, in this ord
 
 Observers also see ``n = 0`` after initialization. A :class:`StepObserver` is not called
 per step: it gets the values of its ``step_variables`` of every step, in blocks
-(:meth:`StepObserver.on_steps`). Between two hook calls the master runs the steps in one
-call of the compiled loop, so a large ``interval`` costs nothing per step.
-``close()`` is called when the run is closed.
+(:meth:`StepObserver.on_steps`), and has had every step up to ``n`` when an observer is
+called at ``n``. Between two hook calls the master runs the steps in one call of the
+compiled loop, so a large ``interval`` costs nothing per step. A hook may be both an
+observer and a step observer (both are called). ``close()`` is called when the run is
+closed.
 
 A plain function ``f(sim, n, t)`` passed as an observer or manipulator is wrapped
 (:func:`observer`, :func:`manipulator`) with ``interval`` 1.

@@ -26,6 +26,7 @@ from puma_cosim.master.hooks import Observer, StepObserver
 
 RECORD_PERIOD = 1e-3
 """s: the default spacing of recorded rows (every 1 ms of simulated time)."""
+_NEVER = 1 << 62       # steps: an observer interval no run reaches
 
 
 def interval_for(step: float, period: float = RECORD_PERIOD) -> int:
@@ -44,8 +45,14 @@ class RecordingError(CosimError):
         super().__init__(f"cannot write {path}: {error.strerror or error}; {kept}")
 
 
-class Recorder(Observer):
-    """Observer writing every ``interval``-th communication point (n = 0 included) to CSV.
+class Recorder(Observer, StepObserver):
+    """Writes every ``interval``-th communication point (n = 0 included) to CSV.
+
+    Where every recorded variable is an exchanged Real output, the recorder is a step
+    observer: its rows are picked from the values of every step that the compiled loop
+    keeps for the step observers, so the loop need not stop for them (paper-a at the
+    CLI's 1 ms rows: 80 stops instead of 2000). Otherwise it is an observer called at
+    its rows, reading its variables there. Both write the same rows (tests/master).
 
     Rows are kept in memory and written in blocks, the first one (with the file and its
     units sidecar) at the first write; a block that cannot be written whole
@@ -56,8 +63,8 @@ class Recorder(Observer):
     ----------
     path : CSV file to write (parent folders are created)
     variables : ``instance.variable`` names; None records every exchanged output
-    interval : record when ``n % interval == 0`` [steps] (the master calls it then, and at
-        the last point of a run an FMU ended)
+    interval : record when ``n % interval == 0`` [steps], and at the last point of a run
+        an FMU ended
     flush_seconds : write to disk at least this often [s wall time] ...
     flush_rows : ... and after this many rows; always on :meth:`close`
     """
@@ -68,11 +75,14 @@ class Recorder(Observer):
             raise ValueError(f"interval must be >= 1 step, got {interval}")
         self.path = Path(path)
         self.variables = None if variables is None else list(variables)
-        self.interval = interval
+        self.every = interval
         self.flush_seconds = flush_seconds
         self.flush_rows = flush_rows
         self._fd = None
-        self._read = None
+        self._read = None              # the observer's reading of the variables
+        self._tapped = False           # the rows come from on_steps
+        self._last = None              # (n, values) of the last step seen there
+        self._t0 = self._h = 0.0
         self._units: dict[str, str] = {}
         self._header = ""              # the header line, until it is written
         self._rows = np.zeros((0, 0))  # time and values of the rows kept, _kept of them
@@ -80,32 +90,63 @@ class Recorder(Observer):
         self._written = 0              # bytes of whole rows on disk
         self._written_t = None         # time of the last of them
         self._pending_t = None
-        self._last_flush = 0.0
+        self._last_flush = None        # monotonic time of the last write, or of the first row
+
+    @property
+    def interval(self) -> int:
+        """Steps between the master's observer calls: the rows', or, with the rows taken
+        from the steps, as many as never come (it is still called at n = 0 and at an
+        FMU's end of the run, as every observer is)."""
+        return _NEVER if self._tapped else self.every
 
     @property
     def units_path(self) -> Path:
         """The units sidecar, ``<stem>.units.json`` beside the CSV."""
         return self.path.with_name(self.path.stem + ".units.json")
 
-    def observe(self, sim, n: int, t: float) -> None:
-        if self._read is None:
-            self._open(sim)
-        row = self._rows[self._kept]
-        row[0] = t
-        row[1:] = self._read()
-        self._kept += 1
-        self._pending_t = t
-        now = _time.monotonic()
-        if self._kept >= len(self._rows) or now - self._last_flush >= self.flush_seconds:
-            self.flush(now)
-
-    def _open(self, sim) -> None:
+    def step_variables(self, sim) -> list[str]:
         names = sim.output_names if self.variables is None else self.variables
-        self._read = sim.reader(names)
         self._units = {"time": "s", **{name: sim.unit(name) for name in names}}
         self._header = ",".join(["time", *names]) + "\n"
         self._rows = np.zeros((max(1, self.flush_rows), 1 + len(names)))
-        self._last_flush = _time.monotonic()  # nothing on disk before the first write
+        self._tapped = sim.every_step(names)
+        if not self._tapped:
+            self._read = sim.reader(names)
+            return []
+        self._t0, self._h = sim.start, sim.step
+        return names
+
+    def on_steps(self, sim, n: int, values: np.ndarray) -> None:
+        if not self._tapped or not len(values):
+            return
+        self._last = (n + len(values) - 1, values[-1])
+        first = -n % self.every
+        rows = values[first::self.every]
+        times = self._t0 + np.arange(n + first, n + len(values), self.every) * self._h
+        for k in range(0, len(rows), len(self._rows)):
+            self._keep(times[k:k + len(self._rows)], rows[k:k + len(self._rows)])
+
+    def observe(self, sim, n: int, t: float) -> None:
+        if not self._tapped:
+            self._keep(np.array([t]), self._read()[None, :])
+        elif n % self.every and self._last is not None and self._last[0] == n:
+            self._keep(np.array([t]), self._last[1][None, :])    # the end an FMU asked
+
+    def _keep(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """Rows of ``times`` [s] and ``rows`` (at most :attr:`flush_rows` of them), written
+        when enough are kept or enough time went by."""
+        if self._kept + len(rows) > len(self._rows):
+            self.flush()
+        block = self._rows[self._kept:self._kept + len(rows)]
+        block[:, 0] = times
+        block[:, 1:] = rows
+        self._kept += len(rows)
+        self._pending_t = float(times[-1])
+        now = _time.monotonic()
+        if self._last_flush is None:   # nothing on disk before the first write
+            self._last_flush = now
+        if self._kept >= len(self._rows) or now - self._last_flush >= self.flush_seconds:
+            self.flush(now)
 
     def _create(self) -> None:
         """The units sidecar and the CSV file, at the first write."""
@@ -120,7 +161,7 @@ class Recorder(Observer):
     def flush(self, now: float | None = None) -> None:
         """Write the kept rows to disk; RecordingError if they do not fit."""
         self._last_flush = _time.monotonic() if now is None else now
-        if not (self._header or self._kept):
+        if not self._kept:             # (the header goes with the first rows)
             return
         if self._fd is None:
             self._create()

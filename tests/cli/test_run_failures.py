@@ -72,7 +72,7 @@ def wait_for_rows(path: Path, proc: subprocess.Popen, size=20_000, timeout=30.0)
             pytest.fail(f"the run ended early: {proc.communicate()}")
         time.sleep(0.02)
     proc.kill()
-    pytest.fail(f"{path} did not grow")
+    pytest.fail(f"{path} did not grow: {proc.communicate()}")
 
 
 def check_rows(path: Path, step=1e-3) -> np.ndarray:
@@ -169,16 +169,16 @@ def test_a_second_signal_asks_for_a_stop_at_once_and_gives_a_third_the_default_a
         def __init__(self):
             self.stops = []
 
-        def request_stop(self, reason):
-            self.stops.append(reason)
+        def request_stop(self, reason, every=1):
+            self.stops.append((reason, every))
 
     sim, before = Sim(), signal.getsignal(signal.SIGINT)
     with StopOnSignal(sim, interval=1000) as stop:
         assert signal.getsignal(signal.SIGTERM) == stop._handle
-        stop._handle(signal.SIGINT, None)                  # noted, the observer stops
-        assert stop.signum == signal.SIGINT and sim.stops == []
+        stop._handle(signal.SIGINT, None)                  # at the next recorded row
+        assert stop.signum == signal.SIGINT and sim.stops == [("interrupted by SIGINT", 1000)]
         stop._handle(signal.SIGTERM, None)                 # at the end of the block
-        assert sim.stops == ["interrupted by SIGINT"]
+        assert sim.stops[1:] == [("interrupted by SIGINT", 1)]
         assert signal.getsignal(signal.SIGINT) == signal.getsignal(signal.SIGTERM) \
             == signal.SIG_DFL
     assert signal.getsignal(signal.SIGINT) == before

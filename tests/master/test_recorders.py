@@ -78,3 +78,78 @@ def test_envelope_holds_the_extremes_of_every_step_between_rows():
 
 def test_the_default_record_period_is_one_millisecond():
     assert [interval_for(h) for h in (1e-4, 1e-3, 5e-3)] == [10, 1, 1]
+
+
+REALS = ["src.y", "src.t_seen", "src.h_seen", "a1.y", "a2.y"]   # not src.n, an Integer
+
+
+def recorded(system, tmp_path, name, variables, interval=3, step=0.1, stop=2.0, **kwargs):
+    rec = Recorder(tmp_path / f"{name}.csv", variables, interval=interval, flush_rows=4)
+    result = Simulation(system, step, stop, observers=[rec], backend=FakeBackend(), **QUIET,
+                        **kwargs).run()
+    return rec, result, read_results(rec.path)
+
+
+@pytest.mark.parametrize("runner", ["native", "python"])
+def test_rows_taken_from_the_steps_are_the_rows_an_observer_reads(tmp_path, runner):
+    """Reals only: a step observer, the loop never stopping for it; with the Integer
+    src.n: an observer called at its rows. The same rows, to the bit."""
+    from puma_cosim.master import stepping
+
+    run = {"native": stepping.run_native, "python": stepping.run_python}[runner]
+    tapped, _, taken = recorded(chain(), tmp_path, "tapped", REALS, runner=run)
+    observed, _, read = recorded(chain(), tmp_path, "observed", REALS + ["src.n"], runner=run)
+    assert tapped.interval > 1 << 60 and observed.interval == 3           # the two roles
+    assert list(taken["time"]) == list(read["time"]) == [0.1 * n for n in range(0, 21, 3)]
+    for name in ("time", *REALS):
+        assert taken[name].tobytes() == read[name].tobytes(), name
+
+
+@pytest.mark.parametrize("fraction, last", [(1.0, 7), (0.5, 6)])
+def test_both_roles_record_the_last_point_of_a_run_an_fmu_ended(tmp_path, fraction, last):
+    """Ender ends the run in its step from t = 0.6 (n = 6), at its end or inside it: the
+    last point (n = 7 or 6) is recorded whatever the interval (3)."""
+    system = System({"src": "Counter", "e": "Ender"}, (Connection("src", "y", "e", "u"),),
+                    {"e": {"end_at": 0.55, "end_fraction": fraction}})
+    tapped, result, taken = recorded(system, tmp_path, "tapped", ["src.y", "e.y"])
+    observed, _, read = recorded(system, tmp_path, "observed", ["src.y", "e.y", "src.n"])
+    assert tapped.interval > 1 << 60 and result.steps == last
+    rows = [0, 3, 6] + ([last] if last % 3 else [])
+    assert list(taken["time"]) == list(read["time"]) == [0.1 * n for n in rows]
+    for name in ("src.y", "e.y"):
+        assert taken[name].tobytes() == read[name].tobytes(), name
+
+
+class StopAt(Manipulator):
+    def __init__(self, n, every):
+        self.n, self.every = n, every
+
+    def manipulate(self, sim, n, t):
+        if n == self.n:
+            sim.request_stop("asked", every=self.every)
+
+
+@pytest.mark.parametrize("asked, every, stopped", [(4, 3, 6), (6, 3, 9), (4, 1, 5), (5, 7, 7)])
+def test_a_stop_asked_for_every_k_steps_comes_at_the_next_multiple(tmp_path, asked, every,
+                                                                    stopped):
+    rec = Recorder(tmp_path / "r.csv", REALS, interval=every)
+    result = Simulation(chain(), 0.1, 2.0, observers=[rec], manipulators=[StopAt(asked, every)],
+                        backend=FakeBackend(), **QUIET).run()
+    assert result.status.name == "STOPPED" and result.steps == stopped
+    assert read_results(rec.path)["time"][-1] == 0.1 * stopped       # its last row: the stop
+
+
+@pytest.mark.parametrize("variables", [REALS, REALS + ["src.n"]], ids=["tapped", "observed"])
+def test_nothing_is_written_while_initializing_however_long_it_takes(tmp_path, monkeypatch,
+                                                                     variables):
+    """The CLI clears a previous run's results after the start values were accepted: the
+    first row (n = 0) waits for the next, however slow the initialization was."""
+    from puma_cosim.master import recorders
+
+    clock = iter(range(0, 10 ** 6, 10))                # 10 s later at every look
+    monkeypatch.setattr(recorders._time, "monotonic", lambda: float(next(clock)))
+    rec = Recorder(tmp_path / "r.csv", variables, flush_seconds=0.5)
+    sim = Simulation(chain(), 0.1, 1.0, observers=[rec], backend=FakeBackend(), **QUIET)
+    assert sim.initialize().ok and not rec.path.exists()
+    assert sim.step_to(0.2).ok and len(read_results(rec.path)) >= 2
+    sim.close()
