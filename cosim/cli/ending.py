@@ -5,7 +5,7 @@ run (``atexit`` runs them in reverse order). Where :func:`end` gave the process 
 code, the handler flushes the standard streams and ends the process there (``os._exit``),
 without the C exit handlers and library destructors that would follow. Those include the
 destructors of the FMU libraries still loaded, which belong to the FMUs: pythonfmu's
-binary (0.4-0.6), for one, resets its interpreter state after its own static destructor
+binary (0.7.0 here), for one, resets its interpreter state after its own static destructor
 freed it, which corrupts the heap and aborts a run that went well
 (``free(): corrupted unsorted chunks``). Everything Python cleans up at exit (temporary
 folders, child processes, the handlers of ``atexit`` and ``weakref.finalize``) still
