@@ -365,7 +365,7 @@ class Simulation:
         for obs in observers:
             names = list(obs.step_variables(self))
             for name in names:
-                if self.wiring.position.get(name, (None,))[0] != "Float64":
+                if not self.every_step([name]):
                     raise SimulationError(f"{name} is not an exchanged Real output (Float64 "
                                           "in FMI 3.0): it cannot be observed every step")
                 union.setdefault(name, len(union))

@@ -82,7 +82,6 @@ class Recorder(Observer, StepObserver):
         self._read = None              # the observer's reading of the variables
         self._tapped = False           # the rows come from on_steps
         self._last = None              # (n, values) of the last step seen there
-        self._t0 = self._h = 0.0
         self._units: dict[str, str] = {}
         self._header = ""              # the header line, until it is written
         self._rows = np.zeros((0, 0))  # time and values of the rows kept, _kept of them
@@ -110,19 +109,16 @@ class Recorder(Observer, StepObserver):
         self._header = ",".join(["time", *names]) + "\n"
         self._rows = np.zeros((max(1, self.flush_rows), 1 + len(names)))
         self._tapped = sim.every_step(names)
-        if not self._tapped:
-            self._read = sim.reader(names)
-            return []
-        self._t0, self._h = sim.start, sim.step
-        return names
+        self._read = None if self._tapped else sim.reader(names)
+        return names if self._tapped else []
 
     def on_steps(self, sim, n: int, values: np.ndarray) -> None:
-        if not self._tapped or not len(values):
+        if not self._tapped:
             return
         self._last = (n + len(values) - 1, values[-1])
         first = -n % self.every
         rows = values[first::self.every]
-        times = self._t0 + np.arange(n + first, n + len(values), self.every) * self._h
+        times = sim.start + np.arange(n + first, n + len(values), self.every) * sim.step
         for k in range(0, len(rows), len(self._rows)):
             self._keep(times[k:k + len(self._rows)], rows[k:k + len(self._rows)])
 
@@ -194,8 +190,6 @@ class Recorder(Observer, StepObserver):
 def csv_rows(rows: np.ndarray) -> bytes:
     """``rows`` (2-D, float64) as CSV lines, each value as ``repr`` writes it."""
     rows = np.ascontiguousarray(rows, dtype=np.float64)
-    if not rows.size:
-        return b"\n" * len(rows)
     try:
         lib = stepping.library()
     except RuntimeError:        # no compiler here: the same text, from repr
