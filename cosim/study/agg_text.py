@@ -163,17 +163,18 @@ class Renderer(RendererAgg):
     def layout(self, s: str, prop, features=None, language=None) -> tuple:
         """The glyphs of ``s`` as Agg draws it: (font (path, face index), glyph index,
         x, y [px]) each."""
-        key = (_face(prop), float(self.dpi), s, _hinting(), features,
-               tuple(language) if isinstance(language, list) else language)
+        features = tuple(features) if isinstance(features, list) else features
+        language = tuple(language) if isinstance(language, list) else language
+        key = (_face(prop), float(self.dpi), s, _hinting(), features, language)
         found = _found("layouts", key)
         if found is None:
             items = self._prepare_font(prop)._layout(s, flags=get_hinting_flag(),
                                                      features=features, language=language)
-            for item in items:
-                _FONTS.setdefault(_font_name(item.ft_object), item.ft_object)
+            names = [_font_name(item.ft_object) for item in items]
+            for name, item in zip(names, items):
+                _FONTS.setdefault(name, item.ft_object)
             found = _remember(_LAYOUTS, key, tuple(
-                (_font_name(item.ft_object), item.glyph_index, item.x, item.y)
-                for item in items))
+                (name, item.glyph_index, item.x, item.y) for name, item in zip(names, items)))
             _computed()
         return found
 
@@ -208,8 +209,6 @@ class Renderer(RendererAgg):
             return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
         features = mtext.get_fontfeatures() if mtext is not None else None
         language = mtext.get_language() if mtext is not None else None
-        if isinstance(features, list):
-            features = tuple(features)
         size = prop.get_size_in_points()
         self._draw_text_glyphs_and_boxes(
             gc, x, y, angle, ((font, size, index, 0, 1, dx, dy) for font, index, dx, dy
@@ -217,10 +216,11 @@ class Renderer(RendererAgg):
 
     def _draw_text_glyphs_and_boxes(self, gc, x, y, angle, glyphs, boxes):
         """As :class:`RendererAgg`'s (``y`` downwards, each glyph's ``dy`` upwards), the
-        glyphs' bitmaps memoized; each glyph's font an FT2Font (as matplotlib's mathtext
-        gives it) or its file's name (path, face index; as :meth:`layout` gives it)."""
+        glyphs' bitmaps memoized; each glyph's font its file's name (path, face index), as
+        :meth:`layout` and :meth:`mathtext` give it."""
         cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
-        flags, antialiased = get_hinting_flag(), gc.get_antialiased()
+        flags, antialiased = get_hinting_flag(), bool(gc.get_antialiased())
+        hinting, dpi = _hinting(flags), float(self.dpi)
         height = int(self.height)
         matrices: dict = {}
         for font, size, index, slant, extend, dx, dy in glyphs:
@@ -231,14 +231,13 @@ class Renderer(RendererAgg):
                     @ [[extend, extend * slant], [0, 1]]).round().astype(int)
             px = round(0x40 * (x + dx * cos - dy * sin))
             py = round(0x40 * (self.height - y + dx * sin + dy * cos))   # upwards
-            name = font if isinstance(font, tuple) else _font_name(font)
-            key = (name, float(size), float(self.dpi), index, matrix.tobytes(), px & 63,
-                   py & 63, _hinting(flags), bool(antialiased))
+            key = (font, float(size), dpi, index, matrix.tobytes(), px & 63, py & 63,
+                   hinting, antialiased)
             bitmap = _found("glyphs", key)
             if bitmap is None:
                 bitmap = _remember(_GLYPHS, key, _render(
-                    _font(name) if font is name else font, size, self.dpi, index, matrix,
-                    px & 63, py & 63, flags, antialiased))
+                    _font(font), size, self.dpi, index, matrix, px & 63, py & 63, flags,
+                    antialiased))
                 _computed()
             buffer, left, top = bitmap
             self._renderer.draw_text_image(buffer, left + (px >> 6),

@@ -80,6 +80,7 @@ class FigureProcess:
         if answer is None:                   # no child, or it is gone: draw here
             from puma_cosim.study.plots import figure_jobs
 
+            _use_the_store()
             answer = _draw_all(figure_jobs(**job))
         return _result(answer)
 
@@ -172,9 +173,11 @@ def _use_the_store():
 
 def _draw_all(jobs) -> tuple:
     """``("ok", [each job's paths])`` of drawing ``jobs`` in turn (what they computed of
-    their texts then kept in :data:`STORE`), or ``("error", exception, traceback)``."""
+    their texts then kept in :data:`STORE`, which :func:`_use_the_store` took),
+    or ``("error", exception, traceback)``."""
     try:
-        agg_text = _use_the_store()
+        from puma_cosim.study import agg_text
+
         answer = "ok", [[str(p) for p in job.draw()] for job in jobs]
         agg_text.save_store()
         return answer
