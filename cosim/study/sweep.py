@@ -311,12 +311,15 @@ def gather(client, runs: Sequence[Run], fmu_dir: Path | None,
     rows: list[dict] = []
     stopped_by = None
     try:
-        for future in as_completed(futures):
-            try:
-                row = future.result()
-            except Exception as error:   # the worker died: record, go on
-                run = runs[futures.index(future)]
-                row = {**_first_columns(run), "status": "exception",
+        # The results are fetched on Dask's loop, so an interrupt finds this thread waiting
+        # on a condition, never inside Client.sync (whose cancel callback, in distributed
+        # 2026.11, fails with a NameError and a traceback when it lands before its future).
+        for future, result in as_completed(futures, with_results=True, raise_errors=False):
+            if future.status == "finished":
+                row = result
+            else:                        # the worker died: record, go on
+                error = result[1] if isinstance(result, tuple) else result
+                row = {**_first_columns(runs[futures.index(future)]), "status": "exception",
                        "message": f"{type(error).__name__}: {error}"}
             rows.append(row)
             if progress is not None:

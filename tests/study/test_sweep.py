@@ -1,10 +1,13 @@
 """Sweeps: the spec gives the right runs; a few runs on a local Dask cluster, one failing."""
 import csv
+import dataclasses
 import json
 import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -69,6 +72,44 @@ def test_sweep_on_a_local_cluster_records_a_failed_run_and_goes_on(project_fmus,
     assert table[0]["voltage_verdict"] in ("calm", "settling", "limit cycle")
     assert all(float(table[0][f"voltage_step_rms_V[{k}]"]) >= 0 for k in (1, 2, 3))
     assert sweep.error_figure(rows, tmp_path / "e.png").is_file()
+
+
+def test_a_run_whose_worker_dies_is_recorded_and_the_sweep_goes_on(project_fmus, monkeypatch):
+    """A worker killed under its run: that run is recorded with Dask's KilledWorker (no
+    retry: allowed-failures 0), the others run on the worker's successor. The results
+    come without Future.result, whose Client.sync an interrupt can break with a traceback
+    (distributed 2026.11's cancel callback, a NameError)."""
+    import dask
+    import distributed
+
+    def not_here(*args, **kwargs):
+        raise AssertionError("Future.result called")
+
+    monkeypatch.setattr(distributed.Future, "result", not_here)
+
+    fmu_dir = Path(project_fmus["PumaPlant"]).parent
+    runs = sweep.make_runs("paper-a", stop=0.01, grid={"controller.rate": [0, 5, 7]})
+    runs[0] = dataclasses.replace(runs[0], stop=60.0)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                          "distributed.scheduler.worker-saturation": 1.0}), \
+            sweep.dask_client(workers=1) as client:
+        (pid,) = client.run(os.getpid).values()
+
+        def kill_once_running():
+            while not any(client.processing().values()):
+                time.sleep(0.05)
+            time.sleep(0.5)
+            os.kill(pid, signal.SIGKILL)
+
+        killer = threading.Thread(target=kill_once_running)
+        killer.start()
+        rows, stopped_by = sweep.gather(client, runs, fmu_dir)
+        killer.join()
+    assert stopped_by is None
+    assert [(r["index"], r["status"]) for r in rows] == [(0, "exception"), (1, "ok"), (2, "ok")]
+    assert rows[0]["message"].startswith("KilledWorker: ")
+    assert rows[0]["param:controller.rate"] == 0 and rows[2]["steps"] == 100
+    assert rows[1]["worker_pid"] != pid
 
 
 def test_cli_sweep_writes_csv_summary_and_figure(tmp_path, monkeypatch, capsys):
