@@ -42,7 +42,8 @@ from functools import lru_cache
 from typing import NamedTuple, Sequence
 
 from . import fitted_arms, plant_kernel
-from .params import ArmParams, Vec3, per_parameter_set
+from .memo import per_parameter_set
+from .params import ArmParams, Vec3
 
 Mat3 = tuple[Vec3, Vec3, Vec3]
 

@@ -28,7 +28,8 @@ from typing import NamedTuple, Sequence
 
 from . import controller_kernel, dynamics, integrators, plant_kernel
 from .errors import ModelError
-from .params import PlantParams, per_parameter_set
+from .memo import per_parameter_set
+from .params import PlantParams
 
 STATE_NAMES = ("q[1]", "q[2]", "q[3]", "dq[1]", "dq[2]", "dq[3]", "i[1]", "i[2]", "i[3]")
 INPUT_NAMES = ("v[1]", "v[2]", "v[3]", "tau_ext[1]", "tau_ext[2]", "tau_ext[3]")

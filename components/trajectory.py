@@ -18,9 +18,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from . import trajectory_kernel
-from .params import Vec3, per_parameter_set
+from .memo import per_parameter_set
+
+if TYPE_CHECKING:
+    from .params import Vec3
 
 EDGE_TOL = 1e-9
 """Tolerance of the pulse edges [s]."""

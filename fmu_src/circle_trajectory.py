@@ -62,13 +62,13 @@ class CircleTrajectory(Fmi2Slave):
         return self.clock.initialize(lambda: self.publish(self.clock.time))
 
     def do_step(self, current_time, step_size):
-        reason = self.clock.refuse(current_time, step_size)
-        if reason is not None:
-            self.clock.log_error(reason)
-            return False
-        self.clock.time = t = current_time + step_size
-        self.circle.publish(t, self.pos_ref, self.vel_ref, self.pos_dist)
-        return True
+        clock = self.clock
+        if clock.usual(current_time, step_size):
+            clock.time = t = current_time + step_size
+            self.circle.publish(t, self.pos_ref, self.vel_ref, self.pos_dist)
+            return True
+        clock.log_error(clock.refuse(current_time, step_size))
+        return False
 
     def terminate(self):
         self.clock.terminated = True

@@ -71,9 +71,10 @@ class ControllerPorts:
 
     def step(self, t: float, h: float) -> bool:
         """doStep(t, h); False (refused: fmi2Error) with a logged reason."""
-        if self.clock.usual(t, h) and self.stepper.advance(h, *self.values):
-            self._publish()
-            self.clock.time = t + h
+        clock, stepper = self.clock, self.stepper
+        if clock.usual(t, h) and stepper.advance(h, *self.values):
+            stepper.publish(self.v, self.dq_err, self.scale)   # _publish(), one call less
+            clock.time = t + h
             return True
         reason = self.clock.refuse(t, h)
         if reason is None:                   # the stepper declined: a bad input

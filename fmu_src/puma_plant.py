@@ -139,10 +139,12 @@ class PumaPlant(Fmi2Slave):
         self.clock.terminated = True
 
     def do_step(self, current_time, step_size):
-        if (self.clock.usual(current_time, step_size) and not self.stale
-                and self.stepper.advance(self.v, self.tau_ext, step_size, self.substeps[0])):
-            self.clock.time = current_time + step_size
-            self.publish()
+        clock, stepper, q, dq = self.clock, self.stepper, self.q, self.dq
+        if (clock.usual(current_time, step_size) and not self.stale
+                and stepper.advance(self.v, self.tau_ext, step_size, self.substeps[0])):
+            clock.time = current_time + step_size
+            stepper.publish(q, dq, self.i)          # publish(), one Python call less a step
+            self.wrist.publish(q, dq, self.pos, self.vel)
             return True
         return self.checked_step(current_time, step_size)
 

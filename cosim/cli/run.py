@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from puma_cosim.cli import collector
 from puma_cosim.cli.common import (EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED, EXIT_TERMINATED,
                                    ConsoleLog, Progress, StopOnSignal, UsageError, number,
                                    parse_set, positive, refuse_other_configuration,
@@ -290,12 +291,12 @@ def run_locked(args, sim, out: Path, name: str, controller, console: ConsoleLog,
     with stop_on_signal:
         try:
             console.holding = True
-            first = sim.initialize()
+            with collector.paused():  # the FMUs' imports; the loop's collections skip them
+                first = sim.initialize()
             if not first.ok:          # nothing recorded, nothing in out touched: bad input
                 raise UsageError(first.message)
             console.stop_holding()
             clear_previous_results(out)
-            gc.freeze()               # what the start-up made: the loop's collections skip it
             result = sim.step_to(sim.stop)
         except KeyboardInterrupt:     # Ctrl-C where StopOnSignal could not take the signals
             result = None
