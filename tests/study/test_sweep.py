@@ -96,15 +96,16 @@ def test_a_run_whose_worker_dies_is_recorded_and_the_sweep_goes_on(project_fmus,
         (pid,) = client.run(os.getpid).values()
 
         def kill_once_running():
-            while not any(client.processing().values()):
+            deadline = time.monotonic() + 60
+            while not any(client.processing().values()) and time.monotonic() < deadline:
                 time.sleep(0.05)
             time.sleep(0.5)
             os.kill(pid, signal.SIGKILL)
 
-        killer = threading.Thread(target=kill_once_running)
+        killer = threading.Thread(target=kill_once_running, daemon=True)
         killer.start()
         rows, stopped_by = sweep.gather(client, runs, fmu_dir)
-        killer.join()
+        killer.join(timeout=60)
     assert stopped_by is None
     assert [(r["index"], r["status"]) for r in rows] == [(0, "exception"), (1, "ok"), (2, "ok")]
     assert rows[0]["message"].startswith("KilledWorker: ")
