@@ -100,8 +100,9 @@ def read_ssp(path: str | Path, unpack_dir: str | Path | None = None) -> System:
         with zipfile.ZipFile(path) as archive:
             if SSD_NAME not in archive.namelist():
                 raise SspError(f"{path}: archive has no {SSD_NAME}")
-            dest, whole = Path(unpack_dir or "."), False
-            if not unpack_dir:
+            if unpack_dir:
+                dest, whole = Path(unpack_dir), False
+            else:
                 dest, unpacked, whole = _unpacked(archive, path)
             system = _parse_ssd(_read_member(archive, SSD_NAME, path), f"{path}:{SSD_NAME}",
                                 _archive_reader(archive, path, dest, whole))
