@@ -523,6 +523,7 @@ class Stepper:
         False, nothing changed, if an input or a result is not finite."""
         return self._take(pos_ref, vel_ref, pos, vel, q, pos_dist)
 
+    @cython.ccall
     def advance(self, h: cython.double, pos_ref, vel_ref, pos, vel, q, pos_dist
                 ) -> cython.bint:
         """doStep(t_n, h [s]): the outputs of the inputs with the state of t_n, then the
@@ -546,6 +547,7 @@ class Stepper:
             self.n3 = _integrated(self.n3, self.v3, self.e3, law.ki3, h, law.v_max)
         return True
 
+    @cython.ccall
     def publish(self, v: list, e: list, a) -> None:
         """Write the published outputs into ``v``, ``e`` and ``a`` (lists; ``a`` may be
         None)."""
@@ -553,3 +555,36 @@ class Stepper:
         e[0], e[1], e[2] = self.e1, self.e2, self.e3
         if a is not None:
             a[0], a[1], a[2] = self.a1, self.a2, self.a3
+
+
+@cython.cclass
+class Connected:
+    """A :class:`Stepper` connected to an FMU's lists, for its usual doStep
+    (``components.clock_kernel.Clock.advance``): the six inputs in (:meth:`Stepper.advance`),
+    the voltages into ``v``, the joint errors into ``e`` and the scaling factors into
+    ``a`` (None for the PD law)."""
+
+    stepper: Stepper
+    pos_ref: object
+    vel_ref: object
+    pos: object
+    vel: object
+    q: object
+    pos_dist: object
+    v: list
+    e: list
+    a: object
+
+    def __init__(self, stepper: Stepper, inputs, v: list, e: list, a):
+        self.stepper = stepper
+        self.pos_ref, self.vel_ref, self.pos, self.vel, self.q, self.pos_dist = inputs
+        self.v, self.e, self.a = v, e, a
+
+    def advance(self, t: cython.double, h: cython.double) -> cython.bint:
+        """The step from ``t`` [s] (unused) of ``h`` [s], the outputs written; False,
+        nothing changed, where :meth:`Stepper.advance` declines."""
+        if not self.stepper.advance(h, self.pos_ref, self.vel_ref, self.pos, self.vel,
+                                    self.q, self.pos_dist):
+            return False
+        self.stepper.publish(self.v, self.e, self.a)
+        return True

@@ -28,6 +28,17 @@ def cfunc(function):
     return function
 
 
+def ccall(function):
+    """``@cython.ccall``: a C method callable from Python too when compiled; unchanged here."""
+    return function
+
+
+def declare(kind=None, visibility=None):
+    """``cython.declare(type, visibility=...)``: a typed attribute of an extension type
+    when compiled; here the type's zero value (None for an object) as the class's default."""
+    return kind() if kind in (float, bool, int) else None
+
+
 def inline(function):
     """``@cython.inline``: inlined by the C compiler when compiled; unchanged here."""
     return function

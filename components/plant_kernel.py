@@ -300,6 +300,7 @@ class Stepper:
         return [self.y1, self.y2, self.y3, self.y4, self.y5, self.y6, self.y7, self.y8,
                 self.y9]
 
+    @cython.ccall
     def advance(self, v: list, e: list, h: cython.double, substeps: cython.Py_ssize_t
                 ) -> cython.bint:
         """One communication step of ``h`` [s] > 0 in ``substeps`` RK4 substeps, the
@@ -323,8 +324,42 @@ class Stepper:
         self.y6, self.y7, self.y8, self.y9 = y6, y7, y8, y9
         return True
 
+    @cython.ccall
     def publish(self, q: list, dq: list, i: list) -> None:
         """Write the state into ``q``, ``dq`` and ``i`` (3 floats each)."""
         q[0], q[1], q[2] = self.y1, self.y2, self.y3
         dq[0], dq[1], dq[2] = self.y4, self.y5, self.y6
         i[0], i[1], i[2] = self.y7, self.y8, self.y9
+
+
+@cython.cclass
+class Connected:
+    """A :class:`Stepper` connected to an FMU's lists, for its usual doStep
+    (``components.clock_kernel.Clock.advance``): the voltages ``v`` [V] and external
+    torques ``e`` [N m] in, the state into ``q``, ``dq``, ``i`` and, by ``wrist`` (a
+    ``controller_kernel.Wrist``), the wrist centre into ``pos`` [m] and ``vel`` [m/s]."""
+
+    stepper: Stepper
+    wrist: object
+    substeps: cython.Py_ssize_t
+    v: list
+    e: list
+    q: list
+    dq: list
+    i: list
+    pos: list
+    vel: list
+
+    def __init__(self, stepper: Stepper, wrist, substeps: int, v: list, e: list, q: list,
+                 dq: list, i: list, pos: list, vel: list):
+        self.stepper, self.wrist, self.substeps = stepper, wrist, substeps
+        self.v, self.e, self.q, self.dq, self.i, self.pos, self.vel = v, e, q, dq, i, pos, vel
+
+    def advance(self, t: cython.double, h: cython.double) -> cython.bint:
+        """The step from ``t`` [s] (unused: the plant is time-invariant) of ``h`` [s], the
+        outputs written; False, nothing written, where :meth:`Stepper.advance` declines."""
+        if not self.stepper.advance(self.v, self.e, h, self.substeps):
+            return False
+        self.stepper.publish(self.q, self.dq, self.i)
+        self.wrist.publish(self.q, self.dq, self.pos, self.vel)
+        return True

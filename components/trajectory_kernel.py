@@ -80,6 +80,7 @@ class Circle:
         amplitude on x while start <= t < start + duration (to tol), if it is not 0."""
         return (self.amplitude if self._on(t) else 0.0, 0.0, 0.0)
 
+    @cython.ccall
     def publish(self, t: cython.double, pos: list, vel: list, dist: list) -> None:
         """The reference's position into ``pos``, its velocity into ``vel`` and the
         disturbance into ``dist`` (3 floats each) at ``t`` [s]."""
@@ -87,3 +88,24 @@ class Circle:
         pos[0], pos[1], pos[2] = x, y, z
         vel[0], vel[1], vel[2] = vx, vy, vz
         dist[0], dist[1], dist[2] = dx, 0.0, 0.0
+
+
+@cython.cclass
+class Connected:
+    """A :class:`Circle` connected to an FMU's lists, for its usual doStep
+    (``components.clock_kernel.Clock.advance``): the outputs at the step's end into
+    ``pos`` [m], ``vel`` [m/s] and ``dist`` [m]. (A circle is shared by every user of its
+    parameter set; this is one user's.)"""
+
+    circle: Circle
+    pos: list
+    vel: list
+    dist: list
+
+    def __init__(self, circle: Circle, pos: list, vel: list, dist: list):
+        self.circle, self.pos, self.vel, self.dist = circle, pos, vel, dist
+
+    def advance(self, t: cython.double, h: cython.double) -> cython.bint:
+        """The step from ``t`` of ``h`` [s]: the outputs at t + h."""
+        self.circle.publish(t + h, self.pos, self.vel, self.dist)
+        return True

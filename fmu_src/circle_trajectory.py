@@ -7,7 +7,7 @@ start time. ``pos_dist`` is the additive disturbance on the measured position.
 
 from pythonfmu import Fmi2Slave
 
-from components import trajectory
+from components import trajectory, trajectory_kernel
 from slave_support import StepDiscipline, declare, load_lists, save_lists
 
 PARAMETERS = {  # name -> (unit, description)
@@ -28,6 +28,8 @@ class CircleTrajectory(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.clock = StepDiscipline(self)
+        self.clock.checked = self.checked_step
+        self.do_step = self.clock.step         # the compiled usual step (slave_support)
         self.pos_ref, self.vel_ref, self.pos_dist = [0.0] * 3, [0.0] * 3, [0.0] * 3
         declare(self, "pos_ref", self.pos_ref, "output", "m", "reference wrist centre position")
         declare(self, "vel_ref", self.vel_ref, "output", "m/s",
@@ -49,6 +51,8 @@ class CircleTrajectory(Fmi2Slave):
             dist_amplitude=self.dist_amplitude[0], dist_start=self.dist_start[0],
             dist_duration=self.dist_duration[0])
         self.circle = trajectory.circle(self.params)
+        self.clock.advance = trajectory_kernel.Connected(
+            self.circle, self.pos_ref, self.vel_ref, self.pos_dist).advance
         self.publish(self.clock.time)
 
     def publish(self, t: float) -> None:
@@ -62,12 +66,12 @@ class CircleTrajectory(Fmi2Slave):
         return self.clock.initialize(lambda: self.publish(self.clock.time))
 
     def do_step(self, current_time, step_size):
-        clock = self.clock
-        if clock.usual(current_time, step_size):
-            clock.time = t = current_time + step_size
-            self.circle.publish(t, self.pos_ref, self.vel_ref, self.pos_dist)
-            return True
-        clock.log_error(clock.refuse(current_time, step_size))
+        """The host calls ``self.clock.step`` (set in ``__init__``), which is this."""
+        return self.clock.step(current_time, step_size)
+
+    def checked_step(self, current_time, step_size):
+        """doStep that is not the usual one: refused, the reason logged."""
+        self.clock.log_error(self.clock.refuse(current_time, step_size))
         return False
 
     def terminate(self):

@@ -12,6 +12,7 @@ in, calls the component and copies outputs out:
 
 from __future__ import annotations
 
+from components import controller_kernel
 from components.controllers import INPUT_NAMES
 from components.params import DHParams
 from slave_support import StepDiscipline, declare, load_lists, save_lists
@@ -32,6 +33,8 @@ class ControllerPorts:
     def __init__(self, slave, with_scale: bool):
         self.slave = slave
         self.clock = StepDiscipline(slave)
+        self.clock.checked = self.checked_step
+        slave.do_step = self.clock.step        # the compiled usual step (slave_support)
         self.inputs = {name: [0.0] * 3 for name in INPUT_NAMES}
         for name in INPUT_NAMES:
             unit, text = INPUTS[name]
@@ -58,10 +61,16 @@ class ControllerPorts:
     def _publish(self) -> None:
         self.stepper.publish(self.v, self.dq_err, self.scale)
 
-    def start(self, controller) -> None:
-        """exitInitializationMode: take ``controller``, publish the initial outputs."""
+    def _take(self, controller) -> None:
+        """Step ``controller`` from now on, connected to the slave's lists."""
         self.controller = controller
         self.stepper = controller.stepper
+        self.clock.advance = controller_kernel.Connected(
+            self.stepper, self.values, self.v, self.dq_err, self.scale).advance
+
+    def start(self, controller) -> None:
+        """exitInitializationMode: take ``controller``, publish the initial outputs."""
+        self._take(controller)
         out = controller.initialize(*self.values)
         if out.bad_input is None:
             self._publish()
@@ -69,13 +78,9 @@ class ControllerPorts:
             self.clock.log_error(f"initial input {out.bad_input} is {out.bad_value!r}")
         self.clock.initialized = True
 
-    def step(self, t: float, h: float) -> bool:
-        """doStep(t, h); False (refused: fmi2Error) with a logged reason."""
-        clock, stepper = self.clock, self.stepper
-        if clock.usual(t, h) and stepper.advance(h, *self.values):
-            stepper.publish(self.v, self.dq_err, self.scale)   # _publish(), one call less
-            clock.time = t + h
-            return True
+    def checked_step(self, t: float, h: float) -> bool:
+        """doStep(t, h) that is not the usual one, or where the stepper declined: False
+        (refused: fmi2Error) with a logged reason."""
         reason = self.clock.refuse(t, h)
         if reason is None:                   # the stepper declined: a bad input
             out = self.controller.refused(*self.values)
@@ -102,11 +107,10 @@ class ControllerPorts:
             self.scale[:] = scale
         self.clock.restore(state["clock"])
         if state["controller"] is None:
-            self.controller = self.stepper = None
+            self.controller = self.stepper = self.clock.advance = None
         else:
-            self.controller = make_controller()
+            self._take(make_controller())
             self.controller.set_state(state["controller"])
-            self.stepper = self.controller.stepper
 
 
 def controller_lifecycle(parameters: tuple[str, ...]):
@@ -125,7 +129,8 @@ def controller_lifecycle(parameters: tuple[str, ...]):
         return self.ports.clock.initialize(lambda: self.ports.start(self.make_controller()))
 
     def do_step(self, current_time, step_size):
-        return self.ports.step(current_time, step_size)
+        """The host calls ``self.ports.clock.step`` (set by ControllerPorts), which is this."""
+        return self.ports.clock.step(current_time, step_size)
 
     def terminate(self):
         self.ports.clock.terminated = True

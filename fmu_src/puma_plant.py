@@ -14,7 +14,7 @@ from dataclasses import replace
 
 from pythonfmu import Fmi2Slave
 
-from components import plant
+from components import plant, plant_kernel
 from components.params import DHParams, LinkInertia, MotorParams, PlantParams
 from slave_support import StepDiscipline, declare, declare_integer, load_lists, save_lists
 
@@ -55,10 +55,12 @@ class PumaPlant(Fmi2Slave):
         self.Ixx, self.Iyy, self.Izz = ([link.inertia[k] for link in links] for k in range(3))
         self.substeps = [1]
         self.clock = StepDiscipline(self)
-        self.stale = True      # parameters changed since x and params were derived
+        self.clock.checked = self.checked_step
+        self.do_step = self.clock.step         # the compiled usual step (slave_support)
+        self.clock.stale = True    # parameters changed since x and params were derived
 
         def changed():
-            self.stale = True
+            self.clock.stale = True
 
         declare(self, "v", self.v, "input", "V", "motor armature voltage")
         declare(self, "tau_ext", self.tau_ext, "input", "N.m", "external joint torque")
@@ -112,8 +114,11 @@ class PumaPlant(Fmi2Slave):
                  else self.q_start + self.dq_start + self.i_start)
         self.stepper = plant.stepper(x, self.params)   # the closed form is fitted now
         self.wrist = plant.wrist(self.params)
+        self.clock.advance = plant_kernel.Connected(
+            self.stepper, self.wrist, self.substeps[0], self.v, self.tau_ext, self.q, self.dq,
+            self.i, self.pos, self.vel).advance
         self.publish()
-        self.stale = False
+        self.clock.stale = False
 
     def publish(self) -> None:
         """Copy the state and the wrist position and velocity to the outputs."""
@@ -121,7 +126,7 @@ class PumaPlant(Fmi2Slave):
         self.wrist.publish(self.q, self.dq, self.pos, self.vel)
 
     def get_real(self, vrs):
-        if self.stale:
+        if self.clock.stale:
             try:
                 self.derive()
             except ValueError:       # the next doStep refuses, naming the parameter
@@ -139,19 +144,14 @@ class PumaPlant(Fmi2Slave):
         self.clock.terminated = True
 
     def do_step(self, current_time, step_size):
-        clock, stepper, q, dq = self.clock, self.stepper, self.q, self.dq
-        if (clock.usual(current_time, step_size) and not self.stale
-                and stepper.advance(self.v, self.tau_ext, step_size, self.substeps[0])):
-            clock.time = current_time + step_size
-            stepper.publish(q, dq, self.i)          # publish(), one Python call less a step
-            self.wrist.publish(q, dq, self.pos, self.vel)
-            return True
-        return self.checked_step(current_time, step_size)
+        """The host calls ``self.clock.step`` (set in ``__init__``), which is this."""
+        return self.clock.step(current_time, step_size)
 
     def checked_step(self, current_time, step_size):
-        """doStep where the stepper declined: every check, each refusal logged by name."""
+        """doStep that is not the usual one, or where the stepper declined: every check,
+        each refusal logged by name."""
         reason = self.clock.refuse(current_time, step_size)
-        if reason is None and (self.stale or self.substeps[0] < 1):   # a parameter was set
+        if reason is None and (self.clock.stale or self.substeps[0] < 1):   # a parameter was set
             try:
                 self.derive()
             except ValueError as error:

@@ -1,7 +1,8 @@
 """What every puma-cosim slave shares: variables with units, and FMI call discipline.
 
-Shipped inside each FMU next to the slave script. Only pythonfmu, the standard library
-and the FMI calling rules (``cosim/master/fmi_rules.py``, vendored) are imported here.
+Shipped inside each FMU next to the slave script. Only pythonfmu, the standard library,
+the FMI calling rules (``cosim/master/fmi_rules.py``, vendored) and the FMU's copy of
+``components.clock_kernel`` are imported here.
 
 Variables are declared with :func:`declare`, which binds the FMI scalar
 ``name[k]`` (1-based) to element ``k - 1`` of a Python list attribute of the
@@ -38,6 +39,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 import fmi_rules   # cosim/master/fmi_rules.py, vendored next to this module
+from components.clock_kernel import Clock
 
 CAUSALITY = {
     "input": Fmi2Causality.input,
@@ -133,16 +135,19 @@ def declare_boolean(slave: Fmi2Slave, name: str, holder: list, description: str)
         getter=lambda: holder[0], setter=put))
 
 
-class StepDiscipline:
-    """Tracks the slave's own time and lifecycle, and refuses wrong doSteps."""
+class StepDiscipline(Clock):
+    """Tracks the slave's own time and lifecycle, and refuses wrong doSteps.
+
+    The time, the flags and the usual step are those of the compiled
+    ``components.clock_kernel.Clock``; a slave sets ``advance`` (its kernel connected to
+    its lists) and ``checked`` (its path when the step is not the usual one), and hands
+    :meth:`step` to the host as its doStep (``slave.do_step = self.clock.step``: no
+    Python frame in the usual step)."""
 
     def __init__(self, slave: Fmi2Slave):
+        super().__init__(fmi_rules.TIME_TOLERANCE)
         self.slave = slave
         slave.refusal_status = fmi_rules.ERROR    # what the native layer answers a refusal
-        self.time = 0.0
-        self.initialized = False
-        self.terminated = False
-        self.refused_start: str | None = None     # why the start values were refused
 
     def initialize(self, start: Callable[[], None]) -> bool:
         """fmi2ExitInitializationMode: run ``start``. A ValueError (a parameter against
@@ -161,17 +166,9 @@ class StepDiscipline:
     def start(self, start_time: float) -> None:
         self.time = float(start_time)
 
-    def usual(self, t: float, h: float) -> bool:
-        """The step (t, h) is the usual one: at the FMU's own time (to the tolerance of
-        fmi_rules.same_time: a master's t_n = n h and the FMU's t_n-1 + h differ in the
-        last bits), h > 0 and finite, the FMU initialized and not terminated."""
-        return ((t == self.time or fmi_rules.same_time(t, self.time)) and 0.0 < h < math.inf
-                and self.initialized and not self.terminated and self.refused_start is None)
-
     def refuse(self, t: float, h: float) -> str | None:
-        """The reason the step (t, h) must not be taken, or None (:meth:`usual`)."""
-        if self.usual(t, h):
-            return None
+        """The reason the step (t, h) must not be taken, or None (stale derived data is
+        no reason: the slave's checked path derives it anew)."""
         if self.refused_start is not None:
             return f"the start values were refused: {self.refused_start}"
         if not self.initialized:
@@ -180,8 +177,10 @@ class StepDiscipline:
             return "fmi2DoStep called after fmi2Terminate"
         if not (math.isfinite(h) and h > 0.0):
             return f"step size h = {h!r} must be positive and finite"
-        return (f"communication point t = {t!r} differs from the FMU's own time "
-                f"{self.time!r}")
+        if not (t == self.time or fmi_rules.same_time(t, self.time)):
+            return (f"communication point t = {t!r} differs from the FMU's own time "
+                    f"{self.time!r}")
+        return None
 
     def log_error(self, message: str) -> None:
         self.slave.log(message, Fmi2Status.error)

@@ -35,7 +35,7 @@ from puma_cosim.building import BuildError
 
 logger = logging.getLogger(__name__)
 
-COMPILED = ("plant_kernel", "controller_kernel", "trajectory_kernel")
+COMPILED = ("plant_kernel", "controller_kernel", "trajectory_kernel", "clock_kernel")
 """The modules of ``components`` compiled (their hot paths: docs/performance.md)."""
 
 MODEL_CODE = ("compiled", "python")

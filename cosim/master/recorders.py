@@ -289,8 +289,10 @@ class StepEnvelope(StepObserver):
         if not self.names:
             return
         b = (np.arange(n_first, n_first + len(values)) + self.interval - 1) // self.interval
-        np.minimum.at(self.low, b, values)
-        np.maximum.at(self.high, b, values)
+        starts = np.flatnonzero(np.diff(b, prepend=b[0] - 1))    # each row's first step here
+        rows = b[starts]                          # ascending, each once (ufunc.at: 5x slower)
+        self.low[rows] = np.minimum(self.low[rows], np.minimum.reduceat(values, starts))
+        self.high[rows] = np.maximum(self.high[rows], np.maximum.reduceat(values, starts))
         self._rows = max(self._rows, int(b[-1]) + 1)
 
     def table(self) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:

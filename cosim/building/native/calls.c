@@ -101,7 +101,8 @@ fmi2Status call_reset(shim_instance *s, const char *func)
 
 fmi2Status call_do_step(shim_instance *s, const char *func, double t, double h)
 {
-    char why[2048] = "";
+    char why[2048];
+    why[0] = '\0'; /* not = "": that zeroes all 2 KB on every call of the step */
     if (!(isfinite(h) && h > 0.0))
         return refuse(s, func, "step size h = %.17g must be positive and finite (t = %.17g)", h, t);
     if (!isfinite(t) || (s->time_known && fabs(t - s->time) > FMI_TIME_TOLERANCE * fmax(1.0, fabs(s->time))))
@@ -123,7 +124,8 @@ fmi2Status call_do_step(shim_instance *s, const char *func, double t, double h)
 fmi2Status call_get(shim_instance *s, const char *func, enum slave_method m, const fmi2ValueReference vr[],
                     size_t n, void *out)
 {
-    char why[2048] = "";
+    char why[2048];
+    why[0] = '\0'; /* not = "": that zeroes all 2 KB on every call of the step */
     if (n == 0) return fmi2OK;
     if (!vr || !out) return refuse(s, func, "nvr = %zu with a NULL vr or value array", n);
     return answered(s, func, s->ops->get(s, m, vr, n, out, why, sizeof why), why);
@@ -132,7 +134,8 @@ fmi2Status call_get(shim_instance *s, const char *func, enum slave_method m, con
 fmi2Status call_set(shim_instance *s, const char *func, enum slave_method m, const fmi2ValueReference vr[],
                     size_t n, const void *values)
 {
-    char why[2048] = "";
+    char why[2048];
+    why[0] = '\0'; /* not = "": that zeroes all 2 KB on every call of the step */
     if (n == 0) return fmi2OK;
     if (!vr || !values) return refuse(s, func, "nvr = %zu with a NULL vr or value array", n);
     return answered(s, func, s->ops->set(s, m, vr, n, values, why, sizeof why), why);

@@ -228,7 +228,8 @@ int main(int argc, char **argv)
         if (channel_wait(&ch->request, seen, &ch->child_sleeps, sock, CHILD_SPIN_NS) != 0) return 0;
         seen = ch->request;
         if (ch->op == OP_QUIT) return 0;
-        char why[2048] = "";
+        char why[2048];
+        why[0] = '\0'; /* not = "": that zeroes all 2 KB on every request */
         log_out = wire_buffer(logs, sizeof logs, 0);
         if (started) {
             ch->status = serve(&s, ch, why, sizeof why);
