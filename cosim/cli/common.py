@@ -357,9 +357,12 @@ def variant_help() -> str:
 
 class Progress(Observer):
     """Progress of a run that takes more than a second: a bar on a terminal (every
-    0.1 s), a line every 5 s elsewhere (a log file, a batch job)."""
+    0.1 s at most), a line every 5 s elsewhere (a log file, a batch job)."""
 
-    interval = 256   # steps between calls
+    interval = 2048
+    """Steps between calls: the step observers' block (an observer's call hands them
+    their rows first, about 0.3 ms each for the command's three; at 256 steps that was
+    16 % of paper-a's stepping)."""
 
     def __init__(self, total_steps: int, label: str = "", stop: float | None = None,
                  stream=sys.stderr):
