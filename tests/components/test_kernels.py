@@ -26,9 +26,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from puma_cosim import components
-from puma_cosim.components import (controller_kernel, controllers, integrators, kinematics,
-                                   plant, plant_kernel, task_space, trajectory,
+from puma_cosim.components import (clock_kernel, controller_kernel, controllers, integrators,
+                                   kinematics, plant, plant_kernel, task_space, trajectory,
                                    trajectory_kernel)
+from puma_cosim.master import fmi_rules
 from puma_cosim.components.params import MotorParams, PlantParams
 from puma_cosim.components.scaling import bounds, scale_next, scale_used
 
@@ -294,5 +295,141 @@ def test_the_installed_package_runs_its_compiled_kernels_where_it_was_compiled()
     or missing extension would fall back to the source without failing anything else."""
     if not list(FOLDER.glob("plant_kernel.cpython-*.so")):
         pytest.skip("this install of the package is plain Python (no Cython or compiler)")
-    for module in (plant_kernel, controller_kernel, trajectory_kernel):
+    for module in (plant_kernel, controller_kernel, trajectory_kernel, clock_kernel):
         assert module.__file__.endswith(".so"), module.__file__
+
+
+TOL = fmi_rules.TIME_TOLERANCE
+OWN_TIMES = [0.0, 0.5, 1.0, 3.0, 1e3, -2.0]
+
+
+def _step_cases():
+    """(own time, t, h): on the own time, within and just beyond the tolerance
+    (relative to max(1, |own|)), and bad step sizes."""
+    for own in OWN_TIMES:
+        room = TOL * max(1.0, abs(own))
+        for t in (own, own + 0.9 * room, own - 0.9 * room, own + 1.1 * room, own - 1.1 * room,
+                  own + 1e-4, math.nan, math.inf):
+            for h in (1e-4, 0.0, -1e-4, math.inf, -math.inf, math.nan, 5e-324):
+                yield own, t, h
+
+
+@pytest.mark.parametrize("shim_only", [False, True])
+def test_the_clock_takes_the_usual_step_by_the_fmi_time_rule_compiled_and_as_plain_python(
+        shim_only):
+    """usual() is fmi_rules.same_time with h > 0 and finite, while initialized, not
+    terminated, not stale and no start value refused; the plain source decides the same."""
+    clocks = [clock_kernel.Clock(TOL), pure("clock_kernel", shim_only).Clock(TOL)]
+    for own, t, h in _step_cases():
+        want = fmi_rules.same_time(t, own) and 0.0 < h < math.inf
+        for clock in clocks:
+            clock.time, clock.initialized = own, True
+            assert clock.usual(t, h) == want, (own, t, h)
+    for flag, value in (("initialized", False), ("terminated", True), ("stale", True),
+                        ("refused_start", "Ra < 0")):
+        for clock in clocks:
+            clock.time, clock.initialized = 1.0, True
+            clock.terminated = clock.stale = False
+            clock.refused_start = None
+            setattr(clock, flag, value)
+            assert not clock.usual(1.0, 1e-4), flag
+
+
+@pytest.mark.parametrize("shim_only", [False, True])
+def test_the_clock_steps_through_advance_and_hands_the_rest_to_checked(shim_only):
+    """step(t, h): advance(t, h) with the very objects given, then the time t + h; checked(t,
+    h) when the step is not the usual one or advance declines, the time kept."""
+    for clock in (clock_kernel.Clock(TOL), pure("clock_kernel", shim_only).Clock(TOL)):
+        calls = []
+        clock.advance = lambda t, h: (calls.append(("advance", t, h))
+                                      or [c[0] for c in calls].count("advance") < 3)
+        clock.checked = lambda t, h: calls.append(("checked", t, h)) or "checked"
+        t0, h = 0.30000000000000004, 0.1
+        assert clock.step(t0, h) == "checked" and clock.time == 0.0     # not initialized
+        clock.initialized, clock.time = True, t0
+        assert clock.step(t0, h) is True and clock.time == t0 + h
+        assert calls[-1][1] is t0 and calls[-1][2] is h
+        assert clock.step(clock.time, h) is True and clock.time == t0 + h + h
+        assert clock.step(clock.time, h) == "checked"                   # advance declined
+        assert [c[0] for c in calls] == ["checked", "advance", "advance", "advance", "checked"]
+        assert clock.time == t0 + h + h
+
+
+def test_a_python_subclass_of_the_compiled_clock_keeps_its_own_attributes():
+    """fmu_src's StepDiscipline is one: Python attributes beside the clock's C fields."""
+    class Discipline(clock_kernel.Clock):
+        pass
+
+    d = Discipline(TOL)
+    d.slave, d.time, d.refused_start = "slave", 2.5, None
+    assert (d.slave, d.time, d.tolerance, d.stale) == ("slave", 2.5, TOL, False)
+
+
+@pytest.mark.parametrize("shim_only", [False, True])
+@settings(max_examples=30, deadline=None)
+@given(x=st.tuples(angle, angle, angle, rate, rate, rate, current, current, current),
+       u=st.tuples(volt, volt, volt, st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5)),
+       n=st.sampled_from([1, 2]))
+def test_the_connected_plant_is_advance_publish_and_the_wrist(shim_only, x, u, n):
+    """Connected.advance: Stepper.advance with the lists' inputs, then Stepper.publish and
+    Wrist.publish into the lists, to the bit; the plain source the same; a declined step
+    writes nothing."""
+    p = PlantParams()
+    k = plant.constants(p)
+    src = pure("plant_kernel", shim_only)
+    ks = src.Coefficients(k.model.d_coef, k.model.v_coef, k.jr2, k.br2, k.rkm, k.kbr, k.ra,
+                          k.inv_la, k.rtc, k.inv_width, k.coulomb)
+    reference, wrist = plant.stepper(x, p), plant.wrist(p)
+    for kernel, stepper in ((plant_kernel, plant.stepper(x, p)), (src, src.Stepper(ks, list(x)))):
+        v, e = list(u[:3]), list(u[3:])
+        outs = [[0.0] * 3 for _ in range(5)]
+        connected = kernel.Connected(stepper, wrist, n, v, e, *outs)
+        assert connected.advance(0.7, 1e-3)
+        assert stepper.state() == plant.step(0.0, list(x), 1e-3, list(u), p, n)
+        want = [[0.0] * 3 for _ in range(5)]
+        stepper.publish(*want[:3])
+        wrist.publish(want[0], want[1], want[3], want[4])
+        assert outs == want
+        v[1] = math.nan
+        assert not connected.advance(0.7, 1e-3) and outs == want
+    assert reference.advance(list(u[:3]), list(u[3:]), 1e-3, n)
+
+
+@pytest.mark.parametrize("shim_only", [False, True])
+def test_the_connected_controller_is_advance_then_publish(shim_only):
+    src = pure("controller_kernel", shim_only)
+    ctrl = _controller("extended", 1e-3)
+    twin = _controller("extended", 1e-3)
+    inputs = ([0.01, 0.2, 0.41], [0.6, -0.1, 0.0], [0.0, 0.2, 0.4], [0.01, 0.02, -0.03],
+              [0.1, -0.5, 0.9], [0.001, 0.0, 0.0])
+    for kernel, stepper in ((controller_kernel, ctrl.stepper),
+                            (src, src.Stepper(_law_in(src, twin)))):
+        v, e, a = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        connected = kernel.Connected(stepper, inputs, v, e, a)
+        reference = controller_kernel.Stepper(ctrl.law)
+        for _ in range(3):
+            assert connected.advance(0.0, 1e-3) and reference.advance(1e-3, *inputs)
+            want = [[0.0] * 3 for _ in range(3)]
+            reference.publish(*want)
+            assert [v, e, a] == want and stepper.state() == reference.state()
+        inputs[2][0] = math.nan
+        assert not connected.advance(0.0, 1e-3) and [v, e, a] == want
+        inputs[2][0] = 0.0
+
+
+@pytest.mark.parametrize("shim_only", [False, True])
+def test_the_connected_trajectory_publishes_the_end_of_the_step(shim_only):
+    src = pure("trajectory_kernel", shim_only)
+    p = trajectory.CircleTrajectoryParams(dist_amplitude=0.005, dist_start=0.2,
+                                          dist_duration=0.1)
+    for kernel, circle in ((trajectory_kernel, trajectory.circle(p)),
+                           (src, src.Circle(p.radius, p.centre, p.rate, p.dist_amplitude,
+                                            p.dist_start, p.dist_duration,
+                                            trajectory.EDGE_TOL))):
+        lists = [[0.0] * 3 for _ in range(3)]
+        connected = kernel.Connected(circle, *lists)
+        for t in (0.0, 0.1999, 0.25):
+            assert connected.advance(t, 1e-4)
+            want = [[0.0] * 3 for _ in range(3)]
+            trajectory.circle(p).publish(t + 1e-4, *want)
+            assert lists == want

@@ -89,16 +89,17 @@ children = [p.name for p in Path("/proc").iterdir() if p.name.isdigit()
 for pid in ["self", *children]:
     maps = Path(f"/proc/{pid}/maps").read_text()
     print(pid, " ".join(sorted({line.split()[-1] for line in maps.splitlines()
-                                if "plant_kernel" in line})))
+                                if "_kernel" in line})))
 fmu.terminate(); fmu.freeInstance()
 """
 
 
 @pytest.mark.parametrize("place", ["in-process", "child"])
-def test_the_plant_runs_its_compiled_kernel_in_the_host_and_in_the_child(project_fmus, place,
-                                                                        tmp_path):
+def test_the_plant_runs_its_compiled_kernels_in_the_host_and_in_the_child(project_fmus, place,
+                                                                         tmp_path):
     """The memory maps of the host process and of the FMU's child (the FMU's own Python,
-    with the machine's Python hidden: PYTHON* unset) show which kernel each runs."""
+    with the machine's Python hidden: PYTHON* unset) show which kernels each runs: the
+    plant's and the clock of its doStep."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
     env.update(PUMA_COSIM_FMU_PROCESS=place, TMPDIR=str(tmp_path))
     run = subprocess.run([sys.executable, "-c", PROBE, str(project_fmus["PumaPlant"])],
@@ -106,7 +107,8 @@ def test_the_plant_runs_its_compiled_kernel_in_the_host_and_in_the_child(project
     assert run.returncode == 0, run.stderr
     mapped = dict((line.split(" ", 1) + [""])[:2] for line in run.stdout.splitlines())
     vendored = {pid for pid, files in mapped.items()
-                if "pumacosim_pumaplant" in files and f"plant_kernel{SUFFIX}" in files}
+                if "pumacosim_pumaplant" in files and f"plant_kernel{SUFFIX}" in files
+                and f"clock_kernel{SUFFIX}" in files}
     assert vendored == ({"self"} if place == "in-process" else set(mapped) - {"self"}), mapped
     if place == "child":
         assert len(mapped) == 2                     # the host and the FMU's child

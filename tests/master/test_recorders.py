@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from puma_cosim.master import Connection, Manipulator, Observer, Simulation, System
 from puma_cosim.master.recorders import Recorder, StepEnvelope, interval_for, read_results
@@ -74,6 +76,35 @@ def test_envelope_holds_the_extremes_of_every_step_between_rows():
     b = np.arange(1, 6)
     assert list(low[1:]) == list((4 * b - 3.0) ** 2) and list(high[1:]) == list((4 * b) ** 2.0)
     assert (low[0], high[0]) == (0.0, 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(interval=st.integers(1, 7), blocks=st.lists(st.integers(1, 40), min_size=1, max_size=8),
+       seed=st.integers(0, 2**32 - 1))
+def test_the_envelope_of_blocks_cut_anywhere_is_each_rows_minimum_and_maximum(interval, blocks,
+                                                                             seed):
+    """Blocks of any length, starting anywhere between rows: row b holds the extremes of the
+    steps (b - 1) k + 1 .. b k, row 0 the initial values (NaN propagates, as min/max do)."""
+    class Sim:
+        output_names, start, step = ["u", "w"], 0.0, 0.5
+        n_steps = sum(blocks) - 1
+
+    values = np.random.default_rng(seed).normal(size=(sum(blocks), 2))
+    values[values > 2.5] = np.nan
+    env = StepEnvelope(["u", "w"], interval)
+    env.step_variables(Sim)
+    first = 0
+    for size in blocks:
+        env.on_steps(Sim, first, values[first:first + size])
+        first += size
+    t, ranges = env.table()
+    rows = -(-np.arange(len(values)) // interval)          # the row of each step n
+    assert len(t) == rows[-1] + 1
+    for k, name in enumerate(["u", "w"]):
+        low, high = ranges[name]
+        for b in range(len(t)):
+            mine = values[rows == b, k]
+            assert np.array_equal([low[b], high[b]], [mine.min(), mine.max()], equal_nan=True)
 
 
 def test_the_default_record_period_is_one_millisecond():
