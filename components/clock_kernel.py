@@ -7,7 +7,7 @@ is initialized, not terminated, its start values were not refused and no derived
 stale) and ``advance(t, h)`` succeeds; the time is then t + h. Otherwise it returns
 ``checked(t, h)``: the owner's own path, which names what is wrong or re-derives what is
 stale. ``advance`` is the component's step connected to its inputs and outputs (the
-kernels' ``Ports``), so the usual step is three compiled calls and no Python frame.
+kernels' ``Connected``), so the usual step is three compiled calls and no Python frame.
 
 The FMUs' slaves subclass it (``StepDiscipline`` of ``fmu_src/slave_support.py``) and
 hand :meth:`step` to the host as their doStep. The same source is the plain-Python path.
