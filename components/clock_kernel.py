@@ -67,9 +67,9 @@ class Clock:
     def step(self, t, h):
         """doStep(t, h) [s]: True after the usual step, else what ``checked(t, h)``
         answers (t and h reach ``advance`` as they came, not boxed anew)."""
-        if self._usual(t, h) and self.advance(t, h):
-            start: cython.double = t
-            size: cython.double = h
+        start: cython.double = t
+        size: cython.double = h
+        if self._usual(start, size) and self.advance(t, h):
             self.time = start + size
             return True
         return self.checked(t, h)
