@@ -28,8 +28,7 @@ class CircleTrajectory(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.clock = StepDiscipline(self)
-        self.clock.checked = self.checked_step
-        self.do_step = self.clock.step         # the compiled usual step (slave_support)
+        self.clock.take_do_step(self.checked_step)
         self.pos_ref, self.vel_ref, self.pos_dist = [0.0] * 3, [0.0] * 3, [0.0] * 3
         declare(self, "pos_ref", self.pos_ref, "output", "m", "reference wrist centre position")
         declare(self, "vel_ref", self.vel_ref, "output", "m/s",
@@ -66,7 +65,7 @@ class CircleTrajectory(Fmi2Slave):
         return self.clock.initialize(lambda: self.publish(self.clock.time))
 
     def do_step(self, current_time, step_size):
-        """The host calls ``self.clock.step`` (set in ``__init__``), which is this."""
+        """Hosts call ``self.clock.step`` (``take_do_step``), which is this."""
         return self.clock.step(current_time, step_size)
 
     def checked_step(self, current_time, step_size):

@@ -33,8 +33,7 @@ class ControllerPorts:
     def __init__(self, slave, with_scale: bool):
         self.slave = slave
         self.clock = StepDiscipline(slave)
-        self.clock.checked = self.checked_step
-        slave.do_step = self.clock.step        # the compiled usual step (slave_support)
+        self.clock.take_do_step(self.checked_step)
         self.inputs = {name: [0.0] * 3 for name in INPUT_NAMES}
         for name in INPUT_NAMES:
             unit, text = INPUTS[name]
@@ -129,7 +128,7 @@ def controller_lifecycle(parameters: tuple[str, ...]):
         return self.ports.clock.initialize(lambda: self.ports.start(self.make_controller()))
 
     def do_step(self, current_time, step_size):
-        """The host calls ``self.ports.clock.step`` (set by ControllerPorts), which is this."""
+        """Hosts call ``self.ports.clock.step`` (``take_do_step``), which is this."""
         return self.ports.clock.step(current_time, step_size)
 
     def terminate(self):

@@ -55,8 +55,7 @@ class PumaPlant(Fmi2Slave):
         self.Ixx, self.Iyy, self.Izz = ([link.inertia[k] for link in links] for k in range(3))
         self.substeps = [1]
         self.clock = StepDiscipline(self)
-        self.clock.checked = self.checked_step
-        self.do_step = self.clock.step         # the compiled usual step (slave_support)
+        self.clock.take_do_step(self.checked_step)
         self.clock.stale = True    # parameters changed since x and params were derived
 
         def changed():
@@ -144,7 +143,7 @@ class PumaPlant(Fmi2Slave):
         self.clock.terminated = True
 
     def do_step(self, current_time, step_size):
-        """The host calls ``self.clock.step`` (set in ``__init__``), which is this."""
+        """Hosts call ``self.clock.step`` (``take_do_step``), which is this."""
         return self.clock.step(current_time, step_size)
 
     def checked_step(self, current_time, step_size):

@@ -140,14 +140,20 @@ class StepDiscipline(Clock):
 
     The time, the flags and the usual step are those of the compiled
     ``components.clock_kernel.Clock``; a slave sets ``advance`` (its kernel connected to
-    its lists) and ``checked`` (its path when the step is not the usual one), and hands
-    :meth:`step` to the host as its doStep (``slave.do_step = self.clock.step``: no
-    Python frame in the usual step)."""
+    its lists) and, by :meth:`take_do_step`, hands :meth:`step` to the host as its doStep
+    (no Python frame in the usual step)."""
 
     def __init__(self, slave: Fmi2Slave):
         super().__init__(fmi_rules.TIME_TOLERANCE)
         self.slave = slave
         slave.refusal_status = fmi_rules.ERROR    # what the native layer answers a refusal
+
+    def take_do_step(self, checked: Callable[[float, float], bool]) -> None:
+        """Be the slave's doStep: hosts call :meth:`step` (an instance attribute that
+        shadows the slave's own ``do_step``, which pythonfmu's base class requires), and a
+        step that is not the usual one goes to ``checked(t, h)``."""
+        self.checked = checked
+        self.slave.do_step = self.step
 
     def initialize(self, start: Callable[[], None]) -> bool:
         """fmi2ExitInitializationMode: run ``start``. A ValueError (a parameter against
