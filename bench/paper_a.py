@@ -35,15 +35,15 @@ to its exit, as a user waits for it; :data:`PROCESSES`):
 * ``libcosim``     libcosimpy's whole process on the same SSP (import, load, run);
 * ``cli-1step`` and ``libcosim-1step``: both for one step (``--stop`` = h, no figures:
                    one recorded row), what starting up costs;
-* ``cli-cold``     ``cli`` with the figures' texts that earlier runs kept in the cache
-                   removed first (what a machine's first run pays);
+* ``cli-cold``     ``cli`` with the figures' texts and blanks that earlier runs kept in
+                   the cache removed first (what a machine's first run pays);
 
 and the figures alone (paper-a's six, from a recorded run): ``figures-here`` draws them
 in one process after importing matplotlib (``loop``: the import), ``figures-forked``
 through :class:`puma_cosim.study.figure_process.FigureProcess`, whose child has
 imported matplotlib meanwhile, as it does while a run steps (also printed: the CPU time
 of the busier of its two drawing processes, less dependent on the machine's load), and
-``figures-cold`` the same with no texts kept from earlier runs.
+``figures-cold`` the same with no texts or blanks kept from earlier runs.
 ``--processes`` runs only these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s
 runs beside (another checkout's, say main's), each ratio of the same repetition.
 """
@@ -158,7 +158,7 @@ def figures_child(case: str, fmu_dir: str, out: str) -> dict:
         from puma_cosim.study import figure_process
 
         if case == "figures-cold":
-            forget_texts()
+            forget_kept()
 
         times = Path(out) / "cpu.txt"
         times.unlink(missing_ok=True)
@@ -256,18 +256,23 @@ PROCESSES = [("cli", 1e-4, 2.0), ("cli-nofig", 1e-4, 2.0), ("libcosim", 1e-4, 2.
              ("cli-py-nofig", 1e-4, 2.0), ("cli-cold", 1e-4, 2.0)]
 """The whole-process cases, (case, h, stop); ``cli-py-nofig``: ``cli-nofig`` with the FMUs
 built with ``--model-code python`` (the model's sources only, in ``python-model-code/``);
-``cli-cold``: ``cli`` without the figures' texts kept by earlier runs (:func:`forget_texts`)."""
+``cli-cold``: ``cli`` without what earlier runs kept of the figures (:func:`forget_kept`)."""
 FIGURES = [("figures-here", 1e-4, 2.0), ("figures-forked", 1e-4, 2.0),
            ("figures-cold", 1e-4, 2.0)]
 
 
-def forget_texts() -> None:
-    """Remove the figures' texts that earlier runs kept in the cache
-    (puma_cosim.study.figure_process.STORE): the next draws them as a first run does."""
+def forget_kept() -> None:
+    """Remove the figures' texts and blanks that earlier runs kept in the cache
+    (puma_cosim.study.figure_process.STORE, puma_cosim.study.blank_store.FOLDER): the next
+    draws them as a first run does."""
+    import shutil
+
     from puma_cosim import cache
+    from puma_cosim.study.blank_store import FOLDER
     from puma_cosim.study.figure_process import STORE
 
     (cache.root() / STORE).unlink(missing_ok=True)
+    shutil.rmtree(cache.root() / FOLDER, ignore_errors=True)
 
 
 PROCESS_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
@@ -280,7 +285,7 @@ def measure_process(case, step, stop, fmu_dir) -> dict:
     """One whole-process case: its wall time, from starting it to its exit (``rss_mb``:
     NaN; ru_maxrss of a child counts the parent's pages it started with)."""
     if case.startswith("cli-cold"):
-        forget_texts()
+        forget_kept()
     with tempfile.TemporaryDirectory(prefix="bench_") as out, \
             tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()

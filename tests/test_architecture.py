@@ -9,6 +9,7 @@ Layers, lowest first (docs/architecture.md), by folder (installed as ``puma_cosi
     cosim/building   FMU building: the master's rules, not the study or the CLI
     cosim/study      the paper's study: anything below, not the CLI
     cosim/cli        the command line: anything
+    cosim/launch.py  the ``puma-cosim`` script, above the command line
 """
 import ast
 import importlib

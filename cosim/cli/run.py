@@ -100,13 +100,13 @@ def load_system(args: argparse.Namespace):
 
 def main(args: argparse.Namespace) -> int:
     """``puma-cosim run``: check, lock ``--out``, run, write results, summary and figures."""
-    from puma_cosim.study.figure_process import FigureProcess
+    from puma_cosim.study import figure_process
 
     overrides = parse_set(args.set)
     if args.out:                      # usable (and not in use) before the FMUs are built
         lock_out(args.out).release()
-    with FigureProcess(fork=not args.no_figures) as figures:   # imports matplotlib meanwhile
-        return run_system(args, overrides, figures)
+    with figure_process.started(fork=not args.no_figures) as figures:  # imports matplotlib
+        return run_system(args, overrides, figures)                    # meanwhile
 
 
 def run_system(args, overrides: dict, figures) -> int:

@@ -42,6 +42,7 @@ import numpy as np
 from puma_cosim.components.scaling import PAPER_THRESHOLD
 
 from puma_cosim.study import metrics, scenarios
+from puma_cosim.study.columns import task_space_error
 from puma_cosim.study.compared import QUICK_STOP, QUICK_VARIANTS, VARIANTS, Variant
 
 logger = logging.getLogger(__name__)
@@ -118,7 +119,7 @@ def _quiet(instance, status, category, message) -> None:
 def recovery_time(data: np.ndarray, pulse_end: float, level: float = RECOVERY_LEVEL) -> float:
     """Time after ``pulse_end`` [s] until the task error stays below ``level`` [m]
     (0 if it never exceeds it after the pulse, inf if it is still above at the end)."""
-    err = metrics.task_space_error(data)
+    err = task_space_error(data)
     t = data["time"]
     above = (t >= pulse_end - 1e-12) & (err > level)
     last = t[above].max() if above.any() else None
@@ -369,7 +370,7 @@ def comparison_figures(runs: dict, out: Path, dpi: int = DPI) -> list[Path]:
         fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
         floored = False
         for k, d in keyed.items():
-            floored |= error_semilogy(ax, d["time"], metrics.task_space_error(d), lw=1,
+            floored |= error_semilogy(ax, d["time"], task_space_error(d), lw=1,
                                       label=k)
         if floored:
             floor_note(ax)

@@ -5,10 +5,11 @@ ignores SIGINT and SIGTERM (an interrupted run stops orderly and still draws its
 figures), imports :mod:`puma_cosim.study.plots` (matplotlib; without the setters'
 docstrings, :func:`_skip_setter_docs`) and forks once more, before either opens a font
 (matplotlib's fonts read through a file offset that forked processes would share).
-Each of the two makes its share of the figures before their data (:data:`GROUPS`,
-:class:`puma_cosim.study.plots.Blanks`), at a lower priority than the run (:data:`NICE`)
-and no longer than until the data comes, and waits. :meth:`FigureProcess.draw` sends the
-results to the child, which hands them on; each draws its share and ``draw`` returns
+Each of the two makes its share of the figures before their data (:func:`groups`,
+:class:`puma_cosim.study.plots.Blanks`, taken from the cache where an earlier run kept
+them: :mod:`puma_cosim.study.blank_store`) at a lower priority than the run
+(:data:`NICE`), and waits. :meth:`FigureProcess.draw` sends the results to the child,
+which hands them on; each draws its share and ``draw`` returns
 when every figure is written, raising what drawing raised. The command's wall time
 includes all of it. Where there is no fork (no ``os.fork``, or another Python thread
 runs) or the child is gone, ``draw`` draws in this process; a child forked from a
@@ -19,7 +20,6 @@ from __future__ import annotations
 import gc
 import os
 import pickle
-import select
 import signal
 import sys
 import threading
@@ -118,6 +118,34 @@ class FigureProcess:
         self.close()
 
 
+_EARLY: list[FigureProcess] = []
+"""The process :func:`fork_early` forked (one at most), until :func:`started` takes it."""
+
+
+def fork_early() -> None:
+    """Fork the figure process now, before the command line's imports (the ``puma-cosim``
+    script, :mod:`puma_cosim.launch`); the run takes it with :func:`started`."""
+    end_early()
+    _EARLY.append(FigureProcess())
+
+
+def started(fork: bool = True) -> FigureProcess:
+    """The figure process :func:`fork_early` forked (ended, if ``fork`` is false), or a
+    new :class:`FigureProcess` (``fork``)."""
+    if not _EARLY:
+        return FigureProcess(fork=fork)
+    early = _EARLY.pop()
+    if not fork:
+        early.close()
+    return early
+
+
+def end_early() -> None:
+    """End the process :func:`fork_early` forked if no run took it."""
+    if _EARLY:
+        _EARLY.pop().close()
+
+
 def split(costs: list[float]) -> tuple[list[int], list[int]]:
     """The indices of ``costs`` in two groups of nearly equal total cost (the largest
     first, each to the lighter group), each in increasing order."""
@@ -162,6 +190,13 @@ sizes, layouts and glyphs the drawing processes computed, for the next ones
 (:class:`puma_cosim.study.agg_text.Store`)."""
 
 
+def _blank_store():
+    """The figures' blanks kept in the cache (:mod:`puma_cosim.study.blank_store`)."""
+    from puma_cosim.study.blank_store import BlankStore
+
+    return BlankStore()
+
+
 def _use_the_store():
     """:mod:`puma_cosim.study.agg_text` with the memos of :data:`STORE` taken."""
     from puma_cosim import cache
@@ -204,17 +239,21 @@ def _serve(setup_fd: int, job_fd: int, answer_fd: int, mask) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        gc.disable()                         # for good: it ends when it has drawn, and
+                                             # a collection after the forks would write
+                                             # to the pages of all its objects
         _detach()
         _yield_to_the_run()
         fresh = _skip_setter_docs()
         from puma_cosim.study import plots
 
         _use_the_store()
+        store = _blank_store()
         span, title = _receive(setup_fd)
 
         if not fresh:                        # its fonts may be open: one process
             _answer_job(job_fd, answer_fd, plots,
-                        plots.Blanks(span, title=title, stop=_ready(job_fd)), None)
+                        plots.Blanks(span, title=title, store=store), None)
         first, second = groups(plots.COSTS)
         forward_r, forward_w = os.pipe()
         back_r, back_w = os.pipe()
@@ -222,8 +261,7 @@ def _serve(setup_fd: int, job_fd: int, answer_fd: int, mask) -> None:
         if pid == 0:                         # the second: its share, answered to the first
             for fd in (job_fd, answer_fd, forward_w, back_r):
                 os.close(fd)
-            blanks = plots.Blanks(span, second, title, stop=_ready(forward_r))
-            _settle()
+            blanks = plots.Blanks(span, second, title, store)
             job = _receive(forward_r)
             _reply(back_w, _draw_all([j for j in plots.figure_jobs(**job, blanks=blanks)
                                       if j.kind in second]))
@@ -231,7 +269,7 @@ def _serve(setup_fd: int, job_fd: int, answer_fd: int, mask) -> None:
         os.close(forward_r)
         os.close(back_w)
         _answer_job(job_fd, answer_fd, plots,
-                    plots.Blanks(span, first, title, stop=_ready(job_fd)),
+                    plots.Blanks(span, first, title, store),
                     (first, forward_w, back_r, pid))
     except BaseException:                    # no job (EOF: the run wants no figures)
         pass
@@ -243,7 +281,6 @@ def _answer_job(job_fd: int, answer_fd: int, plots, blanks, second) -> None:
     """Draw the job read from ``job_fd`` on ``blanks`` and answer it on ``answer_fd``;
     ``second``: (the kinds drawn here, the second process's job pipe, its answer
     pipe, its pid), or None to draw everything here."""
-    _settle()
     job = _receive(job_fd)
     jobs = plots.figure_jobs(**job, blanks=blanks)
     if second is None:
@@ -286,21 +323,6 @@ def _yield_to_the_run() -> None:
         os.nice(NICE)
     except OSError:
         pass
-
-
-def _ready(fd: int):
-    """Whether the job has come on ``fd`` (a test that does not wait): the blanks stop
-    there, and the figures not made yet are drawn afresh."""
-    def ready() -> bool:
-        return bool(select.select([fd], [], [], 0)[0])
-    return ready
-
-
-def _settle() -> None:
-    """A drawing process's objects so far out of the collections (fewer pages written
-    after a fork), and no collections while it draws: it ends when it has drawn."""
-    gc.freeze()
-    gc.disable()
 
 
 def _skip_setter_docs() -> bool:

@@ -37,8 +37,8 @@ import numpy as np
 
 from puma_cosim.master import StepObserver
 from puma_cosim.master.fmi_rules import TIME_TOLERANCE
+from puma_cosim.study.columns import vector
 
-AXES = (1, 2, 3)
 STEADY_STATE_WINDOW = 0.5   # s, the last part of the run that counts as steady state
 CALM_STEP_V = 0.05          # V, RMS step-to-step voltage change of a calm loop
 RECOVERY_LEVEL = 1e-3       # m, "back under 1 mm"
@@ -50,10 +50,6 @@ def steady_state_start(start: float, stop: float) -> float:
     """First time [s] of the steady-state window of a run from ``start`` to ``stop``."""
     span = stop - start
     return stop - (STEADY_STATE_WINDOW if span >= 2 * STEADY_STATE_WINDOW else span / 2)
-
-
-def _names(pattern: str) -> list[str]:
-    return [pattern.format(k) for k in AXES]
 
 
 class TrackingMetrics(StepObserver):
@@ -69,11 +65,11 @@ class TrackingMetrics(StepObserver):
     def __init__(self, plant: str = "plant", trajectory: str = "trajectory",
                  controller: str = "controller",
                  window: tuple[float, float] | None = None):
-        self.groups = {"pos": _names(plant + ".pos[{}]"),
-                       "ref": _names(trajectory + ".pos_ref[{}]"),
-                       "v": _names(controller + ".v[{}]"),
-                       "i": _names(plant + ".i[{}]"),
-                       "scale": _names(controller + ".scale[{}]")}
+        self.groups = {"pos": vector(plant + ".pos[{}]"),
+                       "ref": vector(trajectory + ".pos_ref[{}]"),
+                       "v": vector(controller + ".v[{}]"),
+                       "i": vector(plant + ".i[{}]"),
+                       "scale": vector(controller + ".scale[{}]")}
         self.window = window
         self.columns: dict[str, slice] = {}
         self._n = 0                      # samples seen
@@ -240,17 +236,6 @@ def flat(result: dict) -> dict:
         elif not isinstance(value, (dict, list)):
             out[key] = value
     return out
-
-
-def task_space_error(results: np.ndarray, plant: str = "plant",
-                     trajectory: str = "trajectory") -> np.ndarray | None:
-    """Euclidean distance |pos_ref - pos| [m] per sample of a table, or None."""
-    names = results.dtype.names
-    pos, ref = _names(plant + ".pos[{}]"), _names(trajectory + ".pos_ref[{}]")
-    if not all(n in names for n in pos + ref):
-        return None
-    return np.linalg.norm(np.column_stack([results[r] - results[p]
-                                           for r, p in zip(ref, pos)]), axis=1)
 
 
 def tracking_metrics(results: np.ndarray, plant: str = "plant",

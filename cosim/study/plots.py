@@ -33,7 +33,7 @@ from matplotlib.figure import Figure
 from puma_cosim.files import write_atomic
 from puma_cosim.study import agg_text, figure_layout as layout, png
 from puma_cosim.study.decimate import decimate_lines
-from puma_cosim.study.metrics import AXES, task_space_error
+from puma_cosim.study.columns import AXES, task_space_error
 
 DPI = 120
 
@@ -166,31 +166,34 @@ is its 63 ticks.)"""
 
 class Blanks:
     """The run's figures of ``kinds`` (of :data:`COSTS`) before their data: each figure
-    with its axes and their ticks, for the run's time ``span`` [s] where the axis is
-    time, so that drawing them after the run makes neither; the texts known so far (axis
-    labels, the time axes' tick labels, the figures' titles of the run ``title`` if it is
-    given) measured and laid out (:func:`agg_text.prepare`) by the process that will draw
-    them; ``stop()`` is asked before each figure (True: no more blanks). Nothing is drawn.
-    :mod:`puma_cosim.study.figure_process` makes them while the run steps (each process
-    its own, after it is forked: its fonts its own); :func:`figure_jobs` takes each once."""
+    with its axes and their ticks (taken from ``store``, a
+    :class:`puma_cosim.study.blank_store.BlankStore`, where it holds them, else made and
+    kept there), for the run's time ``span`` [s] where the axis is time, so that drawing
+    them after the run makes neither; the texts known so far (axis labels, the time axes'
+    tick labels, the figures' titles of the run ``title`` if it is given) measured and
+    laid out (:func:`agg_text.prepare`) by the process that will draw them. Nothing is
+    drawn. :mod:`puma_cosim.study.figure_process` makes them while the run steps (each
+    process its own, after it is forked: its fonts its own); :func:`figure_jobs` takes
+    each once."""
 
     def __init__(self, span: tuple[float, float] | None = None, kinds=tuple(COSTS),
-                 title: str | None = None, stop: Callable[[], bool] | None = None):
+                 title: str | None = None, store=None):
         self.made = {}
         lo, hi = span if span and span[1] > span[0] else (0.0, 1.0)
         for kind in [k for k in COSTS if k in kinds]:      # in the order they are drawn
-            if stop is not None and stop():      # the data is there: draw the rest afresh
-                break
-            self.made[kind] = made = _BLANKS[kind]()
-            axes = (made.ax, made.right) if kind.startswith("scaling") else made[1]
-            if kind == "error":
-                axes[1].set_yscale("log")
-                plain_log_labels(axes[1].yaxis)
+            made = store.take(kind) if store is not None else None
+            if made is not None:                 # matplotlib pickles no canvas
+                agg_text.Canvas(_axes_of(kind, made)[0].figure)
+            else:
+                made = _new_blank(kind)
+                if store is not None:
+                    store.keep(kind, made)
+            self.made[kind] = made
+            axes = _axes_of(kind, made)
             for ax in axes:
                 if not (kind == "path" and ax is axes[0]):     # the xy plane: not time
                     ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-                for axis in (ax.xaxis, ax.yaxis):
-                    _make_ticks(axis)
+                    _make_ticks(ax.xaxis)
                 ax.set_autoscalex_on(True)
             texts = list(_known_texts(axes))
             if title is not None:                # the figure's title, where it goes
@@ -202,6 +205,24 @@ class Blanks:
         """The blank of ``kind`` (``path``, ``error``, ``voltages``: (figure, axes);
         ``scaling1..3``: a :class:`ScalingFigure`), or None if taken or not made."""
         return self.made.pop(kind, None)
+
+
+def _axes_of(kind: str, blank) -> tuple:
+    return (blank.ax, blank.right) if kind.startswith("scaling") else blank[1]
+
+
+def _new_blank(kind: str):
+    """A blank of ``kind`` (as :meth:`Blanks.take` gives it) of no run: its axes, their
+    labels, scales and :data:`SPARE_TICKS`."""
+    made = _BLANKS[kind]()
+    axes = _axes_of(kind, made)
+    if kind == "error":
+        axes[1].set_yscale("log")
+        plain_log_labels(axes[1].yaxis)
+    for ax in axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            _make_ticks(axis)
+    return made
 
 
 SPARE_TICKS = {"linear": (12, 0), "log": (6, 30)}
@@ -227,6 +248,8 @@ def _known_texts(axes):
     for ax in axes:
         yield from (ax.title, ax.xaxis.label, ax.yaxis.label)
         for axis in (ax.xaxis, ax.yaxis):
+            if not axis.get_visible():       # a twin's shared x axis: never drawn
+                continue
             locs = axis.get_majorticklocs()
             for tick, label in zip(axis.get_major_ticks(len(locs)),
                                    axis.get_major_formatter().format_ticks(locs)):

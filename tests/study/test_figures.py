@@ -158,14 +158,16 @@ def test_the_forked_drawing_writes_the_same_figures_as_drawing_here(tmp_path):
         assert (here / name).read_bytes() == (there / name).read_bytes(), name
 
 
-def test_the_next_runs_drawing_takes_its_texts_from_the_store(tmp_path, monkeypatch):
-    from puma_cosim.study import agg_text
+def test_the_next_runs_drawing_takes_its_texts_and_blanks_from_the_store(tmp_path,
+                                                                         monkeypatch):
+    from puma_cosim.study import agg_text, blank_store
 
     monkeypatch.setenv("PUMA_COSIM_CACHE", str(tmp_path / "cache"))
     for memo in agg_text._MEMOS.values():      # as in a new run: nothing drawn before
         memo.clear()
     data = results()
     store = tmp_path / "cache" / figure_process.STORE
+    blanks = tmp_path / "cache" / blank_store.FOLDER
     drawn = {}
     for run in ("first", "next"):
         (tmp_path / run).mkdir()
@@ -173,7 +175,10 @@ def test_the_next_runs_drawing_takes_its_texts_from_the_store(tmp_path, monkeypa
             drawn[run] = [p.read_bytes() for p in process.draw(data, tmp_path / run, "run")]
         if run == "first":
             written = store.read_bytes()
+            kept = {p.name: p.stat().st_mtime_ns for p in blanks.iterdir()}
     assert store.read_bytes() == written            # the next computed nothing to keep
+    assert len(kept) == len(plots.COSTS)            # the next made no blank
+    assert {p.name: p.stat().st_mtime_ns for p in blanks.iterdir()} == kept
     assert drawn["next"] == drawn["first"]
 
 
@@ -254,20 +259,6 @@ def test_a_blank_is_made_with_its_known_texts_and_spare_ticks():
     _, (top, bottom) = made.take("error")
     assert len(bottom.yaxis.minorTicks) >= plots.SPARE_TICKS["log"][1]
     assert made.take("error") is None and made.take("path") is None
-
-
-def test_blanks_stop_when_the_data_has_come_and_the_rest_is_drawn_afresh(tmp_path):
-    asked = []
-
-    def stop():
-        asked.append(len(asked))
-        return len(asked) > 2
-
-    made = plots.Blanks((0.0, 2.0), {"voltages", "error", "path", "scaling1"}, stop=stop)
-    assert list(made.made) == ["path", "error"], "in the order they are drawn"
-    data = results(n=2001)
-    jobs = plots.figure_jobs(data, tmp_path, "run", blanks=made)
-    assert all(path.is_file() for job in jobs for path in job.draw())
 
 
 def test_a_figure_process_is_told_its_run_after_it_is_forked(tmp_path):
