@@ -45,7 +45,11 @@ imported matplotlib meanwhile, as it does while a run steps (also printed: the C
 of the busier of its two drawing processes, less dependent on the machine's load), and
 ``figures-cold`` the same with no texts or blanks kept from earlier runs.
 ``--processes`` runs only these; ``--against PUMA_COSIM`` times another ``puma-cosim``'s
-runs beside (another checkout's, say main's), each ratio of the same repetition.
+runs beside (another checkout's, say main's), each ratio of the same repetition. With
+the in-process cases, the compiled / python ratio of ``run --no-figures`` is also
+printed as it would be with the compiled model code at no cost (the compiled run less
+``inproc``'s stepping): a lower bound of that ratio on this machine, whatever the model
+code's speed.
 """
 from __future__ import annotations
 
@@ -398,6 +402,8 @@ def main() -> None:
 
     rows = [] if args.processes else core_rows(args, med, ratio)
     rows += process_rows(med, ratio)
+    if not args.processes:
+        rows.append(model_code_bound(results))
     print(f"\n{'figure':48s} {'value':>9s}  target")
     for name, value, target in rows:
         print(f"{name:48s} {value:9.3f}  {target}")
@@ -436,6 +442,17 @@ def process_rows(med, ratio) -> list:
     rows.append(("run --no-figures: compiled / python model code", ratio(PROCESSES[1],
                                                                          PROCESSES[5]), "<= 0.4"))
     return rows
+
+
+def model_code_bound(results) -> tuple:
+    """The row of ``run --no-figures``'s compiled / python ratio as it would be if the
+    compiled model code took no time: the compiled run less the in-process loop's
+    stepping (the model code and the loop around it, so a lower bound), over the python
+    run; the median over the repetitions."""
+    nofig, python, inproc = PROCESSES[1], PROCESSES[5], ("inproc", 1e-4, 2.0)
+    return ("  the same, model code at no cost (lower bound)", statistics.median(
+        (a["wall"] - c["loop"]) / b["wall"]
+        for a, b, c in zip(results[nofig], results[python], results[inproc])), "-")
 
 
 def core_rows(args, med, ratio) -> list:
