@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import itertools
+import logging
 import math
 import os
 import random
@@ -277,14 +278,18 @@ def dask_client(workers: int = 2, scheduler: str | None = None):
     """A Dask client of the cluster at ``scheduler``, or of a local cluster of ``workers``
     processes (one thread each), closed after the block. The local workers ignore
     SIGINT (:func:`dask_setup`): a Ctrl-C on the terminal, which reaches every process,
-    stops the sweep here (:func:`gather`), not the workers under it."""
+    stops the sweep here (:func:`gather`), not the workers under it. The local
+    cluster's processes print only distributed's critical messages: its errors are its
+    own (a worker's heartbeat to a scheduler that has just closed, when a sweep is
+    stopped, logs a traceback), and every run's outcome is the sweep's to report."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
         client, cluster = Client(scheduler), None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40, preload=[__name__])
+                               dashboard_address=None, silence_logs=logging.CRITICAL,
+                               preload=[__name__])
         client = Client(cluster)
     try:
         yield client

@@ -141,6 +141,22 @@ def test_cli_sweep_writes_csv_summary_and_figure(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "results").exists()      # refused before anything is written
 
 
+def test_the_local_cluster_prints_none_of_distributeds_errors(capfd):
+    """An error distributed logs in a worker process (as its heartbeat does when the
+    scheduler has just closed under an interrupted sweep) reaches no console: the sweep
+    reports every run itself. Its critical messages still do."""
+    import logging
+
+    with sweep.dask_client(workers=1) as client:
+        client.submit(lambda: logging.getLogger("distributed.worker").error(
+            "an error of the worker's"), pure=False).result()
+        client.submit(lambda: logging.getLogger("distributed.worker").critical(
+            "a critical message of the worker's"), pure=False).result()
+    err = capfd.readouterr().err
+    assert "an error of the worker's" not in err
+    assert "a critical message of the worker's" in err
+
+
 @pytest.mark.parametrize("signum, code, group", [(signal.SIGINT, 130, True),
                                                  (signal.SIGTERM, 143, False)])
 def test_an_interrupted_sweep_writes_the_finished_runs(tmp_path, signum, code, group):
