@@ -182,14 +182,15 @@ class Blanks:
         lo, hi = span if span and span[1] > span[0] else (0.0, 1.0)
         for kind in [k for k in COSTS if k in kinds]:      # in the order they are drawn
             made = store.take(kind) if store is not None else None
-            if made is not None:                 # matplotlib pickles no canvas
-                agg_text.Canvas(_axes_of(kind, made)[0].figure)
-            else:
+            kept = made is not None
+            if not kept:
                 made = _new_blank(kind)
                 if store is not None:
                     store.keep(kind, made)
             self.made[kind] = made
             axes = _axes_of(kind, made)
+            if kept:                             # matplotlib pickles no canvas
+                agg_text.Canvas(axes[0].figure)
             for ax in axes:
                 if not (kind == "path" and ax is axes[0]):     # the xy plane: not time
                     ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
