@@ -1,6 +1,6 @@
 """The ``puma-cosim`` script: a run that will draw figures forks the process that draws
 them (:func:`puma_cosim.study.figure_process.fork_early`) once numpy is imported, which
-both need, and before the command line imports fmpy, the master and the FMUs: the child
+both need, and before the command line imports the master and the FMUs: the child
 imports matplotlib and takes its blanks on the other core meanwhile (docs/performance.md).
 Then the command line runs (:func:`puma_cosim.cli.console`). ``python -m puma_cosim.cli``
 runs it without the early fork; its run forks later and draws the same figures."""

@@ -21,6 +21,14 @@ def unload_library(slave) -> None:
     slave.freeLibrary()
 
 
+def fmpy_callbacks(callbacks):
+    """The master's FMI 2.0 callback structure as fmpy's type (the same layout, the
+    same memory, which it keeps alive), for fmpy's ``FMU2Slave.instantiate``."""
+    from fmpy.fmi2 import fmi2CallbackFunctions
+
+    return fmi2CallbackFunctions.from_buffer(callbacks)
+
+
 class Instance:
     """One FMU instance driven directly through fmpy, its log messages collected."""
 
@@ -34,8 +42,8 @@ class Instance:
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.type = {v.name: v.type for v in self.md.modelVariables}
         self.log: list[tuple[str, str]] = []
-        self.callbacks = fmi_callbacks(lambda inst, status, cat, text:
-                                       self.log.append((status, text)))
+        self.callbacks = fmpy_callbacks(fmi_callbacks(lambda inst, status, cat, text:
+                                                      self.log.append((status, text))))
         self.unzipdir = extract(str(fmu))
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,

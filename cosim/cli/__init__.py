@@ -5,7 +5,7 @@ line's matrices are 3x3 to 20x20, where BLAS threads only cost their start (50-7
 importing numpy here) and, in a sweep's workers, oversubscribe the cores.
 
 The garbage collector is off while the command line's modules are imported (numpy,
-fmpy, the master), and what they made is then frozen out of it
+the master), and what they made is then frozen out of it
 (:func:`puma_cosim.cli.collector.paused`; 2 % of a one-step run's instructions).
 """
 import os

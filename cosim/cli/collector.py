@@ -1,6 +1,6 @@
 """The garbage collector kept out of the command line's start-up.
 
-Importing modules (numpy, fmpy, the master, the FMUs' own Python) makes many objects and
+Importing modules (numpy, the master, the FMUs' own Python) makes many objects and
 no garbage; the collector's runs meanwhile would traverse them all again and again, and
 so would every later run of it. :func:`paused` turns it off for such a block and then
 freezes what exists out of it (``gc.freeze``: the permanent generation).

@@ -19,7 +19,7 @@ default settings" (section 2.4.7.2); setting one is refused (:mod:`~puma_cosim.m
 :mod:`~puma_cosim.master.variables`).
 
 :func:`expand` replaces, in place, the arrays of a model description (and their
-``<Alias>`` names, which fmpy adds as variables) by their elements: the master's view
+``<Alias>`` names, which the reader adds as variables) by their elements: the master's view
 of an FMI 3.0 FMU. A connection may name a whole array at both ends
 (:func:`element_connections` pairs their elements).
 """
@@ -29,20 +29,16 @@ import itertools
 import re
 from typing import Iterable, Mapping, Sequence
 
-from attrs import define, field, fields
-from fmpy.model_description import ModelVariable
-
+from puma_cosim.master.model_description import ModelVariable
 from puma_cosim.master.system import Connection
 
 
-@define(eq=False)
 class Element(ModelVariable):
     """One element of an array variable: a scalar for the master, got and set through
     its whole ``array`` (value reference and type its own), at ``offset`` in the
     array's row-major serialization."""
 
-    array: ModelVariable | None = field(default=None, repr=False)
-    offset: int = field(default=0, repr=False)
+    FIELDS = {**ModelVariable.FIELDS, "array": None, "offset": 0}
 
 
 def size(var) -> int:
@@ -69,8 +65,8 @@ _DERIVATIVE = re.compile(r"der\((?P<of>.+?)(?P<order>,\s*\d+)?\)")
 
 def _start_values(var) -> list[str | None]:
     """The array's start value of each element ('' none): the start attribute is the
-    row-major list of every element's value (String and Binary arrays: fmpy keeps the
-    first only, so only a one-element array gets it)."""
+    row-major list of every element's value (String and Binary arrays: the reader keeps
+    the first ``<Start>`` only, so only a one-element array gets it)."""
     n = size(var)
     if var.start is None:
         return [None] * n
@@ -82,7 +78,7 @@ def _start_values(var) -> list[str | None]:
 
 def _elements(var) -> list[Element]:
     """The elements of the array ``var`` (an alias array's alias the canonical element)."""
-    init = {f.alias: getattr(var, f.name) for f in fields(ModelVariable)}
+    init = {name: getattr(var, name) for name in ModelVariable.FIELDS}
     starts = _start_values(var if var.alias is None else var.alias)
     out = []
     for offset, index in enumerate(itertools.product(*(range(int(d)) for d in var.shape))):

@@ -166,7 +166,7 @@ class Simulation:
         self._take_hooks()                   # a hook that is none: TypeError, no FMU loaded
         try:
             self._load()
-        except Exception as exc:  # fmpy raises bare Exception for a missing/unloadable binary
+        except Exception as exc:  # a binary missing, unloadable, lacking a function, ...
             names = list(self.system.components)
             name = names[min(len(self.instances), len(names) - 1)]
             reason = " ".join(str(exc).split()) or type(exc).__name__

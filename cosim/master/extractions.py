@@ -37,6 +37,21 @@ TEMPORARY = "pumacosim-fmu"
 until renamed, in the system's temporary folder where there is no cache."""
 
 
+def extract(fmu: str, folder: str, include: Callable[[str], bool]) -> str:
+    """Extract the members of the archive ``fmu`` that ``include`` keeps into ``folder``;
+    an archive with a member named with a backslash, a drive or an absolute path is
+    refused (FMI 3.0.2 section 2.5.1: forward slashes, paths relative to the root), as
+    fmpy refuses it."""
+    with zipfile.ZipFile(fmu) as archive:
+        names = archive.namelist()
+        for member in names:
+            if "\\" in member or ":" in member or member.startswith("/"):
+                raise ValueError(f"{fmu}: illegal path {member!r} (a relative path with "
+                                 "forward slashes is required)")
+        archive.extractall(folder, members=[m for m in names if include(m)])
+    return folder
+
+
 def name(archive: zipfile.ZipFile, include: Callable[[str], bool], tag: str) -> str:
     """The folder name of the members of ``archive`` that ``include`` keeps: a digest of
     their names, CRC-32s and sizes and of ``tag``."""

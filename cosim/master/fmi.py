@@ -1,7 +1,7 @@
 """The FMI layer: statuses, the error of a failed call, callbacks, one FMU instance.
 
 :class:`Instance` is one FMI 2.0 FMU instance seen through its raw functions (typed
-ctypes functions, as FMPy's ``fmpy.fmi2`` binds them); its FMI 3.0 sibling is
+ctypes functions, :mod:`puma_cosim.master.fmi_library`); its FMI 3.0 sibling is
 :class:`puma_cosim.master.fmi3.Fmi3Instance`. An instance knows its state
 (:mod:`puma_cosim.master.fmi_rules`) from the answers of the calls made through it, and
 refuses to make a call the rules forbid in that state; the master drives either version
@@ -23,13 +23,11 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Callable, Protocol, Sequence
 
-import fmpy
-from fmpy import calloc, extract, free
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-
 from puma_cosim.errors import CosimError
-from puma_cosim.master import arrays, extractions, fmi_rules, kinds
+from puma_cosim.master import arrays, extractions, fmi_library, fmi_rules, kinds
+from puma_cosim.master.fmi_library import (Library, calloc, fmi2CallbackAllocateMemoryTYPE,
+                                           fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                                           fmi2CallbackLoggerTYPE, free)
 from puma_cosim.master.fmi_rules import State
 from puma_cosim.master.fmu_process import fmu_process
 from puma_cosim.master.run_result import SimulationError
@@ -117,8 +115,7 @@ def fmi_callbacks(on_message: LogCallback) -> fmi2CallbackFunctions:
     callbacks.logger = fmi2CallbackLoggerTYPE(logger)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    from fmpy.logging import addLoggerProxy  # formats the variadic message in C
-    addLoggerProxy(byref(callbacks))
+    fmi_library.add_logger_proxy(callbacks)   # formats the variadic message in C
     return callbacks
 
 
@@ -316,7 +313,8 @@ class Backend(Protocol):
     """Where the master gets model descriptions and instances from."""
 
     def model_description(self, fmu: Path):
-        """The fmpy ``ModelDescription`` of ``fmu``; FmuFileError if unreadable."""
+        """The :class:`~puma_cosim.master.model_description.ModelDescription` of ``fmu``;
+        FmuFileError if unreadable."""
 
     def instance(self, name: str, fmu: Path, md) -> Instance:
         """A new, not yet instantiated instance ``name`` of ``fmu``."""
@@ -344,7 +342,7 @@ def binaries_folder(version: int) -> str:
     """``binaries/<platform>/`` of this platform in an FMU of FMI ``version``: FMI 2.0.5
     section 2.3 names it ``linux64``, FMI 3.0.2 section 2.5.1.4 by its platform tuple
     ``x86_64-linux``."""
-    return f"binaries/{fmpy.platform_tuple if version >= 3 else fmpy.platform}/"
+    return f"binaries/{fmi_library.PLATFORM_TUPLE if version >= 3 else fmi_library.PLATFORM}/"
 
 
 def extract_for_here(fmu, version: int = 2) -> tuple[str, bool]:
@@ -362,29 +360,30 @@ def extract_for_here(fmu, version: int = 2) -> tuple[str, bool]:
             return not name.startswith("documentation/")
 
         name = extractions.name(archive, include, f"{mine}|{carried}")
-    return extractions.extracted(fmu, name, lambda path, folder: extract(
-        path, unzipdir=folder, include=include))
+    return extractions.extracted(fmu, name, lambda path, folder: extractions.extract(
+        path, folder, include))
 
 
 class FmuInstance(Instance):
-    """An instance of an FMU extracted to ``unzipdir``, called through fmpy's bindings."""
+    """An instance of an FMU extracted to ``unzipdir``, its binary loaded for it."""
 
     def __init__(self, name: str, md, unzipdir: str):
         super().__init__(name, md)
         self.unzipdir = unzipdir
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, instanceName=name,
-                             modelIdentifier=md.coSimulation.modelIdentifier)
+        self.library = Library(unzipdir, md.coSimulation.modelIdentifier, self.FMI_VERSION)
 
     def function(self, name: str):
-        return getattr(self.fmu.dll, name)
+        return self.library.function(name)
 
     def _instantiate(self, callbacks):
+        """fmi2Instantiate as co-simulation slave (fmi2CoSimulation = 1), invisible,
+        logging on, the resources folder as a file URI (FMI 2.0.5 section 2.1.5)."""
         resources = Path(self.unzipdir, "resources").as_uri().encode()
-        return self.fmu.fmi2Instantiate(self.name.encode(), 1, self.md.guid.encode(),
-                                        resources, byref(callbacks.fmi2), 0, 1)
+        return self.function("fmi2Instantiate")(self.name.encode(), 1, self.md.guid.encode(),
+                                                resources, byref(callbacks.fmi2), 0, 1)
 
     def _release(self) -> None:
-        self.fmu.freeLibrary()
+        self.library.unload()
 
 
 class FmuFiles:
@@ -410,7 +409,7 @@ class FmuFiles:
         if key not in self.descriptions:
             try:
                 self.descriptions[key] = arrays.expand(descriptions.read(fmu))
-            except Exception as exc:  # fmpy raises bare Exception, zipfile, lxml errors
+            except Exception as exc:  # the reader's, zipfile's, fmpy's validation errors
                 reason = " ".join(str(exc).split()) or type(exc).__name__
                 raise FmuFileError(f"{fmu} is not a readable FMU ({reason})") from None
         return self.descriptions[key]

@@ -32,10 +32,10 @@ from __future__ import annotations
 import os
 from ctypes import Structure, c_bool, c_double, c_uint
 
-from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
-
 from puma_cosim.master.arrays import Element
 from puma_cosim.master.fmi import Callbacks, FmiStatus, Instance
+from puma_cosim.master.fmi_library import (Library, fmi3IntermediateUpdateCallback,
+                                           fmi3LogMessageCallback)
 from puma_cosim.master.fmi_rules import State
 
 
@@ -184,17 +184,15 @@ class Fmi3Instance(Instance):
 
 
 class Fmu3Instance(Fmi3Instance):
-    """An instance of an FMI 3.0 FMU extracted to ``unzipdir``, called through fmpy's
-    bindings (``FMU3Slave`` binds every FMI 3.0 function with its argtypes)."""
+    """An instance of an FMI 3.0 FMU extracted to ``unzipdir``, its binary loaded for it."""
 
     def __init__(self, name: str, md, unzipdir: str):
         super().__init__(name, md)
         self.unzipdir = unzipdir
-        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, instanceName=name,
-                             modelIdentifier=md.coSimulation.modelIdentifier)
+        self.library = Library(unzipdir, md.coSimulation.modelIdentifier, self.FMI_VERSION)
 
     def function(self, name: str):
-        return getattr(self.fmu.dll, name)
+        return self.library.function(name)
 
     def _instantiate(self, callbacks: Callbacks):
         """fmi3InstantiateCoSimulation: invisible, logging on, no event mode, no early
@@ -207,4 +205,4 @@ class Fmu3Instance(Fmi3Instance):
             None, 0, None, self.message_callback(callbacks), fmi3IntermediateUpdateCallback())
 
     def _release(self) -> None:
-        self.fmu.freeLibrary()
+        self.library.unload()

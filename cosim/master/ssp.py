@@ -511,7 +511,7 @@ def write_ssp(system: System, path: str | Path) -> Path:
     array connector and the element's ``startIndices``/``endIndices``.
     ``default_experiment.step`` becomes the OSP fixed-step annotation.
     """
-    from fmpy import read_model_description
+    from puma_cosim.master import descriptions
 
     path = Path(path)
     sources: dict[Path, str] = {}
@@ -524,8 +524,7 @@ def write_ssp(system: System, path: str | Path) -> Path:
                 n += 1
                 stem = f"{fmu.stem}_{n}"
             sources[fmu] = f"resources/{stem}.fmu"
-    descriptions = {fmu: read_model_description(str(fmu)) for fmu in sources}
-    xml = _build_ssd(system, sources, descriptions)
+    xml = _build_ssd(system, sources, {fmu: descriptions.read(fmu) for fmu in sources})
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr(SSD_NAME, xml)
         for fmu, member in sources.items():   # an FMU is a zip already: stored, read as fast as copied
@@ -571,7 +570,7 @@ def _build_ssd(system: System, sources: dict[Path, str], descriptions) -> bytes:
     root = E(_SSD + "SystemStructureDescription", nsmap=nsmap, name=system.name, version=version)
     sys_el = S(root, _SSD + "System", name=system.name)
     elements = S(sys_el, _SSD + "Elements")
-    enumerations: dict[str, object] = {}      # declared type name -> fmpy SimpleType
+    enumerations: dict[str, object] = {}      # declared type name -> SimpleType
     array_of: dict[str, dict[str, tuple[str, list[int]]]] = {}   # element -> (array, index)
     types = _TYPES_2 if version == "2.0" else _TYPES
     for name, fmu in system.components.items():

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from puma_cosim.errors import one_line
-from puma_cosim.master import arrays, kinds
+from puma_cosim.master import arrays, fmi_library, kinds
 from puma_cosim.master.fmi import Backend, FmuFiles, FmuFileError, binaries_folder, fmi_version
 from puma_cosim.master.fmi3 import STRUCTURAL_PARAMETER, unsupported
 from puma_cosim.master.system import System, Value
@@ -33,7 +33,7 @@ class Problem:
 
 
 def read_model_descriptions(system: System, backend: Backend | None = None) -> dict:
-    """``{instance: fmpy ModelDescription}`` from ``backend`` (default: the FMU files);
+    """``{instance: ModelDescription}`` from ``backend`` (default: the FMU files);
     each FMU file is read once.
 
     Raises
@@ -61,13 +61,11 @@ def _missing_binary(fmu, md) -> str | None:
     """What is missing if the FMU archive ``fmu`` has no binary for this platform (FMI
     2.0.5 section 2.3, FMI 3.0.2 section 2.5.1.4:
     ``binaries/<platform>/<modelIdentifier>.<ext>``), else None."""
-    import fmpy
-
     path = Path(fmu) if fmu is not None else None
     if path is None or not path.is_file() or not zipfile.is_zipfile(path):
         return None           # not an FMU file on disk (a test backend's model)
     member = (f"{binaries_folder(fmi_version(md))}{md.coSimulation.modelIdentifier}"
-              f"{fmpy.sharedLibraryExtension}")
+              f"{fmi_library.EXTENSION}")
     with zipfile.ZipFile(path) as archive:
         names = archive.namelist()
     if member in names:
@@ -154,7 +152,7 @@ def validate(system: System, model_descriptions: Mapping | None = None,
     Parameters
     ----------
     system : the system to check
-    model_descriptions : ``{instance: fmpy ModelDescription}``; read from the FMUs if None
+    model_descriptions : ``{instance: ModelDescription}``; read from the FMUs if None
     overrides : extra start values ``{"instance.variable": value}`` to check like bindings
 
     Returns

@@ -13,11 +13,11 @@ from __future__ import annotations
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-from fmpy.model_description import ModelVariable
 
 from puma_cosim.master import kinds
 from puma_cosim.master.fmi import Instance
 from puma_cosim.master.fmi3 import STRUCTURAL_PARAMETER
+from puma_cosim.master.model_description import ModelVariable
 from puma_cosim.master.run_result import SimulationError
 from puma_cosim.master.system import Value
 from puma_cosim.master.validate import enumeration_items

@@ -1,13 +1,14 @@
 """A command imports only what it uses: matplotlib only to draw figures, dask only in
-``sweep``, python-control only in the designs, the other commands' arguments not at all
-(docs/performance.md, start-up)."""
+``sweep``, python-control only in the designs, fmpy only to validate a model description
+not seen to pass before, the other commands' arguments not at all (docs/performance.md,
+start-up)."""
 import json
 import subprocess
 import sys
 
 import pytest
 
-HEAVY = ("matplotlib", "PIL", "dask", "distributed", "control", "scipy",
+HEAVY = ("matplotlib", "PIL", "dask", "distributed", "control", "scipy", "fmpy", "attrs",
          "importlib.metadata", "puma_cosim.study.plots", "puma_cosim.study.compare",
          "puma_cosim.study.compared", "puma_cosim.study.sweep_spec")
 """Also the modules only other commands' arguments need (cli.common.Commands)."""
@@ -38,9 +39,17 @@ def heavy(modules: set[str]) -> list[str]:
 
 @pytest.fixture
 def env(scenario_cache, monkeypatch):
+    """The scenarios' cache, their FMUs' descriptions known to pass validation."""
     import os
 
-    return {**os.environ, "PUMA_COSIM_CACHE": str(scenario_cache)}
+    from puma_cosim.building.builder import cached_fmus
+    from puma_cosim.master import descriptions
+
+    monkeypatch.setenv("PUMA_COSIM_CACHE", str(scenario_cache))
+    monkeypatch.setattr(descriptions, "_passed", None)
+    for fmu in cached_fmus(scenario_cache).glob("*.fmu"):
+        descriptions.read(fmu)
+    return dict(os.environ)
 
 
 @pytest.mark.parametrize("args", [["--no-figures"], ["--stop", "1e-4"]],

@@ -21,6 +21,7 @@ from fmpy.fmi2 import FMU2Slave
 from puma_cosim.building.builder import FMI_RULES, FMU_SOURCES, build_isolated_fmu
 from puma_cosim.master import fmi_callbacks
 from puma_cosim.building.shim import install_shim
+from fmu_driver import fmpy_callbacks
 
 HERE = Path(__file__).parents[1]
 H = 0.01
@@ -50,8 +51,8 @@ class Raw:
         md = read_model_description(str(fmu), validate=False)  # no UnitDefinitions
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
-        self.callbacks = fmi_callbacks(lambda inst, status, cat, text:
-                                       self.log.append((status, cat, text)))
+        self.callbacks = fmpy_callbacks(fmi_callbacks(lambda inst, status, cat, text:
+                                                      self.log.append((status, cat, text))))
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(dest)),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="s")
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
@@ -200,7 +201,7 @@ def test_fatal_exception_frees_cleanly_in_a_child_process(twins, tmp_path):
     import sys
 
     code = (
-        "import sys; sys.path[:0] = [{root!r}, {tests!r}]\n"
+        "import sys; sys.path[:0] = [{root!r}, {tests!r}, {helpers!r}]\n"
         "from pathlib import Path\n"
         "from test_served_calls import Raw\n"
         "s = Raw(Path({fmu!r}), Path({dest!r}))\n"
@@ -208,6 +209,7 @@ def test_fatal_exception_frees_cleanly_in_a_child_process(twins, tmp_path):
         "assert s.step(0.0) == 4\n"
         "s.fmu.freeInstance()\n"
         "print('freed')\n").format(root=str(HERE.parent), tests=str(HERE / "fmus"),
+                                   helpers=str(HERE),
                                    fmu=str(twins["ours"]), dest=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

@@ -46,10 +46,9 @@ from ctypes import (CFUNCTYPE, POINTER, c_bool, c_char_p, c_double, c_float, c_i
                     c_int64, c_size_t, c_uint, c_uint16, c_void_p)
 from pathlib import Path
 
-from fmpy.model_description import (CoSimulation, DefaultExperiment, Dimension, Item,
-                                     ModelDescription, ScalarVariable, SimpleType)
-
 from puma_cosim.master.fmi import Instance
+from puma_cosim.master.model_description import (DefaultExperiment, Dimension, Interface, Item,
+                                                 ModelDescription, ModelVariable, SimpleType)
 from puma_cosim.master.fmi3 import Fmi3Instance
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
@@ -245,15 +244,14 @@ _OPTIONS = SimpleType(name="Options", type="Enumeration",
 def model_description(cls: type[FakeModel]) -> ModelDescription:
     version = getattr(cls, "FMI_VERSION", 2)
     md = ModelDescription(fmiVersion=f"{version}.0", modelName=cls.__name__,
-                          instantiationToken="{fake}",
-                          coSimulation=CoSimulation(modelIdentifier=cls.__name__))
+                          guid="{fake}", coSimulation=Interface(modelIdentifier=cls.__name__))
     if cls.EXPERIMENT:
         md.defaultExperiment = DefaultExperiment(**cls.EXPERIMENT)
     for vr, (name, kind, causality, start) in enumerate(cls.VARIABLES):
         array = isinstance(start, list)
         text = " ".join(map(str, start)) if array else str(start).lower() \
             if isinstance(start, bool) else str(start)
-        md.modelVariables.append(ScalarVariable(
+        md.modelVariables.append(ModelVariable(
             name=name, valueReference=vr, type=kind, causality=causality,
             variability="tunable" if causality == "parameter" else
             "discrete" if kind == "Integer" or version == 3 and kind not in (

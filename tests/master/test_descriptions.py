@@ -2,7 +2,6 @@
 import shutil
 import zipfile
 
-import fmpy
 import pytest
 
 from puma_cosim.master import descriptions
@@ -16,14 +15,15 @@ def cache(tmp_path, monkeypatch):
 
 
 def validations(monkeypatch) -> list:
+    """The FMUs fmpy is asked to validate, from now on."""
     asked = []
-    read = fmpy.read_model_description
+    validate = descriptions.validate
 
-    def counting(filename, validate=True, **kwargs):
-        asked.append(validate)
-        return read(filename, validate=validate, **kwargs)
+    def counting(fmu):
+        asked.append(fmu)
+        validate(fmu)
 
-    monkeypatch.setattr(fmpy, "read_model_description", counting)
+    monkeypatch.setattr(descriptions, "validate", counting)
     return asked
 
 
@@ -32,7 +32,9 @@ def test_a_description_that_passed_is_not_validated_again(cache, tiny_fmus, monk
     first = descriptions.read(tiny_fmus["Affine"])
     monkeypatch.setattr(descriptions, "_passed", None)      # the next process
     again = descriptions.read(tiny_fmus["Affine"])
-    assert asked == [True, False] and repr(again) == repr(first)
+    assert asked == [tiny_fmus["Affine"]]
+    assert [(v.name, v.valueReference, v.start) for v in again.modelVariables] == [
+        (v.name, v.valueReference, v.start) for v in first.modelVariables]
     assert (cache / descriptions.PASSED).read_text().count("\n") == 1
 
 
@@ -50,7 +52,7 @@ def test_a_changed_description_is_validated_and_an_invalid_one_every_time(cache,
     for _ in range(2):
         with pytest.raises(Exception, match="Bogus"):
             descriptions.read(broken)
-    assert asked == [True, True]
+    assert asked == [broken, broken]
     assert (cache / descriptions.PASSED).read_text().count("\n") == 1
 
 
@@ -63,7 +65,7 @@ def test_without_a_writable_cache_every_read_validates(tmp_path, tiny_fmus, monk
     descriptions.read(tiny_fmus["Counter"])
     monkeypatch.setattr(descriptions, "_passed", None)
     descriptions.read(tiny_fmus["Counter"])
-    assert asked == [True, True]
+    assert asked == [tiny_fmus["Counter"]] * 2
 
 
 def test_the_file_of_digests_is_cut_back_to_its_last_entries(cache, monkeypatch):

@@ -2,9 +2,8 @@
 (``puma_cosim.master.variables.vector_shorthand``; ``--set controller.scale_max=100``)."""
 from types import SimpleNamespace
 
-from fmpy.model_description import ModelVariable
-
 from puma_cosim.master.arrays import Element
+from puma_cosim.master.model_description import ModelVariable
 from puma_cosim.master.variables import vector_shorthand
 
 
