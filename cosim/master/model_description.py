@@ -39,6 +39,9 @@ class Record:
 
     def replace(self, **changes):
         """A copy with ``changes``."""
+        unknown = changes.keys() - self.FIELDS.keys()
+        if unknown:
+            raise TypeError(f"{type(self).__name__} has no field {', '.join(sorted(unknown))}")
         new = copy.copy(self)
         for name, value in changes.items():
             setattr(new, name, value)
@@ -118,9 +121,12 @@ class ModelDescriptionError(CosimError, ValueError):
 _FMI2_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _FMI3_TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
                "Int64", "UInt64", "Boolean", "String", "Binary", "Enumeration", "Clock")
+_FMI3_DEFINITIONS = tuple(kind + "Type" for kind in _FMI3_TYPES if kind != "Clock")
+"""The FMI 3.0 type definitions read (as fmpy: not ``<ClockType>``, which the master does
+not use)."""
 _FLOATS = ("Real", "Float32", "Float64")
 _PARAMETERS = ("parameter", "calculatedParameter", "structuralParameter")
-_INITIAL = {   # variability -> causality -> initial when not given (FMI 3.0.2 Table 22)
+_INITIAL = {   # variability -> causality -> initial when not given (FMI 2.0.5 section 2.2.7)
     "constant": {"output": "exact", "local": "exact"},
     "fixed": {"structuralParameter": "exact", "parameter": "exact",
               "calculatedParameter": "calculated", "local": "calculated"},
@@ -205,9 +211,9 @@ def _type_definitions(root, fmi3: bool):
     """The ``<SimpleType>`` (FMI 2.0) or ``<Float64Type>``, ... (FMI 3.0) definitions."""
     for definition in root.iterfind("TypeDefinitions/*"):
         if fmi3:
-            if definition.tag[:-4] not in _FMI3_TYPES or not definition.tag.endswith("Type"):
+            if definition.tag not in _FMI3_DEFINITIONS:
                 continue
-            body, kind = definition, definition.tag[:-4]
+            body, kind = definition, definition.tag[:-len("Type")]
         else:
             if definition.tag != "SimpleType" or len(definition) == 0:
                 continue
