@@ -8,6 +8,7 @@ import fmpy
 import pytest
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
+from fmu_driver import unload_library
 
 from puma_cosim.master import extractions, fmi_library
 from puma_cosim.master.fmi_library import Library, LibraryError
@@ -47,7 +48,7 @@ def test_every_function_is_typed_as_fmpy_types_it(version, status_fmu, reference
         for name in fmi_library.SIGNATURES[version]:
             assert signature(ours.function(name)) == signature(getattr(theirs.dll, name)), name
     finally:
-        theirs.freeLibrary()
+        unload_library(theirs)
         ours.unload()
 
 
