@@ -1,4 +1,4 @@
-"""puma-cosim: FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.
+"""puma-cosim: FMI 2.0 and 3.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.
 
 Installed as ``puma_cosim`` (this folder), with ``puma_cosim.components`` (the model
 library) and ``puma_cosim.fmu_src`` (the FMUs' slave scripts); docs/architecture.md.

@@ -32,7 +32,7 @@ examples:
   puma-cosim run paper-a --variant extended  beyond the paper: feed-forward, integral
   puma-cosim run paper-a --variant paper-literal   the paper's own parameter values
   puma-cosim build --out fmus                 the FMUs and paper-a.ssp, paper-b.ssp
-  puma-cosim run fmus/paper-a.ssp             any FMI 2.0 co-simulation system (SSP 1.0)
+  puma-cosim run fmus/paper-a.ssp             any system of FMI 2.0 and 3.0 FMUs (SSP 1.0, 2.0)
   puma-cosim validate fmus/paper-b.ssp        report every problem of a system file
   puma-cosim design-pd                        PD gains, margins, stable gain against h
   puma-cosim design-fuzzy                     the calm and extended sets, derived
@@ -63,7 +63,8 @@ def make_parser(command: str | None = None) -> argparse.ArgumentParser:
     (the others have their name and help: :class:`puma_cosim.cli.common.Commands`)."""
     parser = Parser(
         prog="puma-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="FMI 2.0 co-simulation of task-space fuzzy control of a PUMA 560 arm.",
+        description="FMI 2.0 and 3.0 co-simulation of task-space fuzzy control of a PUMA 560 "
+                    "arm.",
         epilog=EPILOG)
     parser.add_argument("--version", action=Version, help="show the version and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")

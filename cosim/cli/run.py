@@ -37,8 +37,9 @@ def add_parser(sub) -> None:
         return
     from puma_cosim.study.scenarios import CONTROLLERS, SCENARIOS, VARIANTS
 
-    run.description = ("Run a built-in scenario (" + ", ".join(SCENARIOS) + ") or any FMI "
-                       "2.0 co-simulation system in an SSP 1.0 file, with a fixed "
+    run.description = ("Run a built-in scenario (" + ", ".join(SCENARIOS) + ") or any "
+                       "co-simulation system of FMI 2.0 and 3.0 FMUs in an SSP 1.0 or 2.0 "
+                       "file, with a fixed "
                        "communication step. Writes OUT/results.csv, OUT/summary.json and the "
                        "figures.")
     run.add_argument("system", metavar="SCENARIO|FILE.ssp",
