@@ -40,8 +40,8 @@ until renamed, in the system's temporary folder where there is no cache."""
 def extract(fmu: str, folder: str, include: Callable[[str], bool]) -> str:
     """Extract the members of the archive ``fmu`` that ``include`` keeps into ``folder``;
     an archive with a member named with a backslash, a drive or an absolute path is
-    refused (FMI 3.0.2 section 2.5.1: forward slashes, paths relative to the root), as
-    fmpy refuses it."""
+    refused, as fmpy refuses it (the ZIP format's names: relative, forward slashes,
+    APPNOTE section 4.4.17)."""
     with zipfile.ZipFile(fmu) as archive:
         names = archive.namelist()
         for member in names:
