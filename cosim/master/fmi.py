@@ -342,7 +342,7 @@ def binaries_folder(version: int) -> str:
     """``binaries/<platform>/`` of this platform in an FMU of FMI ``version``: FMI 2.0.5
     section 2.3 names it ``linux64``, FMI 3.0.2 section 2.5.1.4 by its platform tuple
     ``x86_64-linux``."""
-    return f"binaries/{fmi_library.PLATFORM_TUPLE if version >= 3 else fmi_library.PLATFORM}/"
+    return f"binaries/{fmi_library.platform_folder(version)}/"
 
 
 def extract_for_here(fmu, version: int = 2) -> tuple[str, bool]:
@@ -364,8 +364,9 @@ def extract_for_here(fmu, version: int = 2) -> tuple[str, bool]:
         path, folder, include))
 
 
-class FmuInstance(Instance):
-    """An instance of an FMU extracted to ``unzipdir``, its binary loaded for it."""
+class Extracted:
+    """What an instance of an FMU extracted to ``unzipdir`` adds to :class:`Instance` (or
+    its FMI 3.0 sibling): its binary, loaded for it and unloaded when it is freed."""
 
     def __init__(self, name: str, md, unzipdir: str):
         super().__init__(name, md)
@@ -373,7 +374,15 @@ class FmuInstance(Instance):
         self.library = Library(unzipdir, md.coSimulation.modelIdentifier, self.FMI_VERSION)
 
     def function(self, name: str):
+        """The typed FMI function ``name`` of the loaded binary."""
         return self.library.function(name)
+
+    def _release(self) -> None:
+        self.library.unload()
+
+
+class FmuInstance(Extracted, Instance):
+    """An instance of an FMI 2.0 FMU extracted to ``unzipdir``."""
 
     def _instantiate(self, callbacks):
         """fmi2Instantiate as co-simulation slave (fmi2CoSimulation = 1), invisible,
@@ -381,9 +390,6 @@ class FmuInstance(Instance):
         resources = Path(self.unzipdir, "resources").as_uri().encode()
         return self.function("fmi2Instantiate")(self.name.encode(), 1, self.md.guid.encode(),
                                                 resources, byref(callbacks.fmi2), 0, 1)
-
-    def _release(self) -> None:
-        self.library.unload()
 
 
 class FmuFiles:

@@ -33,9 +33,8 @@ import os
 from ctypes import Structure, c_bool, c_double, c_uint
 
 from puma_cosim.master.arrays import Element
-from puma_cosim.master.fmi import Callbacks, FmiStatus, Instance
-from puma_cosim.master.fmi_library import (Library, fmi3IntermediateUpdateCallback,
-                                           fmi3LogMessageCallback)
+from puma_cosim.master.fmi import Callbacks, Extracted, FmiStatus, Instance
+from puma_cosim.master.fmi_library import fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 from puma_cosim.master.fmi_rules import State
 
 
@@ -183,16 +182,8 @@ class Fmi3Instance(Instance):
             start += n
 
 
-class Fmu3Instance(Fmi3Instance):
-    """An instance of an FMI 3.0 FMU extracted to ``unzipdir``, its binary loaded for it."""
-
-    def __init__(self, name: str, md, unzipdir: str):
-        super().__init__(name, md)
-        self.unzipdir = unzipdir
-        self.library = Library(unzipdir, md.coSimulation.modelIdentifier, self.FMI_VERSION)
-
-    def function(self, name: str):
-        return self.library.function(name)
+class Fmu3Instance(Extracted, Fmi3Instance):
+    """An instance of an FMI 3.0 FMU extracted to ``unzipdir``."""
 
     def _instantiate(self, callbacks: Callbacks):
         """fmi3InstantiateCoSimulation: invisible, logging on, no event mode, no early
@@ -203,6 +194,3 @@ class Fmu3Instance(Fmi3Instance):
         return self.function("fmi3InstantiateCoSimulation")(
             self.name.encode(), self.md.guid.encode(), path, False, True, False, False,
             None, 0, None, self.message_callback(callbacks), fmi3IntermediateUpdateCallback())
-
-    def _release(self) -> None:
-        self.library.unload()

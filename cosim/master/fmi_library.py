@@ -16,6 +16,7 @@ module exists to spare each run.
 from __future__ import annotations
 
 import ctypes
+import functools
 import importlib.util
 import os
 import platform
@@ -45,6 +46,8 @@ calloc = _libc.calloc
 calloc.argtypes, calloc.restype = [c_size_t, c_size_t], c_void_p
 free = _libc.free
 free.argtypes, free.restype = [c_void_p], None
+_unload = ctypes.windll.kernel32.FreeLibrary if SYSTEM == "windows" else _libc.dlclose
+_unload.argtypes = [c_void_p]
 
 # -- FMI 2.0 callbacks (fmi2FunctionTypes.h) ----------------------------------
 fmi2CallbackLoggerTYPE = CFUNCTYPE(None, c_void_p, c_char_p, c_int, c_char_p, c_char_p)
@@ -103,10 +106,8 @@ _FMI3 = {
                            POINTER(c_bool), POINTER(c_bool), POINTER(c_double)]),
     **{f"fmi3{way}{kind}": (c_int, [c_void_p, _VR, _N, POINTER(ctype), _N])
        for way in ("Get", "Set") for kind, ctype in _FMI3_VALUES},
-    "fmi3GetBinary": (c_int, [c_void_p, _VR, _N, POINTER(c_size_t),
-                              POINTER(POINTER(c_uint8)), _N]),
-    "fmi3SetBinary": (c_int, [c_void_p, _VR, _N, POINTER(c_size_t),
-                              POINTER(POINTER(c_uint8)), _N]),
+    **{f"fmi3{way}Binary": (c_int, [c_void_p, _VR, _N, POINTER(c_size_t),
+                                    POINTER(POINTER(c_uint8)), _N]) for way in ("Get", "Set")},
 }
 SIGNATURES = {2: _FMI2, 3: _FMI3}
 """FMI version -> {function name: (restype, argtypes)} of the functions the master calls."""
@@ -116,10 +117,14 @@ class LibraryError(CosimError, OSError):
     """An FMU's binary is missing, does not load or lacks an FMI function."""
 
 
+def platform_folder(version: int) -> str:
+    """This platform's folder in ``binaries/`` of an FMU of FMI ``version`` (2 or 3)."""
+    return PLATFORM_TUPLE if version >= 3 else PLATFORM
+
+
 def library_path(unzipdir: str, model_identifier: str, version: int) -> str:
     """``<unzipdir>/binaries/<platform>/<modelIdentifier><ext>`` for FMI ``version``."""
-    platform = PLATFORM_TUPLE if version >= 3 else PLATFORM
-    return os.path.join(os.path.abspath(unzipdir), "binaries", platform,
+    return os.path.join(os.path.abspath(unzipdir), "binaries", platform_folder(version),
                         model_identifier + EXTENSION)
 
 
@@ -159,28 +164,17 @@ class Library:
             self.dll = None
 
 
-def _unloader():
-    if SYSTEM == "windows":
-        function = ctypes.windll.kernel32.FreeLibrary
-    else:
-        function = ctypes.CDLL(None).dlclose
-    function.argtypes = [c_void_p]
-    return function
-
-
-_unload = _unloader()
-
-
 def add_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     """Put fmpy's native proxy in front of ``callbacks.logger``: it formats the variadic
     message with ``vsnprintf`` and passes the text on."""
-    global _proxy
-    if _proxy is None:
-        spec = importlib.util.find_spec("fmpy")      # found, not imported
-        folder = os.path.dirname(spec.origin)
-        _proxy = ctypes.CDLL(os.path.join(folder, "logging", PLATFORM, "logging" + EXTENSION))
-        _proxy.addLoggerProxy.argtypes, _proxy.addLoggerProxy.restype = [c_void_p], None
-    _proxy.addLoggerProxy(ctypes.byref(callbacks))
+    _logger_proxy()(ctypes.byref(callbacks))
 
 
-_proxy = None
+@functools.cache
+def _logger_proxy():
+    """fmpy's ``addLoggerProxy``, from its package folder (found, not imported)."""
+    folder = os.path.dirname(importlib.util.find_spec("fmpy").origin)
+    library = ctypes.CDLL(os.path.join(folder, "logging", PLATFORM, "logging" + EXTENSION))
+    function = library.addLoggerProxy
+    function.argtypes, function.restype = [c_void_p], None
+    return function

@@ -143,15 +143,12 @@ def read(fmu: str | os.PathLike) -> ModelDescription:
     XML file; ModelDescriptionError for one the master cannot read."""
     path = os.fspath(fmu)
     if os.path.isdir(path):
-        with open(os.path.join(path, "modelDescription.xml"), "rb") as file:
-            text = file.read()
-    elif path.lower().endswith(".xml"):
+        path = os.path.join(path, "modelDescription.xml")
+    if path.lower().endswith(".xml"):
         with open(path, "rb") as file:
-            text = file.read()
-    else:
-        with zipfile.ZipFile(path) as archive:
-            text = archive.read("modelDescription.xml")
-    return parse(text)
+            return parse(file.read())
+    with zipfile.ZipFile(path) as archive:
+        return parse(archive.read("modelDescription.xml"))
 
 
 def parse(text: bytes) -> ModelDescription:
